@@ -1,0 +1,266 @@
+"""Validated, frozen configuration of the offensive-defensive game.
+
+Every parameter of the game lives in :class:`ODGConfig`. It is a frozen dataclass: it is checked once,
+in ``__post_init__``, and never changes afterwards, so the batched core, the PettingZoo and Gymnasium
+adapters and the trainers can share one instance safely.
+
+Per-team physics parameters (``agent_radius``, ``mass``, ``max_force``, ``max_speed``) accept either
+one number for both teams or a ``(defenders, attackers)`` pair, so heterogeneous teams need no code
+change.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+CrashMode = Literal["freeze", "continue"]
+CRASH_MODES: tuple[str, ...] = ("freeze", "continue")
+
+#: The pair kinds that can be declared crashing in ``crash_pairs``.
+PAIR_KINDS: tuple[str, ...] = ("defender-attacker", "defender-defender", "attacker-attacker")
+
+#: The paper's Table 2 scenarios, ``name -> (n_defenders, n_attackers)``.
+PRESETS: dict[str, tuple[int, int]] = {
+    "3v3": (3, 3),
+    "3v4": (3, 4),
+    "3v5": (3, 5),
+    "4v3": (4, 3),
+}
+
+TeamValue = float | tuple[float, float]
+
+
+def _team_pair(name: str, value: Any) -> tuple[float, float]:
+    """Normalise a per-team parameter to a ``(defenders, attackers)`` pair of finite floats."""
+    if isinstance(value, bool):
+        raise TypeError(f"{name} must be a number or a (defenders, attackers) pair, got {value!r}")
+    if isinstance(value, int | float | np.integer | np.floating):
+        pair: tuple[Any, ...] = (value, value)
+    elif isinstance(value, tuple | list) and len(value) == 2:
+        pair = tuple(value)
+    else:
+        raise TypeError(f"{name} must be a number or a (defenders, attackers) pair, got {value!r}")
+    out = []
+    for v in pair:
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise TypeError(f"{name} must contain numbers, got {value!r}")
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        if float(v) <= 0.0:
+            raise ValueError(f"{name} must be positive, got {value!r}")
+        out.append(float(v))
+    return out[0], out[1]
+
+
+def _finite(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and v <= 0.0:
+        raise ValueError(f"{name} must be positive, got {value!r}")
+    if nonneg and v < 0.0:
+        raise ValueError(f"{name} must be non-negative, got {value!r}")
+    return v
+
+
+def _count(name: str, value: Any, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    if int(value) < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _point(name: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, tuple | list | np.ndarray) or len(value) != 2:
+        raise TypeError(f"{name} must be a pair of numbers, got {value!r}")
+    return _finite(f"{name}[0]", value[0]), _finite(f"{name}[1]", value[1])
+
+
+@dataclass(frozen=True)
+class ODGConfig:
+    """All parameters of one offensive-defensive game.
+
+    Defaults follow Li et al. (2023) where the paper fixes a value and the MPE conventions
+    (``simple_tag``) where it is silent; the env module docstring lists which is which.
+
+    Attributes:
+        n_defenders: Number of defending agents (``>= 1``).
+        n_attackers: Number of attacking agents (``>= 1``).
+        max_cycles: Steps before the episode is truncated (MPE's default 25).
+        crash_mode: ``"freeze"`` (crashed agents are frozen and removed, the paper's frozen agent) or
+            ``"continue"`` (collisions give their rewards but nobody crashes).
+        crash_pairs: Which kinds of contact crash both agents; any of :data:`PAIR_KINDS`.
+            Pairs that do not crash push each other apart with an MPE soft contact force.
+        agent_radius: Agent radius; a number or a ``(defenders, attackers)`` pair.
+        target_radius: Radius of the target.
+        mass: Agent mass (paper: the same ``m`` for every agent).
+        max_force: Force applied by an action of magnitude 1 on one axis (MPE's ``accel``).
+        max_speed: Speed is clipped to this after every integration step.
+        dt: Integration time step.
+        damping: Fraction of the velocity lost every step (MPE's linear damping).
+        contact_force: Stiffness of the soft contact force (MPE: ``1e2``).
+        contact_margin: Softness of the contact force (MPE: ``1e-3``).
+        target_collides: Whether defenders bounce off the target with a contact force (MPE landmark
+            convention). Attackers never bounce off it: touching it is a hit.
+        target_position: Where the target sits when ``random_target`` is false.
+        random_target: Place the target uniformly in the canvas at every reset.
+        canvas: Half-width of the square ``[-canvas, canvas]^2`` in which everything spawns.
+        sentinel: Observation value that replaces a crashed agent's relative position (paper:
+            ``(-1, -1)``).
+        alive_flags: Append one alive bit per other agent to every observation.
+        shared_defender_reward: Give every defender the mean defender reward (paper eq. 7).
+        target_hit_reward: Attacker bonus for hitting the target (paper: +5).
+        intercept_penalty: Attacker penalty when intercepted by a defender (paper: 5, applied as -5).
+        defender_target_penalty: Defender penalty when an attacker hits the target (paper: 5).
+        defender_collision_penalty: Defender penalty for hitting an attacker (paper: 1).
+    """
+
+    n_defenders: int = 3
+    n_attackers: int = 3
+    max_cycles: int = 25
+    crash_mode: CrashMode = "freeze"
+    crash_pairs: tuple[str, ...] = ("defender-attacker",)
+    agent_radius: TeamValue = 0.05
+    target_radius: float = 0.1
+    mass: TeamValue = 1.0
+    max_force: TeamValue = 3.0
+    max_speed: TeamValue = 1.0
+    dt: float = 0.1
+    damping: float = 0.25
+    contact_force: float = 100.0
+    contact_margin: float = 1e-3
+    target_collides: bool = True
+    target_position: tuple[float, float] = (0.0, 0.0)
+    random_target: bool = False
+    canvas: float = 1.0
+    sentinel: tuple[float, float] = (-1.0, -1.0)
+    alive_flags: bool = False
+    shared_defender_reward: bool = True
+    target_hit_reward: float = 5.0
+    intercept_penalty: float = 5.0
+    defender_target_penalty: float = 5.0
+    defender_collision_penalty: float = 1.0
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "n_defenders", _count("n_defenders", self.n_defenders))
+        s(self, "n_attackers", _count("n_attackers", self.n_attackers))
+        s(self, "max_cycles", _count("max_cycles", self.max_cycles))
+        if self.crash_mode not in CRASH_MODES:
+            raise ValueError(f"crash_mode must be one of {CRASH_MODES}, got {self.crash_mode!r}")
+        pairs = self.crash_pairs
+        if isinstance(pairs, str):
+            pairs = (pairs,)
+        if not isinstance(pairs, tuple | list | frozenset | set):
+            raise TypeError(f"crash_pairs must be a tuple of pair kinds, got {self.crash_pairs!r}")
+        for p in pairs:
+            if p not in PAIR_KINDS:
+                raise ValueError(f"crash_pairs entries must be in {PAIR_KINDS}, got {p!r}")
+        s(self, "crash_pairs", tuple(k for k in PAIR_KINDS if k in set(pairs)))
+        for name in ("agent_radius", "mass", "max_force", "max_speed"):
+            s(self, name, _team_pair(name, getattr(self, name)))
+        for name in ("target_radius", "dt", "contact_force", "contact_margin", "canvas"):
+            s(self, name, _finite(name, getattr(self, name), positive=True))
+        damping = _finite("damping", self.damping)
+        if not 0.0 <= damping < 1.0:
+            raise ValueError(f"damping must be in [0, 1), got {self.damping!r}")
+        s(self, "damping", damping)
+        for name in (
+            "target_hit_reward",
+            "intercept_penalty",
+            "defender_target_penalty",
+            "defender_collision_penalty",
+        ):
+            s(self, name, _finite(name, getattr(self, name)))
+        s(self, "target_position", _point("target_position", self.target_position))
+        s(self, "sentinel", _point("sentinel", self.sentinel))
+        for name in ("target_collides", "random_target", "alive_flags", "shared_defender_reward"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            s(self, name, bool(getattr(self, name)))
+        self._check_spawnable()
+
+    def _check_spawnable(self) -> None:
+        """Refuse configs whose entities cannot be placed without overlap in the canvas."""
+        rd, ra = self.agent_radius  # type: ignore[misc]
+        area = math.pi * (self.n_defenders * rd**2 + self.n_attackers * ra**2 + self.target_radius**2)
+        canvas_area = (2.0 * self.canvas) ** 2
+        # Random sequential placement jams near 55% coverage; stay well below it.
+        if area > 0.4 * canvas_area:
+            raise ValueError(
+                f"{self.n_defenders} defenders and {self.n_attackers} attackers of radius "
+                f"{self.agent_radius} cover {area / canvas_area:.0%} of the canvas (canvas={self.canvas}); "
+                "at most 40% can be spawned without overlap"
+            )
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> ODGConfig:
+        """Build a config from keyword arguments, rejecting unknown names with a ``ValueError``.
+
+        ``preset="3v4"`` sets ``n_defenders`` and ``n_attackers`` from :data:`PRESETS`.
+        """
+        kwargs = dict(kwargs)
+        preset = kwargs.pop("preset", None)
+        if preset is not None:
+            if preset not in PRESETS:
+                raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+            nd, na = PRESETS[preset]
+            for key, val in (("n_defenders", nd), ("n_attackers", na)):
+                if key in kwargs and kwargs[key] != val:
+                    raise ValueError(f"preset {preset!r} sets {key}={val}, got {key}={kwargs[key]!r}")
+                kwargs[key] = val
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(kwargs) - names)
+        if unknown:
+            raise ValueError(f"unknown ODGConfig fields: {unknown}; valid fields are {sorted(names)}")
+        return cls(**kwargs)
+
+    def replace(self, **changes: Any) -> ODGConfig:
+        """A copy with some fields changed, validated like a new config."""
+        current = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        current.update(changes)
+        return ODGConfig.from_kwargs(**current)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly dict of every public field."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    # ------------------------------------------------------------------ derived layout
+    @property
+    def n_agents(self) -> int:
+        return self.n_defenders + self.n_attackers
+
+    @property
+    def freeze(self) -> bool:
+        return self.crash_mode == "freeze"
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of every agent's observation vector."""
+        others = self.n_agents - 1
+        return 4 + 2 * others + (others if self.alive_flags else 0)
+
+    @property
+    def state_dim(self) -> int:
+        """Length of the global state: ``(x, y, vx, vy, alive)`` per agent, then the target's ``(x, y)``."""
+        return 5 * self.n_agents + 2
+
+    @property
+    def agent_names(self) -> list[str]:
+        """``defender_0 ... defender_{n-1}, attacker_0 ... attacker_{m-1}``: the global agent order."""
+        return [f"defender_{i}" for i in range(self.n_defenders)] + [
+            f"attacker_{i}" for i in range(self.n_attackers)
+        ]

@@ -1,0 +1,331 @@
+"""The batched simulator: ``B`` independent offensive-defensive games advanced by one call.
+
+:class:`BatchedODG` is a thin stateful shell around the pure kernels of :mod:`odg_env.physics`,
+:mod:`odg_env.rules`, :mod:`odg_env.observations` and :mod:`odg_env.spawn`. Its state is a handful of
+arrays with a leading batch axis; every API of the package (PettingZoo, Gymnasium, vector env) and every
+trainer drives this class.
+
+Example:
+    >>> import numpy as np
+    >>> from odg_env import BatchedODG, ODGConfig
+    >>> sim = BatchedODG(ODGConfig(n_defenders=3, n_attackers=3), num_worlds=4)
+    >>> obs = sim.reset(seed=0)
+    >>> obs.shape
+    (4, 6, 14)
+    >>> out = sim.step(np.zeros((4, 6, 2)))
+    >>> out.rewards.shape, out.terminated.shape
+    ((4, 6), (4, 6))
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from odg_env import physics, rules
+from odg_env.config import ODGConfig
+from odg_env.observations import global_state, observation_order, observe
+from odg_env.rules import OUTCOMES, RUNNING, Events
+from odg_env.spawn import spawn
+
+DEFENDER, ATTACKER = 0, 1
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Per-agent constants derived once from a config (global agent order: defenders, then attackers)."""
+
+    team: NDArray[np.int8]  # (N,) 0 defender, 1 attacker
+    is_attacker: NDArray[np.bool_]  # (N,)
+    radius: NDArray[np.float64]  # (N,)
+    inv_mass: NDArray[np.float64]  # (N,)
+    max_force: NDArray[np.float64]  # (N,)
+    max_speed: NDArray[np.float64]  # (N,)
+    radius_sum: NDArray[np.float64]  # (N, N)
+    hit_radius: NDArray[np.float64]  # (N,) radius + target radius
+    opponents: NDArray[np.bool_]  # (N, N) defender-attacker pairs
+    crash_pairs: NDArray[np.bool_]  # (N, N) pairs that crash on contact (freeze mode)
+    soft_pairs: NDArray[np.bool_]  # (N, N) pairs that push each other apart
+    target_soft: NDArray[np.bool_]  # (N,) agents that bounce off the target
+    obs_order: NDArray[np.intp]  # (N, N-1)
+    sentinel: NDArray[np.float64]  # (2,)
+
+    @classmethod
+    def from_config(cls, c: ODGConfig) -> Layout:
+        nd, na = c.n_defenders, c.n_attackers
+        n = nd + na
+        team = np.array([DEFENDER] * nd + [ATTACKER] * na, dtype=np.int8)
+        is_att = team == ATTACKER
+
+        def per_team(pair: tuple[float, float] | float) -> NDArray[np.float64]:
+            d, a = pair if isinstance(pair, tuple) else (pair, pair)
+            return np.where(is_att, float(a), float(d))
+
+        radius = per_team(c.agent_radius)
+        same = team[:, None] == team[None, :]
+        off_diag = ~np.eye(n, dtype=bool)
+        opponents = ~same
+        crash = np.zeros((n, n), dtype=bool)
+        if "defender-attacker" in c.crash_pairs:
+            crash |= opponents
+        if "defender-defender" in c.crash_pairs:
+            crash |= same & ~is_att[:, None]
+        if "attacker-attacker" in c.crash_pairs:
+            crash |= same & is_att[:, None]
+        crash &= off_diag
+        # In "continue" mode nothing crashes, so every pair pushes (MPE simple_tag); in "freeze" mode
+        # the crashing pairs never push, they crash.
+        soft = off_diag & ~crash if c.freeze else off_diag.copy()
+        return cls(
+            team=team,
+            is_attacker=is_att,
+            radius=radius,
+            inv_mass=1.0 / per_team(c.mass),
+            max_force=per_team(c.max_force),
+            max_speed=per_team(c.max_speed),
+            radius_sum=radius[:, None] + radius[None, :],
+            hit_radius=radius + c.target_radius,
+            opponents=opponents,
+            crash_pairs=crash,
+            soft_pairs=soft,
+            target_soft=~is_att & c.target_collides,
+            obs_order=observation_order(nd, na),
+            sentinel=np.asarray(c.sentinel, dtype=np.float64),
+        )
+
+
+class StepResult(NamedTuple):
+    """Everything one :meth:`BatchedODG.step` returns.
+
+    Attributes:
+        obs: ``(B, N, obs_dim)`` float32 observations after the step.
+        rewards: ``(B, N)`` rewards; 0 for agents frozen before the step.
+        terminated: ``(B, N)`` agents that crashed or whose world ended by a win this step.
+        truncated: ``(B, N)`` agents whose world hit ``max_cycles`` this step without a win.
+        acted: ``(B, N)`` agents alive at the start of the step (those the step concerned).
+        events: contacts, crashes and target hits of this step.
+        outcome: ``(B,)`` outcome codes (:data:`odg_env.rules.OUTCOMES`); ``0`` while running.
+    """
+
+    obs: NDArray[np.float32]
+    rewards: NDArray[np.float64]
+    terminated: NDArray[np.bool_]
+    truncated: NDArray[np.bool_]
+    acted: NDArray[np.bool_]
+    events: Events
+    outcome: NDArray[np.int8]
+
+
+def _as_rngs(seed: int | Sequence[int | None] | None, count: int) -> list[np.random.Generator]:
+    if seed is None or isinstance(seed, int | np.integer):
+        if seed is not None and isinstance(seed, bool):
+            raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
+        if seed is None:
+            return [np.random.default_rng() for _ in range(count)]
+        if int(seed) < 0:
+            raise ValueError(f"seed must be non-negative, got {seed!r}")
+        return [np.random.default_rng(int(seed) + k) for k in range(count)]
+    seeds = list(seed)
+    if len(seeds) != count:
+        raise ValueError(f"got {len(seeds)} seeds for {count} worlds")
+    out = []
+    for s in seeds:
+        if s is not None and (isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0):
+            raise ValueError(f"seeds must be non-negative ints or None, got {s!r}")
+        out.append(np.random.default_rng(None if s is None else int(s)))
+    return out
+
+
+class BatchedODG:
+    """``num_worlds`` independent games with the same config, advanced together.
+
+    State (read it, do not write it; every array has a leading world axis):
+        ``pos``, ``vel``: ``(B, N, 2)``; ``alive``: ``(B, N)``; ``target``: ``(B, 2)``;
+        ``steps``: ``(B,)`` steps taken this episode; ``outcome``: ``(B,)`` codes, non-zero once a world
+        has ended. ``team``: ``(B, N)`` (0 defender, 1 attacker), a broadcast view.
+
+    Every world owns one :class:`numpy.random.Generator` (``rngs[k]``), created by :meth:`reset` from
+    ``seed + k`` (or from ``seed[k]`` when a sequence is given), so world ``k`` behaves exactly like a
+    single-world simulator seeded with ``seed + k``.
+    """
+
+    def __init__(self, config: ODGConfig, num_worlds: int = 1) -> None:
+        if not isinstance(config, ODGConfig):
+            raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
+        if isinstance(num_worlds, bool) or not isinstance(num_worlds, int | np.integer) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be a positive int, got {num_worlds!r}")
+        self.config = config
+        self.num_worlds = int(num_worlds)
+        self.layout = Layout.from_config(config)
+        b, n = self.num_worlds, config.n_agents
+        self.pos = np.zeros((b, n, 2))
+        self.vel = np.zeros((b, n, 2))
+        self.alive = np.ones((b, n), dtype=bool)
+        self.target = np.tile(np.asarray(config.target_position, dtype=np.float64), (b, 1))
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.outcome = np.zeros(b, dtype=np.int8)
+        self.rngs: list[np.random.Generator] = _as_rngs(None, b)
+        self._needs_reset = np.ones(b, dtype=bool)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n_agents(self) -> int:
+        return self.config.n_agents
+
+    @property
+    def team(self) -> NDArray[np.int8]:
+        return np.broadcast_to(self.layout.team, self.alive.shape)
+
+    @property
+    def done(self) -> NDArray[np.bool_]:
+        """``(B,)`` worlds whose episode has ended (or that were never reset)."""
+        return self._needs_reset.copy()
+
+    def outcome_names(self) -> list[str]:
+        return [OUTCOMES[c] for c in self.outcome]
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        seed: int | Sequence[int | None] | None = None,
+        mask: ArrayLike | None = None,
+    ) -> NDArray[np.float32]:
+        """Start new episodes in the worlds selected by ``mask`` (all by default).
+
+        Args:
+            seed: ``None`` keeps each selected world's generator (fresh entropy on the first reset);
+                an int seeds selected world ``k`` (in batch order) with ``seed + k``; a sequence gives
+                one seed (or ``None``) per selected world.
+            mask: ``(B,)`` bool selecting the worlds to reset.
+
+        Returns:
+            ``(B, N, obs_dim)`` observations of all worlds.
+        """
+        if mask is None:
+            idx = np.arange(self.num_worlds)
+        else:
+            m = np.asarray(mask)
+            if m.shape != (self.num_worlds,) or m.dtype != bool:
+                raise ValueError(
+                    f"mask must be a bool array of shape ({self.num_worlds},), got {m.dtype} {m.shape}"
+                )
+            idx = np.flatnonzero(m)
+        if seed is not None:
+            for k, rng in zip(idx, _as_rngs(seed, len(idx)), strict=True):
+                self.rngs[k] = rng
+        if len(idx):
+            c = self.config
+            pos, target = spawn(
+                [self.rngs[k] for k in idx],
+                self.layout.radius,
+                c.target_radius,
+                c.target_position,
+                c.random_target,
+                c.canvas,
+            )
+            self.pos[idx] = pos
+            self.target[idx] = target
+            self.vel[idx] = 0.0
+            self.alive[idx] = True
+            self.steps[idx] = 0
+            self.outcome[idx] = RUNNING
+            self._needs_reset[idx] = False
+        return self.observe()
+
+    # ------------------------------------------------------------------ step
+    def check_actions(self, actions: ArrayLike) -> NDArray[np.float64]:
+        """Validate ``(B, N, 2)`` actions: right shape, numeric, finite. Returns them clipped to [-1, 1]."""
+        a = np.asarray(actions)
+        shape = (self.num_worlds, self.n_agents, 2)
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+        if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise TypeError(f"actions must be numeric, got dtype {a.dtype}")
+        a = a.astype(np.float64, copy=False)
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a).all(axis=2))
+            world, agent = (int(v) for v in bad[0])
+            name = self.config.agent_names[agent]
+            raise ValueError(f"action of {name} in world {world} is not finite: {a[world, agent]}")
+        return np.clip(a, -1.0, 1.0)
+
+    def step(self, actions: ArrayLike) -> StepResult:
+        """Advance every world by one step.
+
+        Args:
+            actions: ``(B, N, 2)`` forces in ``[-1, 1]`` (values outside are clipped; frozen agents'
+                actions are ignored).
+
+        Raises:
+            RuntimeError: if a world has ended and was not reset.
+        """
+        if self._needs_reset.any():
+            worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
+            raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
+        a = self.check_actions(actions)
+        c, lay = self.config, self.layout
+        alive0 = self.alive.copy()
+
+        # Forces at the positions before the step.
+        delta, dist = physics.pairwise_offsets(self.pos)
+        force = a * (lay.max_force[None, :, None] * alive0[..., None])
+        force += physics.contact_forces(
+            delta, dist, alive0, lay.soft_pairs, lay.radius_sum, c.contact_force, c.contact_margin
+        )
+        if c.target_collides:
+            t_delta = self.pos - self.target[:, None, :]
+            t_dist = np.sqrt(t_delta[..., 0] ** 2 + t_delta[..., 1] ** 2)
+            t_force = physics.soft_contact(
+                t_delta, t_dist, lay.radius + c.target_radius, c.contact_force, c.contact_margin
+            )
+            force += t_force * (lay.target_soft[None, :] & alive0)[..., None]
+        pos, vel = physics.integrate(
+            self.pos, self.vel, force, alive0, lay.inv_mass, lay.max_speed, c.dt, c.damping
+        )
+
+        # Rules at the positions after the step.
+        _, dist1 = physics.pairwise_offsets(pos)
+        t_delta1 = pos - self.target[:, None, :]
+        target_dist = np.sqrt(t_delta1[..., 0] ** 2 + t_delta1[..., 1] ** 2)
+        events = rules.detect_events(
+            dist1, target_dist, alive0, lay.is_attacker, lay.radius_sum, lay.hit_radius,
+            lay.opponents, lay.crash_pairs, c.freeze,
+        )  # fmt: skip
+        rew = rules.rewards(dist1, target_dist, alive0, lay.is_attacker, events, c)
+        alive1 = alive0 & ~events.crashed
+        vel[events.crashed] = 0.0
+        steps = self.steps + 1
+        code = rules.outcome(events, alive1, lay.is_attacker, steps, c.max_cycles)
+
+        ended = code != RUNNING
+        won = (code != RUNNING) & (code != rules.TIMEOUT)
+        terminated = alive0 & (events.crashed | won[:, None])
+        truncated = alive0 & ~terminated & (code == rules.TIMEOUT)[:, None]
+
+        self.pos, self.vel, self.alive, self.steps, self.outcome = pos, vel, alive1, steps, code.copy()
+        self._needs_reset = ended
+        return StepResult(
+            obs=self.observe(),
+            rewards=rew,
+            terminated=terminated,
+            truncated=truncated,
+            acted=alive0,
+            events=events,
+            outcome=code,
+        )
+
+    # ------------------------------------------------------------------ views
+    def observe(self) -> NDArray[np.float32]:
+        """``(B, N, obs_dim)`` observations of the current state."""
+        lay = self.layout
+        return observe(
+            self.pos, self.vel, self.alive, self.target, lay.obs_order, lay.sentinel, self.config.alive_flags
+        )
+
+    def state(self) -> NDArray[np.float32]:
+        """``(B, state_dim)`` global states (see :func:`odg_env.observations.global_state`)."""
+        return global_state(self.pos, self.vel, self.alive, self.target)

@@ -1,0 +1,335 @@
+"""
+# ODG: the crash-tolerant multi-agent offensive-defensive game
+
+| Import               | `from odg_env import odg_v0`                              |
+|----------------------|-----------------------------------------------------------|
+| Actions              | Continuous                                                |
+| Parallel API         | Yes                                                       |
+| Manual Control       | No                                                        |
+| Agents               | `agents= ['defender_0', ..., 'attacker_0', ...]`          |
+| Agents               | `n_defenders + n_attackers` (3 + 3 by default)            |
+| Action Shape         | `(2,)`                                                    |
+| Action Values        | `Box(-1.0, 1.0, (2,), float32)`                           |
+| Observation Shape    | `(4 + 2 (N - 1),)`, `(4 + 3 (N - 1),)` with `alive_flags` |
+| Observation Values   | `(-inf, inf)`                                             |
+| State Shape          | `(5 N + 2,)`                                              |
+
+The game of Li et al. (2023), *The Study of Crash-Tolerant, Multi-Agent Offensive and Defensive Games
+Using Deep Reinforcement Learning* (Electronics 12, 327). On a 2-D plane, `n_attackers` attacking agents
+try to hit a fixed target while `n_defenders` defending agents try to intercept them. All agents are
+circles. A defender and an attacker that touch both crash; a crashed agent is *frozen*: it stays where
+it is, takes no more part in the game and its teammates see it as the sentinel `(-1, -1)`.
+
+Presets for the paper's Table 2: `preset="3v3"`, `"3v4"`, `"3v5"`, `"4v3"` (defenders v attackers);
+any other sizes through `n_defenders` and `n_attackers`.
+
+### Agents
+
+The global agent order is `defender_0 ... defender_{n-1}, attacker_0 ... attacker_{m-1}`: it is the
+order of `possible_agents`, of the global state and of every batched array.
+
+### Action space
+
+`Box(-1, 1, (2,), float32)`: the force `(F_x, F_y)` of the paper's equation (1), as a fraction of
+`max_force` on each axis. Actions outside `[-1, 1]` are clipped (the MPE2 and Gymnasium `ClipAction`
+convention); NaN or infinite actions raise a `ValueError` naming the agent.
+
+### Observation space
+
+Agent `i` observes, as float32:
+
+| slice                     | content                                                          |
+|---------------------------|------------------------------------------------------------------|
+| `[0:2]`                   | own position relative to the target                              |
+| `[2:4]`                   | own velocity                                                     |
+| `[4:4 + 2 (N - 1)]`       | positions relative to the target of the other `N - 1` agents     |
+| `[4 + 2 (N - 1):]`        | with `alive_flags=True`: one alive bit per other agent           |
+
+The other agents come in a fixed order: teammates in index order (skipping `i`), then opponents in index
+order. For `defender_1` of a 3v3 game: `defender_0, defender_2, attacker_0, attacker_1, attacker_2`.
+A crashed (frozen) agent's entry is the `sentinel`, `(-1, -1)` by default (the paper's convention).
+Since `(-1, -1)` is also a reachable relative position, `alive_flags=True` makes death unambiguous.
+
+### State
+
+`state()` returns, as float32, `(x, y, vx, vy, alive)` of every agent in global order (absolute
+positions; a frozen agent keeps its frozen position and has zero velocity), then the target's `(x, y)`.
+
+### Dynamics
+
+A double integrator (paper eq. 1) stepped by MPE's semi-implicit Euler scheme. In every step, in
+this order:
+
+1. `force = clip(action, -1, 1) * max_force` for each live agent;
+2. plus the MPE soft contact force `contact_force * d / |d| * softplus(-(|d| - r_sum) / margin) * margin`
+   between live agents that may touch softly (same-team pairs by default; every pair in `"continue"`
+   mode), and between defenders and the target (`target_collides`), all at the pre-step positions;
+3. `v <- v (1 - damping) + force / mass * dt`, then `|v|` clipped to `max_speed`;
+4. `p <- p + v dt` (the new velocity moves the agent).
+
+Contacts, crashes, hits and rewards are then evaluated at the new positions. Agents are not confined
+to the canvas (as in MPE); the canvas only bounds the initial positions.
+
+Initial state: at every reset the target (if `random_target`) and then every agent, in global order,
+are placed uniformly in `[-canvas, canvas]^2` so that no two circles overlap; velocities are zero.
+
+### Collisions and crash handling
+
+Two agents touch when their centre distance is below the sum of their radii; an attacker *hits* the
+target when its distance to the target is below its radius plus `target_radius`. Which pairs crash is
+`crash_pairs` (default: defender-attacker pairs only; same-team contact is a soft push).
+
+`crash_mode="freeze"` (default, the paper's frozen agent): an agent that crashes is terminated on the
+step it crashes (and gets that step's reward, collision term included), then removed from `agents` (the
+PettingZoo convention). It stays where it froze with zero velocity, exerts and receives no forces,
+collides with nothing, takes no actions and gets no more reward; other agents observe the sentinel.
+
+`crash_mode="continue"` (the assumption of the paper's MADDPG baseline): contacts give the same rewards
+but nobody crashes or leaves; touching opponents push each other apart like any other pair.
+
+### Rewards
+
+Paper equations (5)-(7). With `d` the Euclidean distance at the end of the step and `j` running over the
+opponents alive at the *start* of the step:
+
+- attacker `i`: `r = -d(i, target) + min_j d(i, defender_j) + 5 [i hits the target] - 5 [i touches a
+  defender]`;
+- defender `i`: `r = min_j d(target, attacker_j) - 5 [an attacker hits the target]
+  - sum_j d(i, attacker_j) - 1 [i touches an attacker]`;
+- eq. (7), `shared_defender_reward=True`: every defender receives the mean of these defender rewards
+  over the defenders alive at the start of the step.
+
+Choices the paper leaves open: each collision term is paid once per step however many contacts cause
+it; the minimum over an empty set (every defender frozen) contributes 0; agents frozen before the step
+get no reward (PettingZoo removes them). The five magnitudes are parameters.
+
+### Episode end
+
+- An attacker hits the target: every live agent terminates, outcome `attackers_win` (this wins even if
+  that attacker is intercepted in the same step).
+- Every attacker has crashed: every live agent terminates, outcome `defenders_win`.
+- `max_cycles` steps (default 25) without either: every live agent is truncated, outcome `timeout`.
+
+`infos[agent]` always holds `team` and `step`; after a step also `crashed`, `hit_target` and
+`collided_with` (names of the agents it touched in a crashing or scoring contact); on the last step of the
+episode also `outcome`. Stepping after the episode has ended raises a `RuntimeError`.
+
+### Arguments
+
+``` python
+odg_v0.parallel_env(n_defenders=3, n_attackers=3, max_cycles=25, crash_mode="freeze",
+                    crash_pairs=("defender-attacker",), agent_radius=0.05, target_radius=0.1,
+                    mass=1.0, max_force=3.0, max_speed=1.0, dt=0.1, damping=0.25,
+                    contact_force=100.0, contact_margin=1e-3, target_collides=True,
+                    target_position=(0.0, 0.0), random_target=False, canvas=1.0,
+                    sentinel=(-1.0, -1.0), alive_flags=False, shared_defender_reward=True,
+                    target_hit_reward=5.0, intercept_penalty=5.0, defender_target_penalty=5.0,
+                    defender_collision_penalty=1.0, preset=None, render_mode=None)
+```
+
+Every keyword is a field of `odg_env.ODGConfig` (or pass `config=ODGConfig(...)`); unknown names and
+bad values raise a `ValueError` naming them. `agent_radius`, `mass`, `max_force` and `max_speed` take one
+number or a `(defenders, attackers)` pair. Defaults the paper fixes: the reward terms, the sentinel, the
+shared defender reward, equal radii and masses. Defaults from MPE (`simple_tag`) where the paper is silent:
+`dt`, `damping`, contact constants, `max_cycles`, radius `0.05`; our choices: `target_radius=0.1`,
+`max_force=3.0` and `max_speed=1.0` for both teams.
+
+### Version History
+
+* v0: Initial release (odg-env 0.1.0).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from odg_env.config import ODGConfig
+from odg_env.core import BatchedODG
+from odg_env.rules import OUTCOMES, RUNNING
+from odg_env.world import WorldView
+
+AgentID = str
+
+
+def make_config(config: ODGConfig | None = None, **kwargs: Any) -> ODGConfig:
+    """A config from an optional base config plus keyword overrides (validated)."""
+    if config is None:
+        return ODGConfig.from_kwargs(**kwargs)
+    if not isinstance(config, ODGConfig):
+        raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
+    return config.replace(**kwargs) if kwargs else config
+
+
+class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float32]]):
+    """PettingZoo ``ParallelEnv`` of the ODG; see the module docstring for the full documentation."""
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "odg_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }
+
+    def __init__(
+        self, config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any
+    ) -> None:
+        self.config = make_config(config, **kwargs)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.sim = BatchedODG(self.config, num_worlds=1)
+        c = self.config
+        self.possible_agents: list[AgentID] = c.agent_names
+        self.agents: list[AgentID] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._team = {a: ("defender" if i < c.n_defenders else "attacker") for a, i in self._index.items()}
+        obs_space = spaces.Box(-np.inf, np.inf, (c.obs_dim,), np.float32)
+        act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        # One space object per agent (PettingZoo requires the same object on every call, and separate
+        # objects so that each agent's action space can be seeded on its own).
+        self.observation_spaces = {a: _copy_box(obs_space) for a in self.possible_agents}
+        self.action_spaces = {a: _copy_box(act_space) for a in self.possible_agents}
+        self.state_space = spaces.Box(-np.inf, np.inf, (c.state_dim,), np.float32)
+        self._actions = np.zeros((1, c.n_agents, 2))
+        self._renderer: Any = None
+
+    def observation_space(self, agent: AgentID) -> spaces.Space[Any]:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: AgentID) -> spaces.Space[Any]:
+        return self.action_spaces[agent]
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[AgentID, NDArray[np.float32]], dict[AgentID, dict[str, Any]]]:
+        obs = self.sim.reset(seed=seed)[0]
+        self.agents = self.possible_agents[:]
+        infos = {a: {"team": self._team[a], "step": 0} for a in self.agents}
+        if self.render_mode == "human":
+            self.render()
+        return {a: obs[self._index[a]] for a in self.agents}, infos
+
+    def step(
+        self, actions: dict[AgentID, Any]
+    ) -> tuple[
+        dict[AgentID, NDArray[np.float32]],
+        dict[AgentID, float],
+        dict[AgentID, bool],
+        dict[AgentID, bool],
+        dict[AgentID, dict[str, Any]],
+    ]:
+        if not self.agents:
+            raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
+        self._actions[:] = 0.0
+        self._fill_actions(actions)
+        out = self.sim.step(self._actions)
+        names = self.possible_agents
+        obs, rew, term, trunc = out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0]
+        contacts = out.events.contacts[0]
+        crashed, hit = out.events.crashed[0], out.events.hit_target[0]
+        code = int(out.outcome[0])
+        step = int(self.sim.steps[0])
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for a in self.agents:
+            i = self._index[a]
+            observations[a] = obs[i]
+            rewards[a] = float(rew[i])
+            terminations[a] = bool(term[i])
+            truncations[a] = bool(trunc[i])
+            info: dict[str, Any] = {
+                "team": self._team[a],
+                "step": step,
+                "crashed": bool(crashed[i]),
+                "hit_target": bool(hit[i]),
+                "collided_with": [names[j] for j in np.flatnonzero(contacts[i])],
+            }
+            if code != RUNNING:
+                info["outcome"] = OUTCOMES[code]
+            infos[a] = info
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _fill_actions(self, actions: dict[AgentID, Any]) -> None:
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
+        live = set(self.agents)
+        missing = [a for a in self.agents if a not in actions]
+        extra = [a for a in actions if a not in live]
+        if missing:
+            raise ValueError(f"no action given for live agents {missing}")
+        if extra:
+            gone = [a for a in extra if a in self._index]
+            why = f" ({gone} already terminated or truncated)" if gone else ""
+            raise ValueError(f"actions given for agents that are not live: {extra}{why}")
+        for a in self.agents:
+            try:
+                act = np.asarray(actions[a], dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise TypeError(f"action of {a} must be numeric, got {actions[a]!r}") from err
+            if act.shape != (2,):
+                raise ValueError(f"action of {a} must have shape (2,), got shape {act.shape}")
+            if not np.isfinite(act).all():
+                raise ValueError(f"action of {a} is not finite: {act}")
+            self._actions[0, self._index[a]] = act
+
+    def state(self) -> NDArray[np.float32]:
+        return self.sim.state()[0]
+
+    @property
+    def world(self) -> WorldView:
+        """Read-only arrays of the current world (positions, velocities, alive, team, target, step)."""
+        return WorldView.from_sim(self.sim, 0)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                "Pass render_mode='rgb_array' or 'human' when making the env."
+            )
+            return None
+        if self._renderer is None:
+            from odg_env.rendering import Renderer
+
+            self._renderer = Renderer(self.config, self.render_mode, fps=self.metadata["render_fps"])
+        return self._renderer.render(self.world)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _copy_box(box: spaces.Box) -> spaces.Box:
+    return spaces.Box(box.low, box.high, box.shape, box.dtype)  # type: ignore[arg-type]
+
+
+def parallel_env(
+    config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any
+) -> ODGParallelEnv:
+    """The ODG as a PettingZoo ``ParallelEnv``; keyword arguments are :class:`ODGConfig` fields."""
+    return ODGParallelEnv(config=config, render_mode=render_mode, **kwargs)
+
+
+def raw_env(config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any) -> Any:
+    """The ODG as an AEC env without the order-enforcing wrapper."""
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+    return parallel_to_aec_wrapper(parallel_env(config, render_mode, **kwargs))
+
+
+def env(config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any) -> Any:
+    """The ODG as a PettingZoo AEC env (``parallel_to_aec`` of :func:`parallel_env`)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(config, render_mode, **kwargs))
