@@ -1,0 +1,148 @@
+"""Rendering: the PettingZoo render test, frame contents, headless human mode, missing pygame."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pygame")
+
+from gymnasium.error import DependencyNotInstalled
+from pettingzoo.test import render_test
+
+import odg_env
+from odg_env.config import ODGConfig
+from odg_env.rendering import COLORS, Renderer
+from odg_env.world import WorldView
+
+CONFIG = ODGConfig(n_defenders=2, n_attackers=2, max_cycles=30)
+
+
+def make_world(
+    positions: list[tuple[float, float]],
+    alive: list[bool],
+    step: int = 3,
+    outcome: str = "running",
+) -> WorldView:
+    c = CONFIG
+    return WorldView(
+        positions=np.array(positions, dtype=np.float64),
+        velocities=np.zeros((c.n_agents, 2)),
+        alive=np.array(alive),
+        team=np.array([0] * c.n_defenders + [1] * c.n_attackers, dtype=np.int8),
+        radius=np.full(c.n_agents, 0.05),
+        target=np.array([0.0, 0.0]),
+        target_radius=c.target_radius,
+        step=step,
+        outcome=outcome,
+        agent_names=tuple(c.agent_names),
+    )
+
+
+def pixel(frame: np.ndarray, renderer: Renderer, point: tuple[float, float]) -> tuple[int, int, int]:
+    x, y = renderer.to_pixels(np.array(point))
+    return tuple(int(v) for v in frame[round(y), round(x)])
+
+
+def test_pettingzoo_render_test() -> None:
+    render_test(lambda render_mode: odg_env.env(render_mode=render_mode))
+
+
+def test_parallel_env_rgb_array_frame() -> None:
+    env = odg_env.parallel_env(render_mode="rgb_array")
+    env.reset(seed=3)
+    frame = env.render()
+    assert isinstance(frame, np.ndarray)
+    assert frame.dtype == np.uint8 and frame.shape == (600, 600, 3)
+    # The same world drawn by a fresh renderer gives the same picture.
+    again = Renderer(env.config, "rgb_array").render(env.world)
+    np.testing.assert_array_equal(frame, again)
+    env.close()
+
+
+def test_frame_shows_target_teams_and_frozen_agents() -> None:
+    r = Renderer(CONFIG, "rgb_array")
+    positions = [(-0.5, 0.5), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5)]
+    # defender_1 and attacker_0 crashed where they stand.
+    frame = r.render(make_world(positions, [True, False, False, True]))
+    assert frame is not None
+    off = 0.03  # inside the disc (radius 0.05) but clear of the index label
+    assert pixel(frame, r, (0.0, 0.05)) == COLORS["target"]
+    assert pixel(frame, r, (-0.5 + off, 0.5)) == COLORS["defender"]
+    assert pixel(frame, r, (0.5 + off, -0.5)) == COLORS["attacker"]
+    assert pixel(frame, r, (0.5 + off, 0.5)) == COLORS["frozen"]
+    assert pixel(frame, r, (-0.5 + off, -0.5)) == COLORS["frozen"]
+    assert pixel(frame, r, (0.25, 0.25)) == COLORS["background"]
+    # The camera is fixed: it does not follow the agents.
+    moved = r.render(make_world([(-0.2, 0.2), *positions[1:]], [True, False, False, True]))
+    assert moved is not None
+    assert pixel(moved, r, (0.0, 0.05)) == COLORS["target"]
+    assert pixel(moved, r, (-0.5 + off, 0.5)) == COLORS["background"]
+    assert pixel(moved, r, (-0.2 + off, 0.2)) == COLORS["defender"]
+
+
+def test_agent_off_the_view_is_drawn_hollow_at_the_edge() -> None:
+    r = Renderer(CONFIG, "rgb_array", size=400)
+    far = [(5.0, 0.0), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5)]
+    frame = r.render(make_world(far, [True, True, True, True]))
+    assert frame is not None
+    row = frame[200, 360:]  # the right edge, at the agent's height (y = 0)
+    blue = np.all(row == COLORS["defender"], axis=-1)
+    assert blue.any(), "the off-view defender should be drawn at the right edge"
+    # Hollow: background inside the ring.
+    first, last = np.flatnonzero(blue)[[0, -1]]
+    inside = row[first:last]
+    assert np.all(inside == COLORS["background"], axis=-1).any()
+
+
+def test_step_counter_and_outcome_change_the_header_only() -> None:
+    r = Renderer(CONFIG, "rgb_array")
+    positions = [(-0.5, 0.5), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5)]
+    alive = [True, True, True, True]
+    a = r.render(make_world(positions, alive, step=3))
+    b = r.render(make_world(positions, alive, step=17))
+    c = r.render(make_world(positions, alive, step=17, outcome="timeout"))
+    assert a is not None and b is not None and c is not None
+    header = slice(0, 30)
+    assert not np.array_equal(a[header], b[header])
+    np.testing.assert_array_equal(a[30:], b[30:])
+    # The outcome is written at the top right.
+    assert not np.array_equal(b[header, 300:], c[header, 300:])
+    np.testing.assert_array_equal(b[header, :300], c[header, :300])
+
+
+def test_human_mode_headless() -> None:
+    env = odg_env.parallel_env(render_mode="human", max_cycles=3)
+    env.reset(seed=0)  # human mode draws on reset and every step
+    while env.agents:
+        env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    assert env.render() is None
+    env.close()
+    env.close()  # closing twice is harmless
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"render_mode": "ansi"}, "render_mode"),
+        ({"render_mode": "rgb_array", "fps": 0}, "fps"),
+        ({"render_mode": "rgb_array", "size": 10}, "size"),
+        ({"render_mode": "rgb_array", "margin": -1.0}, "margin"),
+    ],
+)
+def test_bad_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        Renderer(CONFIG, **kwargs)
+
+
+def test_bad_world_type() -> None:
+    with pytest.raises(TypeError, match="WorldView"):
+        Renderer(CONFIG, "rgb_array").render("not a world")  # type: ignore[arg-type]
+
+
+def test_missing_pygame_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pygame", None)  # makes ``import pygame`` fail
+    with pytest.raises(DependencyNotInstalled, match=r"odg-env\[render\]"):
+        Renderer(CONFIG, "rgb_array")
