@@ -81,7 +81,14 @@ def _count(name: str, value: Any, minimum: int = 1) -> int:
 def _point(name: str, value: Any) -> tuple[float, float]:
     if not isinstance(value, tuple | list | np.ndarray) or len(value) != 2:
         raise TypeError(f"{name} must be a pair of numbers, got {value!r}")
-    return _finite(f"{name}[0]", value[0]), _finite(f"{name}[1]", value[1])
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise TypeError(f"{name} must be a pair of numbers, got {value!r}")
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{name} must be finite, got {tuple(value)!r}")
+        out.append(float(v))
+    return out[0], out[1]
 
 
 @dataclass(frozen=True)
@@ -163,7 +170,9 @@ class ODGConfig:
             raise TypeError(f"crash_pairs must be a tuple of pair kinds, got {self.crash_pairs!r}")
         for p in pairs:
             if p not in PAIR_KINDS:
-                raise ValueError(f"crash_pairs entries must be in {PAIR_KINDS}, got {p!r}")
+                raise ValueError(
+                    f"crash_pairs entries must be in {PAIR_KINDS}, got {p!r} in {self.crash_pairs!r}"
+                )
         s(self, "crash_pairs", tuple(k for k in PAIR_KINDS if k in set(pairs)))
         for name in ("agent_radius", "mass", "max_force", "max_speed"):
             s(self, name, _team_pair(name, getattr(self, name)))

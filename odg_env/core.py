@@ -77,9 +77,10 @@ class Layout:
         if "attacker-attacker" in c.crash_pairs:
             crash |= same & is_att[:, None]
         crash &= off_diag
-        # In "continue" mode nothing crashes, so every pair pushes (MPE simple_tag); in "freeze" mode
-        # the crashing pairs never push, they crash.
-        soft = off_diag & ~crash if c.freeze else off_diag.copy()
+        # Crashing pairs never push each other: in "freeze" mode they crash, in "continue" mode they
+        # pass through each other (the agents "run normally" after the collision), so the two modes
+        # share one physics and differ only in the freezing.
+        soft = off_diag & ~crash
         return cls(
             team=team,
             is_attacker=is_att,

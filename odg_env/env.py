@@ -62,8 +62,8 @@ this order:
 
 1. `force = clip(action, -1, 1) * max_force` for each live agent;
 2. plus the MPE soft contact force `contact_force * d / |d| * softplus(-(|d| - r_sum) / margin) * margin`
-   between live agents that may touch softly (same-team pairs by default; every pair in `"continue"`
-   mode), and between defenders and the target (`target_collides`), all at the pre-step positions;
+   between live agents of a pair kind that does not crash (same-team pairs by default), and between
+   defenders and the target (`target_collides`), all at the pre-step positions;
 3. `v <- v (1 - damping) + force / mass * dt`, then `|v|` clipped to `max_speed`;
 4. `p <- p + v dt` (the new velocity moves the agent).
 
@@ -84,8 +84,10 @@ step it crashes (and gets that step's reward, collision term included), then rem
 PettingZoo convention). It stays where it froze with zero velocity, exerts and receives no forces,
 collides with nothing, takes no actions and gets no more reward; other agents observe the sentinel.
 
-`crash_mode="continue"` (the assumption of the paper's MADDPG baseline): contacts give the same rewards
-but nobody crashes or leaves; touching opponents push each other apart like any other pair.
+`crash_mode="continue"` (the assumption of the paper's MADDPG baseline: agents "run normally" after a
+collision): contacts give the same rewards but nobody crashes or leaves. The physics is the same as in
+`"freeze"` mode: a pair that would crash exerts no contact force, so the two agents pass through each
+other, and every step in which they overlap scores the collision terms again.
 
 ### Rewards
 

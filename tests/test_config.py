@@ -1,0 +1,127 @@
+"""ODGConfig validation: every bad value is refused with an error naming the field and the value."""
+
+import math
+
+import pytest
+
+import odg_env
+from odg_env import PRESETS, ODGConfig
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("n_defenders", 0),
+        ("n_defenders", -2),
+        ("n_attackers", 0),
+        ("max_cycles", 0),
+        ("max_cycles", -5),
+        ("agent_radius", 0.0),
+        ("agent_radius", -0.1),
+        ("agent_radius", (0.05, 0.0)),
+        ("agent_radius", math.nan),
+        ("agent_radius", math.inf),
+        ("mass", 0.0),
+        ("mass", (1.0, -1.0)),
+        ("max_force", math.nan),
+        ("max_speed", 0.0),
+        ("dt", 0.0),
+        ("dt", -0.1),
+        ("dt", math.nan),
+        ("damping", 1.0),
+        ("damping", -0.1),
+        ("damping", math.inf),
+        ("target_radius", 0.0),
+        ("target_radius", math.inf),
+        ("contact_force", -1.0),
+        ("contact_margin", 0.0),
+        ("canvas", 0.0),
+        ("target_position", (math.nan, 0.0)),
+        ("sentinel", (-1.0, math.inf)),
+        ("target_hit_reward", math.nan),
+        ("intercept_penalty", math.inf),
+        ("crash_mode", "explode"),
+        ("crash_mode", "Freeze"),
+        ("crash_pairs", ("defender-target",)),
+    ],
+)
+def test_bad_values_raise_value_error_naming_field_and_value(field, value):
+    with pytest.raises(ValueError) as err:
+        ODGConfig(**{field: value})
+    message = str(err.value)
+    assert field in message
+    assert repr(value) in message or str(value) in message
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("n_defenders", 2.5),
+        ("n_defenders", "3"),
+        ("n_attackers", True),
+        ("dt", "0.1"),
+        ("agent_radius", (0.05, 0.05, 0.05)),
+        ("agent_radius", "big"),
+        ("alive_flags", 1),
+        ("random_target", "yes"),
+        ("target_position", 0.0),
+    ],
+)
+def test_wrong_types_raise_type_error(field, value):
+    with pytest.raises(TypeError, match=field):
+        ODGConfig(**{field: value})
+
+
+def test_unknown_keyword_is_a_value_error_listing_it():
+    with pytest.raises(ValueError, match="n_defender"):
+        ODGConfig.from_kwargs(n_defender=3)
+    with pytest.raises(ValueError, match="wind"):
+        odg_env.parallel_env(wind=1.0)
+
+
+def test_unknown_preset_and_conflicting_preset():
+    with pytest.raises(ValueError, match="9v9"):
+        ODGConfig.from_kwargs(preset="9v9")
+    with pytest.raises(ValueError, match="n_attackers"):
+        ODGConfig.from_kwargs(preset="3v4", n_attackers=5)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_match_table_2(name):
+    table2 = {"3v3": (3, 3), "3v4": (3, 4), "3v5": (3, 5), "4v3": (4, 3)}
+    c = ODGConfig.from_kwargs(preset=name)
+    assert (c.n_defenders, c.n_attackers) == table2[name]
+
+
+def test_overcrowded_canvas_is_refused():
+    with pytest.raises(ValueError, match="canvas"):
+        ODGConfig(n_defenders=50, n_attackers=50, agent_radius=0.15)
+
+
+def test_per_team_values_are_normalised_to_pairs():
+    c = ODGConfig(agent_radius=0.07, max_speed=(1.3, 1.0))
+    assert c.agent_radius == (0.07, 0.07)
+    assert c.max_speed == (1.3, 1.0)
+
+
+def test_config_is_frozen_and_replace_revalidates():
+    c = ODGConfig()
+    with pytest.raises(AttributeError):
+        c.dt = 0.2  # type: ignore[misc]
+    assert c.replace(dt=0.05).dt == 0.05
+    with pytest.raises(ValueError, match="dt"):
+        c.replace(dt=-1.0)
+
+
+def test_layout_sizes():
+    c = ODGConfig(n_defenders=4, n_attackers=3)
+    assert c.n_agents == 7
+    assert c.obs_dim == 4 + 2 * 6
+    assert c.replace(alive_flags=True).obs_dim == 4 + 3 * 6
+    assert c.state_dim == 5 * 7 + 2
+    assert c.agent_names == [f"defender_{i}" for i in range(4)] + [f"attacker_{i}" for i in range(3)]
+
+
+def test_to_dict_round_trips():
+    c = ODGConfig(n_defenders=2, agent_radius=(0.06, 0.04), crash_mode="continue")
+    assert ODGConfig.from_kwargs(**c.to_dict()) == c

@@ -1,0 +1,268 @@
+"""The batched core on hand-built situations whose outcome follows from the paper's equations."""
+
+import numpy as np
+import pytest
+
+from odg_env import BatchedODG, ODGConfig
+from odg_env.rules import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING, TIMEOUT
+
+
+def placed(config, positions, target=(0.0, 0.0), velocities=None):
+    """A one-world sim with agents put where the test wants them."""
+    sim = BatchedODG(config, 1)
+    sim.reset(seed=0)
+    sim.pos[0] = np.asarray(positions, dtype=float)
+    sim.target[0] = target
+    sim.vel[0] = 0.0 if velocities is None else np.asarray(velocities, dtype=float)
+    return sim
+
+
+ONE_V_ONE = ODGConfig(n_defenders=1, n_attackers=1)
+
+
+def test_distance_rewards_equations_5_and_6():
+    # Defender at (0.5, 0), attacker at (-0.5, 0), target at the origin, nobody moves.
+    sim = placed(ONE_V_ONE, [[0.5, 0.0], [-0.5, 0.0]])
+    out = sim.step(np.zeros((1, 2, 2)))
+    d_att_goal, d_att_def = 0.5, 1.0
+    # eq. (5): -d(i, goal) + min_j d(i, good_j)
+    assert out.rewards[0, 1] == pytest.approx(-d_att_goal + d_att_def)
+    # eq. (6): min_j d(goal, att_j) - sum_j d(i, att_j)
+    assert out.rewards[0, 0] == pytest.approx(d_att_goal - d_att_def)
+    assert out.outcome[0] == RUNNING
+
+
+def test_interception_crashes_both_and_defenders_win():
+    sim = placed(ONE_V_ONE, [[0.3, 0.0], [0.38, 0.0]])  # 0.08 apart < 0.05 + 0.05
+    out = sim.step(np.zeros((1, 2, 2)))
+    assert out.events.crashed[0].tolist() == [True, True]
+    assert out.events.contacts[0, 0, 1] and out.events.contacts[0, 1, 0]
+    assert out.rewards[0, 1] == pytest.approx(-0.38 + 0.08 - 5.0)
+    assert out.rewards[0, 0] == pytest.approx(0.38 - 0.08 - 1.0)
+    assert out.outcome[0] == DEFENDERS_WIN
+    assert out.terminated[0].all() and not out.truncated[0].any()
+    assert not sim.alive[0].any()
+
+
+def test_target_hit_ends_the_episode_for_everyone():
+    cfg = ODGConfig(n_defenders=2, n_attackers=2)
+    sim = placed(cfg, [[0.8, 0.8], [-0.8, 0.8], [0.12, 0.0], [0.0, -0.9]])
+    out = sim.step(np.zeros((1, 4, 2)))
+    assert out.events.hit_target[0].tolist() == [False, False, True, False]
+    assert out.outcome[0] == ATTACKERS_WIN
+    assert out.terminated[0].all()
+    d = np.hypot
+    hitter = -0.12 + min(d(0.12 - 0.8, -0.8), d(0.12 + 0.8, -0.8)) + 5.0
+    assert out.rewards[0, 2] == pytest.approx(hitter)
+    # Every defender: the shared mean (eq. 7) of r_att + r_def, with the -5 target penalty.
+    r_att = min(0.12, 0.9) - 5.0
+    r_def = [-(d(0.8 - 0.12, 0.8) + d(0.8, 1.7)), -(d(-0.8 - 0.12, 0.8) + d(-0.8, 1.7))]
+    shared = np.mean([r_att + r for r in r_def])
+    assert out.rewards[0, :2] == pytest.approx([shared, shared])
+
+
+def test_shared_defender_reward_can_be_turned_off():
+    cfg = ODGConfig(n_defenders=2, n_attackers=1, shared_defender_reward=False)
+    sim = placed(cfg, [[0.5, 0.0], [0.0, 0.9], [-0.5, 0.0]])
+    out = sim.step(np.zeros((1, 3, 2)))
+    assert out.rewards[0, 0] == pytest.approx(0.5 - 1.0)
+    assert out.rewards[0, 1] == pytest.approx(0.5 - np.hypot(0.5, 0.9))
+
+
+def test_hit_and_intercept_in_one_step_is_an_attacker_win():
+    sim = placed(ONE_V_ONE, [[0.2, 0.0], [0.12, 0.0]])
+    out = sim.step(np.zeros((1, 2, 2)))
+    assert out.events.hit_target[0, 1] and out.events.intercepted[0, 1]
+    assert out.rewards[0, 1] == pytest.approx(-0.12 + 0.08 + 5.0 - 5.0)
+    assert out.outcome[0] == ATTACKERS_WIN
+
+
+def test_frozen_agent_stays_put_and_is_seen_as_sentinel():
+    cfg = ODGConfig(n_defenders=2, n_attackers=2)
+    sim = placed(cfg, [[0.3, 0.0], [-0.7, -0.7], [0.38, 0.0], [0.9, 0.9]])
+    out = sim.step(np.zeros((1, 4, 2)))
+    assert out.events.crashed[0].tolist() == [True, False, True, False]
+    frozen = sim.pos[0, [0, 2]].copy()
+    # The frozen agents' actions are ignored; the live attacker sees them as the sentinel.
+    for _ in range(5):
+        out = sim.step(np.ones((1, 4, 2)))
+        np.testing.assert_array_equal(sim.pos[0, [0, 2]], frozen)
+        assert not out.acted[0, 0] and not out.acted[0, 2]
+        assert out.rewards[0, 0] == 0.0 and out.rewards[0, 2] == 0.0
+    obs = sim.observe()[0]
+    # attacker_1 (index 3): [own 4 | attacker_0 (2) | defender_0, defender_1 (4)]
+    np.testing.assert_array_equal(obs[3, 4:6], [-1.0, -1.0])
+    np.testing.assert_array_equal(obs[3, 6:8], [-1.0, -1.0])
+    np.testing.assert_allclose(obs[3, 8:10], sim.pos[0, 1], rtol=1e-6)
+
+
+def test_attacker_reward_min_over_no_defenders_is_zero():
+    cfg = ODGConfig(n_defenders=1, n_attackers=2)
+    sim = placed(cfg, [[0.3, 0.0], [0.38, 0.0], [-0.9, 0.0]])
+    sim.step(np.zeros((1, 3, 2)))  # defender_0 and attacker_0 crash
+    out = sim.step(np.zeros((1, 3, 2)))
+    assert out.rewards[0, 2] == pytest.approx(-0.9)
+
+
+def test_double_integrator_damping_and_speed_clip():
+    cfg = ODGConfig(n_defenders=1, n_attackers=1, max_force=3.0, max_speed=0.4, target_position=(5, 5))
+    sim = placed(cfg, [[0.0, 0.0], [-0.9, -0.9]], target=(5.0, 5.0))
+    a = np.zeros((1, 2, 2))
+    a[0, 0] = [1.0, 0.0]
+    sim.step(a)
+    # v1 = 0 * 0.75 + 3 / 1 * 0.1 = 0.3 ; x1 = 0.03
+    assert sim.vel[0, 0, 0] == pytest.approx(0.3)
+    assert sim.pos[0, 0, 0] == pytest.approx(0.03)
+    sim.step(a)
+    # v2 = 0.3 * 0.75 + 0.3 = 0.525 > 0.4 -> clipped to 0.4 ; x2 = 0.03 + 0.04
+    assert sim.vel[0, 0, 0] == pytest.approx(0.4)
+    assert sim.pos[0, 0, 0] == pytest.approx(0.07)
+
+
+def test_heterogeneous_mass_and_force():
+    cfg = ODGConfig(
+        n_defenders=1, n_attackers=1, mass=(2.0, 1.0), max_force=(3.0, 4.0), target_position=(5, 5)
+    )
+    sim = placed(cfg, [[0.0, 0.0], [-0.9, -0.9]], target=(5.0, 5.0))
+    sim.step(np.ones((1, 2, 2)))
+    assert sim.vel[0, 0] == pytest.approx([0.15, 0.15])
+    assert sim.vel[0, 1] == pytest.approx([0.4, 0.4])
+
+
+def test_same_team_contact_pushes_apart_without_crash():
+    cfg = ODGConfig(n_defenders=2, n_attackers=1)
+    sim = placed(cfg, [[0.5, 0.0], [0.58, 0.0], [-0.9, -0.9]])
+    out = sim.step(np.zeros((1, 3, 2)))
+    assert not out.events.crashed.any()
+    assert sim.vel[0, 0, 0] < 0.0 < sim.vel[0, 1, 0]  # pushed apart along x
+    assert sim.vel[0, 0, 0] == pytest.approx(-sim.vel[0, 1, 0])
+
+
+def test_same_team_crash_pairs_are_configurable():
+    cfg = ODGConfig(n_defenders=2, n_attackers=1, crash_pairs=("defender-attacker", "defender-defender"))
+    sim = placed(cfg, [[0.5, 0.0], [0.58, 0.0], [-0.9, -0.9]])
+    out = sim.step(np.zeros((1, 3, 2)))
+    assert out.events.crashed[0].tolist() == [True, True, False]
+    assert out.rewards[0, 0] == pytest.approx(out.rewards[0, 1])  # no collision term for teammates
+
+
+def test_continue_mode_scores_collisions_but_nobody_crashes():
+    cfg = ODGConfig(n_defenders=1, n_attackers=1, crash_mode="continue")
+    sim = placed(cfg, [[0.3, 0.0], [0.38, 0.0]])
+    out = sim.step(np.zeros((1, 2, 2)))
+    assert not out.events.crashed.any() and sim.alive.all()
+    assert out.events.intercepted[0, 1] and out.events.defender_hit[0, 0]
+    d = float(np.hypot(*(sim.pos[0, 1] - sim.pos[0, 0])))
+    assert out.rewards[0, 1] == pytest.approx(-np.hypot(*sim.pos[0, 1]) + d - 5.0)
+    assert out.outcome[0] == RUNNING
+    # Opponents pass through each other (no contact force), so the overlap scores again next step.
+    np.testing.assert_allclose(sim.vel[0], 0.0, atol=1e-12)
+    out = sim.step(np.zeros((1, 2, 2)))
+    assert out.events.intercepted[0, 1] and out.rewards[0, 1] == pytest.approx(-0.38 + 0.08 - 5.0)
+
+
+def test_defenders_bounce_off_the_target_unless_disabled():
+    for collides, expect_push in ((True, True), (False, False)):
+        cfg = ODGConfig(n_defenders=1, n_attackers=1, target_collides=collides)
+        sim = placed(cfg, [[0.14, 0.0], [-0.9, -0.9]])
+        sim.step(np.zeros((1, 2, 2)))
+        assert (sim.vel[0, 0, 0] > 1e-6) == expect_push
+
+
+def test_timeout_truncates():
+    cfg = ODGConfig(n_defenders=1, n_attackers=1, max_cycles=3)
+    sim = placed(cfg, [[0.9, 0.9], [-0.9, -0.9]])
+    for t in range(3):
+        out = sim.step(np.zeros((1, 2, 2)))
+    assert t == 2 and out.outcome[0] == TIMEOUT
+    assert out.truncated[0].all() and not out.terminated[0].any()
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.step(np.zeros((1, 2, 2)))
+
+
+def test_alive_flags_and_custom_sentinel():
+    cfg = ODGConfig(n_defenders=1, n_attackers=2, alive_flags=True, sentinel=(9.0, 9.0))
+    sim = placed(cfg, [[0.3, 0.0], [0.38, 0.0], [-0.9, 0.0]])
+    sim.step(np.zeros((1, 3, 2)))
+    obs = sim.observe()[0]
+    # attacker_1: [own 4 | attacker_0 | defender_0 | alive(attacker_0), alive(defender_0)]
+    np.testing.assert_array_equal(obs[2, 4:8], [9.0, 9.0, 9.0, 9.0])
+    np.testing.assert_array_equal(obs[2, 8:10], [0.0, 0.0])
+    assert obs.shape == (3, cfg.obs_dim)
+
+
+# ---------------------------------------------------------------------------- spawning and batching
+@pytest.mark.parametrize("cfg", [ODGConfig(), ODGConfig(n_defenders=10, n_attackers=10, random_target=True)])
+def test_spawn_is_overlap_free_and_inside_the_canvas(cfg):
+    sim = BatchedODG(cfg, 512)
+    sim.reset(seed=0)
+    pos = np.concatenate([sim.target[:, None], sim.pos], axis=1)
+    radii = np.concatenate([[cfg.target_radius], sim.layout.radius])
+    gap = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+    min_gap = radii[:, None] + radii[None]
+    off = ~np.eye(len(radii), dtype=bool)
+    assert (gap[:, off] >= min_gap[off]).all()
+    assert (np.abs(sim.pos) <= cfg.canvas).all()
+    assert (sim.vel == 0).all() and sim.alive.all()
+    # Uniform: the spread of positions covers the canvas.
+    assert sim.pos[..., 0].min() < -0.9 and sim.pos[..., 0].max() > 0.9
+
+
+def test_world_k_equals_single_world_seeded_s_plus_k():
+    cfg = ODGConfig(n_defenders=3, n_attackers=4)
+    batch = BatchedODG(cfg, 5)
+    batch.reset(seed=100)
+    singles = [BatchedODG(cfg, 1) for _ in range(5)]
+    for k, s in enumerate(singles):
+        s.reset(seed=100 + k)
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        acts = rng.uniform(-1, 1, (5, cfg.n_agents, 2))
+        out = batch.step(acts)
+        for k, s in enumerate(singles):
+            o = s.step(acts[k : k + 1])
+            np.testing.assert_array_equal(o.obs[0], out.obs[k])
+            np.testing.assert_array_equal(o.rewards[0], out.rewards[k])
+            if s.done[0]:
+                s.reset()
+        batch.reset(mask=batch.done)
+
+
+def test_reset_by_mask_leaves_other_worlds_untouched():
+    sim = BatchedODG(ODGConfig(), 4)
+    sim.reset(seed=0)
+    sim.step(np.zeros((4, 6, 2)))
+    before = sim.pos.copy()
+    sim.reset(mask=np.array([False, True, False, False]))
+    np.testing.assert_array_equal(sim.pos[[0, 2, 3]], before[[0, 2, 3]])
+    assert not np.array_equal(sim.pos[1], before[1])
+    assert sim.steps.tolist() == [1, 0, 1, 1]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error"),
+    [
+        ({"mask": np.array([True, False])}, ValueError),
+        ({"mask": np.array([1, 0, 1, 0])}, ValueError),
+        ({"seed": -1}, ValueError),
+        ({"seed": [1, 2]}, ValueError),
+    ],
+)
+def test_bad_reset_arguments(kwargs, error):
+    with pytest.raises(error):
+        BatchedODG(ODGConfig(), 4).reset(**kwargs)
+
+
+def test_bad_batched_actions():
+    sim = BatchedODG(ODGConfig(), 2)
+    sim.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        sim.step(np.zeros((2, 6)))
+    bad = np.zeros((2, 6, 2))
+    bad[1, 4, 0] = np.nan
+    with pytest.raises(ValueError, match="attacker_1 in world 1"):
+        sim.step(bad)
+    with pytest.raises(TypeError, match="numeric"):
+        sim.step(np.full((2, 6, 2), "x"))
+    with pytest.raises(ValueError, match="num_worlds"):
+        BatchedODG(ODGConfig(), 0)

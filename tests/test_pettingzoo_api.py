@@ -1,0 +1,265 @@
+"""PettingZoo conformance (the upstream test suite) and our own API checks."""
+
+import types
+
+import numpy as np
+import pytest
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    seed_test,
+    state_test,
+)
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import odg_env
+from odg_env import PRESETS, ODGParallelEnv
+
+CASES = [(p, m) for p in sorted(PRESETS) for m in ("freeze", "continue")]
+
+
+@pytest.mark.parametrize(("preset", "mode"), CASES)
+def test_parallel_api(preset, mode):
+    parallel_api_test(odg_env.parallel_env(preset=preset, crash_mode=mode), num_cycles=300)
+
+
+@pytest.mark.parametrize(("preset", "mode"), CASES)
+def test_aec_api(preset, mode):
+    api_test(odg_env.env(preset=preset, crash_mode=mode), num_cycles=300)
+
+
+@pytest.mark.parametrize(("preset", "mode"), CASES)
+def test_seed_tests(preset, mode):
+    parallel_seed_test(lambda: odg_env.parallel_env(preset=preset, crash_mode=mode), num_cycles=200)
+    seed_test(lambda: odg_env.env(preset=preset, crash_mode=mode), num_cycles=200)
+
+
+@pytest.mark.parametrize(("preset", "mode"), CASES)
+def test_state(preset, mode):
+    state_test(
+        odg_env.env(preset=preset, crash_mode=mode), odg_env.parallel_env(preset=preset, crash_mode=mode)
+    )
+
+
+class _QuietStart(ODGParallelEnv):
+    """An ODG whose unseeded reset uses a fixed seed and whose action spaces are seeded.
+
+    ``pettingzoo.test.max_cycles_test`` resets without a seed and samples unseeded actions, and it
+    assumes that no agent terminates within ``max_cycles`` steps. To test truncation itself, we start
+    from a seed screened (below) so that no crash or target hit happens in the first steps.
+    """
+
+    def __init__(self, default_seed, **kwargs):
+        super().__init__(**kwargs)
+        self._default_seed = default_seed
+        for k, space in enumerate(self.action_spaces.values()):
+            space.seed(1000 + k)
+
+    def reset(self, seed=None, options=None):
+        return super().reset(seed=self._default_seed if seed is None else seed, options=options)
+
+
+def _quiet_seed(max_cycles, **kwargs):
+    for seed in range(500):
+        env = _QuietStart(seed, max_cycles=max_cycles, **kwargs)
+        env.reset()
+        for _ in range(max_cycles):
+            _, _, term, _, _ = env.step({a: env.action_space(a).sample() for a in env.agents})
+            if any(term.values()):
+                break
+        else:
+            return seed
+    raise AssertionError("no quiet start found")
+
+
+@pytest.mark.parametrize(("preset", "mode"), CASES)
+def test_max_cycles(preset, mode):
+    seed = _quiet_seed(4, preset=preset, crash_mode=mode)
+    mod = types.SimpleNamespace(
+        parallel_env=lambda max_cycles: _QuietStart(
+            seed, max_cycles=max_cycles, preset=preset, crash_mode=mode
+        ),
+        env=lambda max_cycles: parallel_to_aec(
+            _QuietStart(seed, max_cycles=max_cycles, preset=preset, crash_mode=mode)
+        ),
+    )
+    max_cycles_test(mod)
+
+
+def test_timeout_truncates_everyone_exactly_at_max_cycles():
+    env = odg_env.parallel_env(max_cycles=7, crash_mode="continue", target_position=(50.0, 50.0))
+    env.reset(seed=3)
+    for t in range(1, 8):
+        _, _, term, trunc, infos = env.step({a: np.zeros(2) for a in env.agents})
+        assert not any(term.values())
+        assert all(trunc.values()) == (t == 7)
+    assert env.agents == []
+    assert {i["outcome"] for i in infos.values()} == {"timeout"}
+
+
+def rollout(env, seed, steps_seed, n_steps=400):
+    """Obs, rewards and done flags of several episodes with actions from a seeded generator."""
+    rng = np.random.default_rng(steps_seed)
+    trace = []
+    obs, _ = env.reset(seed=seed)
+    trace.append(np.concatenate([obs[a] for a in sorted(obs)]))
+    for _ in range(n_steps):
+        if not env.agents:
+            obs, _ = env.reset()  # unseeded: continues the env's own generator
+            trace.append(np.concatenate([obs[a] for a in sorted(obs)]))
+            continue
+        actions = {a: rng.uniform(-1.5, 1.5, 2) for a in env.agents}
+        obs, rew, term, trunc, _ = env.step(actions)
+        for a in sorted(obs):
+            trace.append(np.concatenate([obs[a], [rew[a], term[a], trunc[a]]]))
+    return np.concatenate(trace)
+
+
+@pytest.mark.parametrize("mode", ["freeze", "continue"])
+def test_multi_step_determinism_across_episodes(mode):
+    """Same seed, same actions: identical trajectories over many steps and several episodes."""
+    a = rollout(odg_env.parallel_env(preset="3v4", crash_mode=mode), seed=11, steps_seed=5)
+    b = rollout(odg_env.parallel_env(preset="3v4", crash_mode=mode), seed=11, steps_seed=5)
+    c = rollout(odg_env.parallel_env(preset="3v4", crash_mode=mode), seed=12, steps_seed=5)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape != c.shape or not np.array_equal(a, c)
+
+
+def test_reset_seed_reproduces_start_and_unseeded_resets_differ():
+    env = odg_env.parallel_env()
+    o1, _ = env.reset(seed=42)
+    o2, _ = env.reset()
+    o3, _ = env.reset(seed=42)
+    for a in o1:
+        np.testing.assert_array_equal(o1[a], o3[a])
+    assert any(not np.array_equal(o1[a], o2[a]) for a in o1)
+
+
+def test_global_numpy_rng_is_untouched():
+    np.random.seed(123)  # noqa: NPY002 - the global RNG is what this test guards
+    expected = np.random.random(3)  # noqa: NPY002
+    np.random.seed(123)  # noqa: NPY002 - the global RNG is what this test guards
+    env = odg_env.parallel_env()
+    env.reset(seed=1)
+    for _ in range(30):
+        if not env.agents:
+            env.reset()
+        env.step({a: np.ones(2) for a in env.agents})
+    np.testing.assert_array_equal(np.random.random(3), expected)  # noqa: NPY002
+
+
+# ---------------------------------------------------------------------------- bad input
+def _fresh():
+    env = odg_env.parallel_env()
+    env.reset(seed=0)
+    return env
+
+
+def test_missing_agent_action_names_the_agent():
+    env = _fresh()
+    actions = {a: np.zeros(2) for a in env.agents if a != "attacker_1"}
+    with pytest.raises(ValueError, match="attacker_1"):
+        env.step(actions)
+
+
+def test_extra_agent_action_names_the_agent():
+    env = _fresh()
+    actions = {a: np.zeros(2) for a in env.agents}
+    actions["attacker_9"] = np.zeros(2)
+    with pytest.raises(ValueError, match="attacker_9"):
+        env.step(actions)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((1, 2)), np.float32(0.5), [0.1]])
+def test_wrong_action_shape_names_the_agent(bad):
+    env = _fresh()
+    actions = {a: np.zeros(2) for a in env.agents}
+    actions["defender_2"] = bad
+    with pytest.raises(ValueError, match="defender_2"):
+        env.step(actions)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_names_the_agent(value):
+    env = _fresh()
+    actions = {a: np.zeros(2) for a in env.agents}
+    actions["defender_0"] = np.array([0.0, value])
+    with pytest.raises(ValueError, match="defender_0"):
+        env.step(actions)
+
+
+def test_non_numeric_action_is_a_type_error():
+    env = _fresh()
+    actions = {a: np.zeros(2) for a in env.agents}
+    actions["attacker_0"] = "left"
+    with pytest.raises(TypeError, match="attacker_0"):
+        env.step(actions)
+
+
+def test_bad_input_does_not_advance_the_world():
+    env = _fresh()
+    before = env.state().copy()
+    with pytest.raises(ValueError):
+        env.step({"defender_0": np.zeros(2)})
+    np.testing.assert_array_equal(env.state(), before)
+    assert env.world.step == 0
+
+
+def test_out_of_range_actions_are_clipped():
+    e1, e2 = _fresh(), _fresh()
+    e1.step({a: np.array([7.0, -3.0]) for a in e1.agents})
+    e2.step({a: np.array([1.0, -1.0]) for a in e2.agents})
+    np.testing.assert_array_equal(e1.state(), e2.state())
+
+
+def test_step_after_episode_end_raises():
+    env = odg_env.parallel_env(max_cycles=2)
+    env.reset(seed=0)
+    while env.agents:
+        env.step({a: np.zeros(2) for a in env.agents})
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({})
+
+
+def test_step_before_reset_raises():
+    with pytest.raises(RuntimeError, match="reset"):
+        odg_env.parallel_env().step({})
+
+
+def test_bad_render_mode():
+    with pytest.raises(ValueError, match="ascii"):
+        odg_env.parallel_env(render_mode="ascii")
+
+
+# ---------------------------------------------------------------------------- spaces and views
+def test_spaces_and_state_layout():
+    env = odg_env.parallel_env(preset="3v5", alive_flags=True)
+    obs, infos = env.reset(seed=4)
+    n = 8
+    for a in env.possible_agents:
+        assert env.observation_space(a).shape == (4 + 3 * (n - 1),)
+        assert env.action_space(a).shape == (2,)
+        assert obs[a].dtype == np.float32
+        assert obs[a] in env.observation_space(a)
+    assert infos["attacker_0"]["team"] == "attacker"
+    assert env.state().shape == env.state_space.shape == (5 * n + 2,)
+    w = env.world
+    s = env.state()
+    np.testing.assert_allclose(s[:-2].reshape(n, 5)[:, :2], w.positions, rtol=1e-6)
+    np.testing.assert_allclose(s[-2:], w.target)
+    with pytest.raises(ValueError):
+        w.positions[0, 0] = 1.0  # read-only snapshot
+
+
+def test_aec_env_roundtrip_runs_to_completion():
+    env = odg_env.env(preset="4v3")
+    env.reset(seed=2)
+    steps = 0
+    for agent in env.agent_iter():
+        _, _, term, trunc, _ = env.last()
+        env.step(None if term or trunc else env.action_space(agent).sample())
+        steps += 1
+    assert steps > 0
+    assert env.agents == []
