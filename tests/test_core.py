@@ -172,10 +172,10 @@ def test_defenders_bounce_off_the_target_unless_disabled():
 def test_timeout_truncates():
     cfg = ODGConfig(n_defenders=1, n_attackers=1, max_cycles=3)
     sim = placed(cfg, [[0.9, 0.9], [-0.9, -0.9]])
-    for t in range(3):
-        out = sim.step(np.zeros((1, 2, 2)))
-    assert t == 2 and out.outcome[0] == TIMEOUT
-    assert out.truncated[0].all() and not out.terminated[0].any()
+    results = [sim.step(np.zeros((1, 2, 2))) for _ in range(3)]
+    assert [r.outcome[0] for r in results] == [RUNNING, RUNNING, TIMEOUT]
+    assert [bool(r.truncated[0].all()) for r in results] == [False, False, True]
+    assert not any(r.terminated.any() for r in results)
     with pytest.raises(RuntimeError, match="reset"):
         sim.step(np.zeros((1, 2, 2)))
 
