@@ -87,7 +87,7 @@ def test_win_terminates_every_slot() -> None:
     env.reset(seed=0)
     pairs = [("defender_0", "attacker_0"), ("defender_1", "attacker_1")]
     for _ in range(200):
-        _, rew, term, trunc, infos = env.step(chase_actions(env, pairs))
+        _, _, term, trunc, infos = env.step(chase_actions(env, pairs))
         if not env.agents:
             break
         assert env.agents == env.possible_agents
@@ -163,7 +163,7 @@ def test_supersuit_vec_env_reports_truncation_at_max_cycles(crash_mode: str) -> 
     zeros = np.zeros((vec.num_envs, 2), np.float32)
     done_steps = []
     for t in range(1, 3 * max_cycles + 1):
-        obs, rew, dones, infos = vec.step(zeros)
+        obs, _, dones, infos = vec.step(zeros)
         assert dones.shape == (2 * n,)
         if dones.any():
             assert dones.all(), "every slot of every sub-env ends together"

@@ -43,7 +43,8 @@ def make_world(
 
 def pixel(frame: np.ndarray, renderer: Renderer, point: tuple[float, float]) -> tuple[int, int, int]:
     x, y = renderer.to_pixels(np.array(point))
-    return tuple(int(v) for v in frame[round(y), round(x)])
+    r, g, b = (int(v) for v in frame[round(y), round(x)])
+    return r, g, b
 
 
 def test_pettingzoo_render_test() -> None:
