@@ -282,7 +282,7 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
             if act.shape != (2,):
                 raise ValueError(f"action of {a} must have shape (2,), got shape {act.shape}")
             if not np.isfinite(act).all():
-                raise ValueError(f"action of {a} is not finite: {act}")
+                raise ValueError(f"action of {a} is not finite: {act.tolist()}")
             self._actions[0, self._index[a]] = act
 
     def state(self) -> NDArray[np.float32]:
