@@ -38,7 +38,9 @@ def check_team(team: str) -> Team:
     return team  # type: ignore[return-value]
 
 
-def check_policy_output(actions: object, shape: tuple[int, int, int], who: str = "policy") -> NDArray[np.float32]:
+def check_policy_output(
+    actions: object, shape: tuple[int, int, int], who: str = "policy"
+) -> NDArray[np.float32]:
     """Validate what a policy returned: an array of ``shape``, finite. Returns it as float32."""
     try:
         a = np.asarray(actions, dtype=np.float32)
