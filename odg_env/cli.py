@@ -2,6 +2,8 @@
 
 ``odg-env play`` (the default) runs episodes of the game through the PettingZoo Parallel API with
 random actions for both teams and prints an outcome table.
+
+``odg-env gif --out episode.gif`` saves one episode as an animated GIF (needs the ``render`` extra).
 """
 
 from __future__ import annotations
@@ -92,6 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+    g = sub.add_parser("gif", help="save one episode as an animated GIF")
+    g.add_argument("--out", default="episode.gif", help="path of the GIF (default: episode.gif)")
+    g.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
+    g.add_argument(
+        "--max-cycles", type=int, default=None, help="episode length limit (default: the config's)"
+    )
+    g.add_argument("--defender", default="scripted", choices=["scripted", "random", "zero"])
+    g.add_argument("--attacker", default="scripted", choices=["scripted", "random", "zero"])
+    g.add_argument("--fps", type=float, default=10.0)
+    g.add_argument("--size", type=int, default=480, help="frame width and height in pixels")
     return parser
 
 
@@ -106,6 +120,33 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         summary = play(args.preset, args.episodes, args.seed, args.crash_mode)
         print(json.dumps(summary, indent=2) if args.json else format_table(summary))
+    elif args.command == "gif":
+        return gif(args)
+    return 0
+
+
+def gif(args: argparse.Namespace) -> int:
+    """The ``gif`` subcommand: save one episode and print where it went."""
+    from odg_env.gif import save_episode_gif
+
+    extra: dict[str, Any] = {"crash_mode": args.crash_mode}
+    if args.max_cycles is not None:
+        extra["max_cycles"] = args.max_cycles
+    try:
+        path = save_episode_gif(
+            args.out,
+            preset=args.preset,
+            seed=args.seed,
+            defender_policy=args.defender,
+            attacker_policy=args.attacker,
+            fps=args.fps,
+            size=args.size,
+            **extra,
+        )
+    except (ValueError, TypeError) as err:
+        print(f"odg-env: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
     return 0
 
 

@@ -147,3 +147,87 @@ def test_missing_pygame_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None
     monkeypatch.setitem(sys.modules, "pygame", None)  # makes ``import pygame`` fail
     with pytest.raises(DependencyNotInstalled, match=r"odg-env\[render\]"):
         Renderer(CONFIG, "rgb_array")
+
+
+# ---------------------------------------------------------------------------- GIF export
+
+imageio = pytest.importorskip("imageio.v3")
+
+
+class CountingPolicy:
+    """A team policy that stands still and counts its calls."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+        self.shapes: set[tuple[int, ...]] = set()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        self.shapes.add(obs.shape)
+        return np.zeros((*obs.shape[:2], 2), np.float32)
+
+
+def test_save_episode_gif_writes_one_frame_per_step(tmp_path) -> None:
+    from odg_env.gif import save_episode_gif
+
+    defenders, attackers = CountingPolicy(), CountingPolicy()
+    out = save_episode_gif(
+        tmp_path / "sub" / "ep.gif",
+        preset="3v4",
+        max_cycles=6,
+        defender_policy=defenders,
+        attacker_policy=attackers,
+        hold_s=0,
+        size=200,
+    )
+    assert out == tmp_path / "sub" / "ep.gif"
+    frames = imageio.imread(out, index=None)
+    # Nobody moves, so the episode is a timeout: the reset frame plus 6 steps.
+    assert frames.shape[0] == 7 and frames.shape[1:3] == (200, 200)
+    assert defenders.calls == attackers.calls == 6
+    assert defenders.shapes == {(1, 3, ODGConfig(n_defenders=3, n_attackers=4).obs_dim)}
+    assert attackers.shapes == {(1, 4, ODGConfig(n_defenders=3, n_attackers=4).obs_dim)}
+    assert sorted(p.name for p in out.parent.iterdir()) == ["ep.gif"]  # no temp file left behind
+
+
+def test_record_episode_is_deterministic_and_ends_with_the_outcome() -> None:
+    from odg_env.gif import record_episode
+
+    a, outcome = record_episode(preset="3v3", seed=5, size=160)
+    b, outcome_b = record_episode(preset="3v3", seed=5, size=160)
+    assert outcome == outcome_b and outcome in ("attackers_win", "defenders_win", "timeout")
+    assert len(a) == len(b) >= 2
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    random_frames, _ = record_episode(preset="3v3", seed=5, size=160, attacker_policy="random")
+    assert not all(np.array_equal(x, y) for x, y in zip(a[1:], random_frames[1:], strict=False))
+
+
+def test_gif_bad_arguments(tmp_path) -> None:
+    from odg_env.gif import save_episode_gif
+
+    with pytest.raises(ValueError, match="defender_policy"):
+        save_episode_gif(tmp_path / "x.gif", defender_policy="smart")
+    with pytest.raises(TypeError, match="attacker_policy"):
+        save_episode_gif(tmp_path / "x.gif", attacker_policy=42)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="fps"):
+        save_episode_gif(tmp_path / "x.gif", fps=0)
+    with pytest.raises(ValueError, match="max_cyclez"):
+        save_episode_gif(tmp_path / "x.gif", max_cyclez=3)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_gif(tmp_path) -> None:
+    import subprocess
+
+    out = tmp_path / "cli.gif"
+    cmd = [sys.executable, "-m", "odg_env.cli", "gif", "--out", str(out), "--preset", "4v3"]
+    res = subprocess.run(
+        [*cmd, "--seed", "2", "--max-cycles", "8"], capture_output=True, text=True, timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    assert str(out) in res.stdout
+    frames = imageio.imread(out, index=None)
+    assert frames.ndim == 4 and 2 <= frames.shape[0] <= 9 + 10  # up to 8 steps + reset, + hold
+    bad = subprocess.run([*cmd, "--fps", "0"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "fps" in bad.stderr
