@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,7 +168,7 @@ class CountingPolicy:
         return np.zeros((*obs.shape[:2], 2), np.float32)
 
 
-def test_save_episode_gif_writes_one_frame_per_step(tmp_path) -> None:
+def test_save_episode_gif_writes_one_frame_per_step(tmp_path: Path) -> None:
     from odg_env.gif import save_episode_gif
 
     defenders, attackers = CountingPolicy(), CountingPolicy()
@@ -203,7 +204,7 @@ def test_record_episode_is_deterministic_and_ends_with_the_outcome() -> None:
     assert not all(np.array_equal(x, y) for x, y in zip(a[1:], random_frames[1:], strict=False))
 
 
-def test_gif_bad_arguments(tmp_path) -> None:
+def test_gif_bad_arguments(tmp_path: Path) -> None:
     from odg_env.gif import save_episode_gif
 
     with pytest.raises(ValueError, match="defender_policy"):
@@ -217,7 +218,7 @@ def test_gif_bad_arguments(tmp_path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_gif(tmp_path) -> None:
+def test_cli_gif(tmp_path: Path) -> None:
     import subprocess
 
     out = tmp_path / "cli.gif"
