@@ -340,7 +340,8 @@ class InterceptDefenders(TeamPolicyBase):
         choice = self.choose(times, d_alive)  # (B, n)
         goal = np.take_along_axis(aim, choice[:, :, None, None], axis=2)[:, :, 0]  # (B, n, 2)
         # No live attacker (only between the last crash and the reset): go home.
-        goal = np.where(a_alive.any(axis=1)[:, None, None], goal, 0.0)
+        any_live = np.asarray(a_alive.any(axis=1))
+        goal = np.where(any_live[:, None, None], goal, 0.0)
         return self.steer(v, goal)
 
 

@@ -1,0 +1,273 @@
+"""Single-team Gymnasium view of the ODG: one team learns, the other runs a fixed policy.
+
+Registered on ``import odg_env`` as ``odg_env/ODG-Defense-v0`` (the learner is the defending team) and
+``odg_env/ODG-Attack-v0`` (the attacking team); see :class:`ODGTeamEnv` for the documentation and
+:mod:`odg_env.vector_env` for the native batched version.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from odg_env.config import ODGConfig
+from odg_env.core import BatchedODG
+from odg_env.policies import POLICY_NAMES, make_policy, team_sizes
+from odg_env.policy import Policy, Team, check_policy_output, check_team
+from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
+from odg_env.world import WorldView
+
+RENDER_MODES: list[str] = ["human", "rgb_array"]
+
+
+def build_config(config: ODGConfig | None, kwargs: dict[str, Any]) -> ODGConfig:
+    """A validated config from an optional base plus game keyword arguments (unknown names raise)."""
+    if config is None:
+        return ODGConfig.from_kwargs(**kwargs)
+    if not isinstance(config, ODGConfig):
+        raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
+    return config.replace(**kwargs) if kwargs else config
+
+
+def build_opponent(opponent: str | Policy, config: ODGConfig, team: Team) -> Policy:
+    """The opponent of ``team``: a policy name of :func:`odg_env.policies.make_policy` or a policy object."""
+    opp_team: Team = "attacker" if team == "defender" else "defender"
+    if isinstance(opponent, str):
+        if opponent not in POLICY_NAMES:
+            raise ValueError(f"opponent must be one of {POLICY_NAMES} or a policy object, got {opponent!r}")
+        return make_policy(opponent, config, opp_team)
+    if not callable(getattr(opponent, "act", None)):
+        raise TypeError(
+            f"opponent must be a policy name or an object with an act(obs) method, got {type(opponent).__name__}"
+        )
+    return opponent
+
+
+def opponent_seed(seed: int | list[int | None] | None) -> int | None:
+    """A seed for the opponent policy derived from the reset seed (independent of the world's stream)."""
+    if seed is None:
+        return None
+    entropy = (
+        [int(seed)] if isinstance(seed, int | np.integer) else [0 if s is None else int(s) for s in seed]
+    )
+    return int(np.random.SeedSequence(entropy, spawn_key=(0x0D6,)).generate_state(2, np.uint64)[0] >> 1)
+
+
+def check_render_mode(render_mode: str | None) -> str | None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
+    return render_mode
+
+
+def team_slice(config: ODGConfig, team: Team) -> slice:
+    """The learner team's rows in the global agent order."""
+    nd = config.n_defenders
+    return slice(0, nd) if team == "defender" else slice(nd, config.n_agents)
+
+
+class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """The ODG as a single-agent Gymnasium env: one team is the learner, the other a fixed policy.
+
+    ## Description
+
+    The crash-tolerant offensive-defensive game of Li et al. (2023) (the full rules are the docstring of
+    :mod:`odg_env.env`) seen by one team. ``team="defender"`` (``odg_env/ODG-Defense-v0``) lets the
+    learner control all ``n_defenders`` defenders against ``opponent`` attackers; ``team="attacker"``
+    (``odg_env/ODG-Attack-v0``) the reverse. The opponent is scripted by default
+    (:mod:`odg_env.policies`), or ``"random"``, ``"zero"``, or any object with an ``act`` method of the
+    :mod:`odg_env.policy` protocol (a trained actor, for instance). One world of
+    :class:`~odg_env.BatchedODG` runs underneath.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n_team, 2), float32)``: row ``i`` is the force ``(F_x, F_y)``, as a fraction of
+    ``max_force``, of the learner team's ``i``-th agent (team order: ``defender_0 ...`` or
+    ``attacker_0 ...``). Values outside ``[-1, 1]`` are clipped; a wrong shape, a non-numeric or a
+    non-finite action raises a ``ValueError``/``TypeError``. Rows of frozen (crashed) agents are ignored.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (n_team, obs_dim), float32)``: row ``i`` is the observation of the team's ``i``-th
+    agent, with the layout of :mod:`odg_env.env` (own position relative to the target, own velocity, the
+    other agents' positions relative to the target, teammates first, the sentinel for frozen agents,
+    alive bits with ``alive_flags``); ``obs_dim = 4 + 2 (N - 1)`` (``+ N - 1`` with ``alive_flags``).
+    The row of a frozen agent keeps showing the observation of the step it crashed.
+
+    ## Rewards
+
+    The mean of the paper's per-agent rewards (equations 5-7) over the learner team's agents that acted
+    this step (alive at its start); 0 when none did (every learner agent frozen while the world goes
+    on). With the default ``shared_defender_reward=True`` every defender gets the same eq. (7) value, so
+    the defenders' team reward is exactly eq. (7).
+
+    ## Starting State
+
+    Target fixed at ``target_position`` (or uniform in the canvas with ``random_target``), every agent
+    uniform in ``[-canvas, canvas]^2`` without overlap, zero velocities (see :mod:`odg_env.env`).
+
+    ## Episode End
+
+    * Termination: the world ends by a win, an attacker hits the target (``attackers_win``) or every
+      attacker has crashed (``defenders_win``).
+    * Truncation: ``max_cycles`` steps (default 25) without a win (``timeout``). The env truncates on its
+      own, so the ids are registered without ``max_episode_steps`` (no ``TimeLimit`` wrapper).
+
+    A learner agent that crashes is not an episode end: the episode goes on with its teammates.
+    ``info`` holds ``outcome`` (``"running"``, ``"attackers_win"``, ``"defenders_win"``,
+    ``"timeout"``), ``step``, ``alive`` (``(n_team,)`` bool after the step), ``crashed`` (``(n_team,)``,
+    crashed this step), ``hit_target`` (``(n_team,)``, attackers that hit the target this step),
+    ``opponent_alive`` (``(n_opponents,)``) and ``agent_rewards`` (``(n_team,)`` per-agent rewards).
+
+    ## Arguments
+
+    ```python
+    import gymnasium
+    import odg_env  # registers the ids
+
+    env = gymnasium.make("odg_env/ODG-Defense-v0", opponent="scripted", n_defenders=4, crash_mode="continue")
+    env = gymnasium.make("odg_env:odg_env/ODG-Attack-v0", preset="3v5")  # imports odg_env first
+    ```
+
+    * ``team``: ``"defender"`` or ``"attacker"`` (fixed by the id).
+    * ``opponent``: ``"scripted"`` (default), ``"random"``, ``"zero"`` or a policy object for the other
+      team. Its randomness is seeded from ``reset(seed)``, so one seed gives one episode.
+    * ``config``: an :class:`~odg_env.ODGConfig`; any :class:`~odg_env.ODGConfig` field (``preset``,
+      ``n_defenders``, ``n_attackers``, ``crash_mode``, ``max_cycles``, ...) as a keyword, validated
+      (unknown names raise a ``ValueError``).
+    * ``render_mode``: ``None``, ``"human"`` or ``"rgb_array"`` (needs the ``render`` extra).
+
+    Seeding only through ``reset(seed=...)``: it seeds ``self.np_random``, which is the world's generator
+    itself (spawns draw from it), and reseeds the opponent with a seed derived from it.
+
+    ## Version History
+
+    * v0: Initial release (odg-env 0.1.0).
+    """
+
+    # Gymnasium declares `metadata` as an instance attribute, so no ClassVar (mypy would refuse it).
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 10}  # noqa: RUF012
+
+    def __init__(
+        self,
+        team: str = "defender",
+        opponent: str | Policy = "scripted",
+        config: ODGConfig | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.team: Team = check_team(team)
+        self.config = build_config(config, kwargs)
+        self.render_mode = check_render_mode(render_mode)
+        self.opponent = build_opponent(opponent, self.config, self.team)
+        self.n_team, self.n_opponents = team_sizes(self.config, self.team)
+        self._mine = team_slice(self.config, self.team)
+        self._theirs = team_slice(self.config, "attacker" if self.team == "defender" else "defender")
+        self.sim = BatchedODG(self.config, num_worlds=1)
+        obs_dim = self.config.obs_dim
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.n_team, 2), np.float32)
+        self._obs = np.zeros((self.n_team, obs_dim), dtype=np.float32)
+        self._full_obs = np.zeros((1, self.config.n_agents, obs_dim), dtype=np.float32)
+        self._actions = np.zeros((1, self.config.n_agents, 2))
+        self._renderer: Any = None
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        # The world draws its spawns from the env's own generator: one stream per env.
+        self.sim.rngs[0] = self.np_random
+        self._full_obs = self.sim.reset()
+        reset = getattr(self.opponent, "reset", None)
+        if callable(reset):
+            reset(opponent_seed(seed))
+        self._obs = self._full_obs[0, self._mine].copy()
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), self._info(None)
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self.sim.done[0]:
+            raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
+        mine = self._check_action(action)
+        theirs = check_policy_output(
+            self.opponent.act(self._full_obs[:, self._theirs]), (1, self.n_opponents, 2), "opponent policy"
+        )
+        self._actions[0, self._mine] = mine
+        self._actions[:, self._theirs] = theirs
+        out = self.sim.step(self._actions)
+        self._full_obs = out.obs
+        acted = out.acted[0, self._mine]
+        # Frozen agents keep the observation of the step they crashed.
+        self._obs = np.where(acted[:, None], out.obs[0, self._mine], self._obs)
+        rewards = out.rewards[0, self._mine]
+        reward = float(rewards[acted].mean()) if acted.any() else 0.0
+        code = int(out.outcome[0])
+        terminated = code not in (RUNNING, TIMEOUT)
+        truncated = code == TIMEOUT
+        info = self._info(out)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), reward, terminated, truncated, info
+
+    def _check_action(self, action: object) -> NDArray[np.float64]:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise TypeError(
+                f"action must be a numeric array of shape {(self.n_team, 2)}, got {action!r}"
+            ) from err
+        if a.shape != (self.n_team, 2):
+            raise ValueError(f"action must have shape {(self.n_team, 2)}, got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return a
+
+    def _info(self, out: Any) -> dict[str, Any]:
+        alive = self.sim.alive[0]
+        info: dict[str, Any] = {
+            "outcome": OUTCOMES[int(self.sim.outcome[0])],
+            "step": int(self.sim.steps[0]),
+            "alive": alive[self._mine].copy(),
+            "opponent_alive": alive[self._theirs].copy(),
+        }
+        if out is None:
+            info["crashed"] = np.zeros(self.n_team, dtype=bool)
+            info["hit_target"] = np.zeros(self.n_team, dtype=bool)
+            info["agent_rewards"] = np.zeros(self.n_team)
+        else:
+            info["crashed"] = out.events.crashed[0, self._mine].copy()
+            info["hit_target"] = out.events.hit_target[0, self._mine].copy()
+            info["agent_rewards"] = out.rewards[0, self._mine].copy()
+        return info
+
+    @property
+    def world(self) -> WorldView:
+        """Read-only arrays of the current world (positions, velocities, alive, team, target, step)."""
+        return WorldView.from_sim(self.sim, 0)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Pass render_mode="rgb_array" or "human" to gymnasium.make.'
+            )
+            return None
+        if self._renderer is None:
+            from odg_env.rendering import Renderer
+
+            self._renderer = Renderer(self.config, self.render_mode, fps=self.metadata["render_fps"])
+        frame: NDArray[np.uint8] | None = self._renderer.render(self.world)
+        return frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,252 @@
+"""Native batched Gymnasium ``VectorEnv`` of the single-team ODG, on one :class:`~odg_env.BatchedODG`.
+
+``gymnasium.make_vec("odg_env/ODG-Defense-v0", num_envs=B, vectorization_mode="vector_entry_point")``
+returns an :class:`ODGTeamVectorEnv`: ``B`` worlds advanced by one numpy call per step, no subprocesses
+and no copies of a scalar env. Sub-env ``k`` behaves exactly like an :class:`~odg_env.gym_env.ODGTeamEnv`
+seeded with ``seed + k`` (given a deterministic opponent such as the scripted default).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from odg_env.config import ODGConfig
+from odg_env.core import BatchedODG
+from odg_env.gym_env import (
+    RENDER_MODES,
+    build_config,
+    build_opponent,
+    check_render_mode,
+    opponent_seed,
+    team_slice,
+)
+from odg_env.policies import team_sizes
+from odg_env.policy import Policy, Team, check_policy_output, check_team
+from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
+from odg_env.world import WorldView
+
+
+class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+    """``num_envs`` single-team ODG envs (see :class:`~odg_env.gym_env.ODGTeamEnv`) in one batched world.
+
+    Spaces are the scalar env's batched with :func:`gymnasium.vector.utils.batch_space`: observations
+    ``(num_envs, n_team, obs_dim)``, actions ``Box(-1, 1, (num_envs, n_team, 2))``; rewards, terminations
+    and truncations are ``(num_envs,)`` arrays, with the scalar env's meaning per sub-env.
+
+    Autoreset: ``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP`` (Gymnasium's default). The step
+    on which sub-env ``k`` terminates or truncates returns its last observation; on the next ``step`` it
+    is reset (by mask, with its own generator) and that step returns its first observation, reward 0,
+    ``terminated = truncated = False``, and ignores its action.
+
+    Seeding: ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``reset(seed=[s_0, ...])`` with
+    ``s_k``), exactly as a scalar env seeded with ``s + k``; ``reset()`` and the autoresets continue each
+    sub-env's own generator. The opponent policy is called once per step on the whole batch and reseeded
+    (when it has ``reset``) only by ``reset``; a random opponent therefore draws for all sub-envs from one
+    generator, so only deterministic opponents reproduce the scalar envs' trajectories exactly.
+
+    ``infos`` hold, per sub-env (each with an all-true ``_key`` mask, the Gymnasium vector convention),
+    the scalar env's ``outcome`` (strings), ``step``, ``alive``, ``opponent_alive``, ``crashed``,
+    ``hit_target`` and ``agent_rewards``.
+
+    Args:
+        num_envs: Number of sub-envs ``B``.
+        team: The learner team, ``"defender"`` or ``"attacker"``.
+        opponent: ``"scripted"``, ``"random"``, ``"zero"`` or a policy object (called on
+            ``(B, n_opponents, obs_dim)`` observations).
+        config: An :class:`~odg_env.ODGConfig`; or its fields as keywords.
+        render_mode: ``None``, ``"rgb_array"`` (``render()`` returns one frame per sub-env) or
+            ``"human"`` (shows sub-env 0).
+    """
+
+    # Gymnasium declares `metadata` as an instance attribute, so no ClassVar (mypy would refuse it).
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": RENDER_MODES,
+        "render_fps": 10,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        team: str = "defender",
+        opponent: str | Policy = "scripted",
+        config: ODGConfig | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self.team: Team = check_team(team)
+        self.config = build_config(config, kwargs)
+        self.render_mode = check_render_mode(render_mode)
+        self.opponent = build_opponent(opponent, self.config, self.team)
+        self.n_team, self.n_opponents = team_sizes(self.config, self.team)
+        self._mine = team_slice(self.config, self.team)
+        self._theirs = team_slice(self.config, "attacker" if self.team == "defender" else "defender")
+        self.sim = BatchedODG(self.config, num_worlds=self.num_envs)
+        b, obs_dim = self.num_envs, self.config.obs_dim
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.n_team, 2), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, b)
+        self.action_space = batch_space(self.single_action_space, b)
+        self._obs = np.zeros((b, self.n_team, obs_dim), dtype=np.float32)
+        self._full_obs = np.zeros((b, self.config.n_agents, obs_dim), dtype=np.float32)
+        self._actions = np.zeros((b, self.config.n_agents, 2))
+        self._prev_done = np.zeros(b, dtype=bool)
+        self._started = False
+        self._renderer: Any = None
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        elif seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, Sequence):
+                raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
+            seed = list(seed)
+        self._full_obs = self.sim.reset(seed=seed)
+        reset = getattr(self.opponent, "reset", None)
+        if callable(reset):
+            reset(opponent_seed(seed))  # type: ignore[arg-type]
+        self._obs = self._full_obs[:, self._mine].copy()
+        self._prev_done[:] = False
+        self._started = True
+        b = self.num_envs
+        info = self._info(
+            np.zeros((b, self.n_team), bool), np.zeros((b, self.n_team), bool), np.zeros((b, self.n_team))
+        )
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), info
+
+    def step(
+        self, actions: NDArray[np.float32]
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        mine = self._check_actions(actions)
+        resetting = self._prev_done.copy()
+        idx = np.flatnonzero(resetting)
+        if len(idx):
+            # NEXT_STEP autoreset: reset the finished sub-envs now. The simulator steps every world, so
+            # remember their generators, let them take a throwaway step, then redo the same reset.
+            saved = [self.sim.rngs[k].bit_generator.state for k in idx]
+            self._full_obs = self.sim.reset(mask=resetting)
+        theirs = check_policy_output(
+            self.opponent.act(self._full_obs[:, self._theirs]),
+            (self.num_envs, self.n_opponents, 2),
+            "opponent policy",
+        )
+        self._actions[:, self._mine] = mine
+        self._actions[:, self._theirs] = theirs
+        out = self.sim.step(self._actions)
+        full_obs = out.obs
+        if len(idx):
+            for k, state in zip(idx, saved, strict=True):
+                self.sim.rngs[k].bit_generator.state = state
+            full_obs = self.sim.reset(mask=resetting)
+        self._full_obs = full_obs
+
+        acted = out.acted[:, self._mine]  # (B, n_team)
+        new_obs = full_obs[:, self._mine]
+        # Frozen agents keep the observation of the step they crashed; reset sub-envs start afresh.
+        keep = ~acted & ~resetting[:, None]
+        self._obs = np.where(keep[..., None], self._obs, new_obs)
+        agent_rewards = out.rewards[:, self._mine]
+        n_acted = acted.sum(axis=1)
+        rewards = np.where(acted, agent_rewards, 0.0).sum(axis=1) / np.maximum(n_acted, 1)
+        code = out.outcome
+        terminated = (code != RUNNING) & (code != TIMEOUT)
+        truncated = code == TIMEOUT
+        rewards[resetting] = 0.0
+        terminated[resetting] = False
+        truncated[resetting] = False
+        self._prev_done = terminated | truncated
+
+        crashed = out.events.crashed[:, self._mine].copy()
+        hit = out.events.hit_target[:, self._mine].copy()
+        crashed[resetting] = False
+        hit[resetting] = False
+        agent_rewards = np.where(resetting[:, None], 0.0, agent_rewards)
+        info = self._info(crashed, hit, agent_rewards)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _check_actions(self, actions: object) -> NDArray[np.float64]:
+        shape = (self.num_envs, self.n_team, 2)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise TypeError(
+                f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}"
+            ) from err
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got shape {a.shape}")
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a).all(axis=2))[0]
+            raise ValueError(f"action of agent {int(bad[1])} in sub-env {int(bad[0])} is not finite")
+        return a
+
+    def _info(
+        self, crashed: NDArray[np.bool_], hit: NDArray[np.bool_], agent_rewards: NDArray[np.float64]
+    ) -> dict[str, Any]:
+        alive = self.sim.alive
+        values: dict[str, NDArray[Any]] = {
+            "outcome": np.array([OUTCOMES[c] for c in self.sim.outcome], dtype=object),
+            "step": self.sim.steps.copy(),
+            "alive": alive[:, self._mine].copy(),
+            "opponent_alive": alive[:, self._theirs].copy(),
+            "crashed": crashed,
+            "hit_target": hit,
+            "agent_rewards": agent_rewards,
+        }
+        info: dict[str, Any] = {}
+        for key, value in values.items():
+            info[key] = value
+            info[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return info
+
+    # ------------------------------------------------------------------ views
+    def world(self, index: int = 0) -> WorldView:
+        """Read-only arrays of sub-env ``index``'s current world."""
+        if not 0 <= index < self.num_envs:
+            raise ValueError(f"index must be in [0, {self.num_envs}), got {index!r}")
+        return WorldView.from_sim(self.sim, index)
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Pass render_mode="rgb_array" or "human" to gymnasium.make_vec.'
+            )
+            return None
+        if self._renderer is None:
+            from odg_env.rendering import Renderer
+
+            self._renderer = Renderer(self.config, self.render_mode, fps=self.metadata["render_fps"])
+        if self.render_mode == "human":
+            self._renderer.render(self.world(0))
+            return None
+        return tuple(self._renderer.render(self.world(k)) for k in range(self.num_envs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
