@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections import Counter
 from collections.abc import Sequence
@@ -106,7 +107,31 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--attacker", default="scripted", choices=["scripted", "random", "zero"])
     g.add_argument("--fps", type=float, default=10.0)
     g.add_argument("--size", type=int, default=480, help="frame width and height in pixels")
+    policy_help = "an anchor (random, zero, scripted) or module:attr (a policy, or a factory(config, team))"
+    e = sub.add_parser("evaluate", help="evaluate a defender policy against an attacker policy")
+    e.add_argument("--defenders", default="scripted", help=policy_help)
+    e.add_argument("--attackers", default="scripted", help=policy_help)
+    _game_args(e)
+    e.add_argument("--num-worlds", type=int, default=256, help="episodes played at once")
+    l_ = sub.add_parser("leaderboard", help="rank team policies against the anchor opponents")
+    l_.add_argument("--team", default="defender", choices=["defender", "attacker"])
+    l_.add_argument(
+        "--submit",
+        action="append",
+        default=[],
+        metavar="NAME=SPEC",
+        help=f"a policy to rank (repeatable); SPEC is {policy_help}",
+    )
+    _game_args(l_)
     return parser
+
+
+def _game_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
+    p.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="also write the result as JSON to this path (atomically)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -122,6 +147,47 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(summary, indent=2) if args.json else format_table(summary))
     elif args.command == "gif":
         return gif(args)
+    elif args.command in ("evaluate", "leaderboard"):
+        try:
+            return evaluate_command(args)
+        except (ValueError, TypeError) as err:
+            print(f"odg-env: error: {err}", file=sys.stderr)
+            return 2
+    return 0
+
+
+def evaluate_command(args: argparse.Namespace) -> int:
+    """The ``evaluate`` and ``leaderboard`` subcommands."""
+    from odg_env.evaluation import evaluate, format_leaderboard, leaderboard, write_json_atomic
+
+    # Like ``python -m``: "module:attr" policies are importable from the current directory.
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
+
+    game = {"preset": args.preset, "crash_mode": args.crash_mode}
+    record: dict[str, Any]
+    if args.command == "evaluate":
+        res = evaluate(
+            args.defenders,
+            args.attackers,
+            episodes=args.episodes,
+            num_worlds=args.num_worlds,
+            seed=args.seed,
+            **game,
+        )
+        print(res.table())
+        record = res.to_dict(per_episode=True)
+    else:
+        submissions = {}
+        for item in args.submit:
+            name, sep, spec = item.partition("=")
+            if not sep or not name or not spec:
+                raise ValueError(f"--submit takes NAME=SPEC, got {item!r}")
+            submissions[name] = spec
+        record = leaderboard(args.team, submissions, episodes=args.episodes, seed=args.seed, **game)
+        print(format_leaderboard(record))
+    if args.out:
+        print(f"wrote {write_json_atomic(args.out, record)}")
     return 0
 
 

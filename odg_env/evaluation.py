@@ -147,7 +147,7 @@ def resolve_policy(spec: PolicySpec, config: ODGConfig, team: Team, seed: int | 
         if not hasattr(obj, part):
             raise ValueError(f"module {module_name!r} has no attribute {attr!r} (policy {spec!r})")
         obj = getattr(obj, part)
-    if not callable(getattr(obj, "act", None)):
+    if isinstance(obj, type) or not callable(getattr(obj, "act", None)):
         if not callable(obj):
             raise TypeError(f"{spec!r} is neither a policy nor a factory(config, team)")
         obj = obj(config, team)

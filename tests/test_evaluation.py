@@ -137,3 +137,33 @@ def test_leaderboard_ranks_a_submission_and_writes_json(tmp_path):
     path = write_json_atomic(tmp_path / "board.json", board)
     assert json.loads(path.read_text())["rows"][0]["name"] == names[0]
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_cli_evaluate_and_leaderboard(tmp_path, monkeypatch):
+    import subprocess
+
+    (tmp_path / "my_team.py").write_text(
+        "import numpy as np\n"
+        "class Chase:\n"
+        "    def __init__(self, config, team):\n"
+        "        self.team = team\n"
+        "    def act(self, obs):\n"
+        "        rel = obs[..., 0:2]\n"
+        "        return -rel / np.maximum(np.linalg.norm(rel, axis=-1, keepdims=True), 1e-6)\n"
+    )
+    out = tmp_path / "board.json"
+    cmd = [sys.executable, "-m", "odg_env.cli", "leaderboard", "--team", "attacker", "--episodes", "100"]
+    run = subprocess.run(
+        [*cmd, "--submit", "chase=my_team:Chase", "--out", str(out)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "chase" in run.stdout
+    assert {r["name"] for r in json.loads(out.read_text())["rows"]} >= {"chase", "anchor:scripted"}
+    bad = subprocess.run(
+        [*cmd, "--submit", "chase=my_team:Nope"], cwd=tmp_path, capture_output=True, text=True, check=False
+    )
+    assert bad.returncode == 2 and "Nope" in bad.stderr
