@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
@@ -191,9 +191,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.render()
         return self._obs.copy(), self._info(None)
 
-    def step(
-        self, action: NDArray[np.float32]
-    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+    def step(self, action: ArrayLike) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self.sim.done[0]:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         mine = self._check_action(action)

@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
@@ -134,7 +134,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         return self._obs.copy(), info
 
     def step(
-        self, actions: NDArray[np.float32]
+        self, actions: ArrayLike
     ) -> tuple[
         NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
