@@ -1,0 +1,187 @@
+"""The native batched ``VectorEnv``: spaces, autoreset, and parity with scalar envs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.vector.utils import batch_space
+
+from odg_env import ODGTeamEnv, ODGTeamVectorEnv
+from odg_env.registration import ENV_IDS
+
+IDS = list(ENV_IDS)
+
+
+def make_vec(env_id: str, num_envs: int, **kwargs: Any) -> ODGTeamVectorEnv:
+    env = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(env, ODGTeamVectorEnv)
+    return env
+
+
+def test_make_vec_returns_the_native_vector_env() -> None:
+    env = make_vec(IDS[0], 6, n_defenders=4, crash_mode="continue")
+    assert env.num_envs == 6 and env.sim.num_worlds == 6  # one batched simulator, no sub-env copies
+    assert env.config.n_defenders == 4 and env.config.crash_mode == "continue"
+    assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert env.single_observation_space == gymnasium.spaces.Box(-np.inf, np.inf, (4, 16), np.float32)
+    assert env.single_action_space == gymnasium.spaces.Box(-1.0, 1.0, (4, 2), np.float32)
+    assert env.observation_space == batch_space(env.single_observation_space, 6)
+    assert env.action_space == batch_space(env.single_action_space, 6)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (6, 4, 16) and obs.dtype == np.float32
+    assert obs in env.observation_space
+    assert info["outcome"].tolist() == ["running"] * 6 and info["_outcome"].all()
+    attack = make_vec(IDS[1], 2, preset="3v5")
+    assert attack.team == "attacker" and attack.action_space.shape == (2, 5, 2)
+    # Without a vectorization mode the vector entry point is the default.
+    assert isinstance(gymnasium.make_vec(IDS[1], num_envs=2), ODGTeamVectorEnv)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"n_defendrs": 2}, "n_defendrs"), ({"opponent": "smart"}, "smart"), ({"num_envs": 0}, "num_envs")],
+)
+def test_bad_keywords_raise_value_error(kwargs: dict[str, Any], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        ODGTeamVectorEnv(**kwargs)
+
+
+def test_bad_actions_raise() -> None:
+    env = ODGTeamVectorEnv(num_envs=3)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((3, 3, 2)))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3, 3, 2\)"):
+        env.step(np.zeros((3, 2)))
+    bad = np.zeros((3, 3, 2))
+    bad[2, 1, 1] = np.nan
+    with pytest.raises(ValueError, match="agent 1 in sub-env 2"):
+        env.step(bad)
+    with pytest.raises(TypeError, match="seed"):
+        env.reset(seed=1.5)  # type: ignore[arg-type]
+
+
+def run_parity(team: str, seeds: int | list[int], num_envs: int, steps: int, **kwargs: Any) -> int:
+    """Step a vector env and ``num_envs`` scalar envs with the same actions; return episodes compared."""
+    vec = ODGTeamVectorEnv(num_envs=num_envs, team=team, **kwargs)
+    scalars = [ODGTeamEnv(team=team, **kwargs) for _ in range(num_envs)]
+    per_env = [seeds + k for k in range(num_envs)] if isinstance(seeds, int) else seeds
+    vobs, _ = vec.reset(seed=seeds)
+    sobs = [env.reset(seed=s)[0] for env, s in zip(scalars, per_env, strict=True)]
+    np.testing.assert_array_equal(vobs, np.stack(sobs))
+    rng = np.random.default_rng(7)
+    pending = np.zeros(num_envs, dtype=bool)  # scalar env k must be reset before its next step
+    episodes = 0
+    for t in range(steps):
+        actions = rng.uniform(-1, 1, vec.action_space.shape)
+        vobs, vrew, vterm, vtrunc, vinfo = vec.step(actions)
+        for k, env in enumerate(scalars):
+            if pending[k]:  # NEXT_STEP autoreset: the vector env resets this sub-env now
+                o, r, te, tr = env.reset()[0], 0.0, False, False
+                pending[k] = False
+            else:
+                o, r, te, tr, info = env.step(actions[k])
+                pending[k] = te or tr
+                episodes += pending[k]
+                assert vinfo["outcome"][k] == info["outcome"], (t, k)
+                np.testing.assert_array_equal(vinfo["alive"][k], info["alive"])
+            np.testing.assert_array_equal(vobs[k], o, err_msg=f"step {t}, sub-env {k}")
+            assert vrew[k] == r, (t, k)
+            assert bool(vterm[k]) == te and bool(vtrunc[k]) == tr, (t, k)
+    return episodes
+
+
+@pytest.mark.parametrize("team", ["defender", "attacker"])
+@pytest.mark.parametrize("kwargs", [{}, {"preset": "3v5", "crash_mode": "continue"}, {"preset": "4v3"}])
+def test_same_trajectories_as_scalar_envs(team: str, kwargs: dict[str, Any]) -> None:
+    episodes = run_parity(team, seeds=100, num_envs=4, steps=70, **kwargs)
+    assert episodes >= 8  # several episodes per sub-env, so the autoreset is compared too
+
+
+def test_same_trajectories_with_a_seed_list_and_max_cycles() -> None:
+    assert (
+        run_parity("attacker", seeds=[5, 17, 3], num_envs=3, steps=40, max_cycles=6, alive_flags=True) >= 12
+    )
+
+
+def test_same_trajectories_as_gymnasium_sync_vector_env() -> None:
+    """Gymnasium's own NEXT_STEP autoreset over scalar envs agrees with ours."""
+    native = make_vec(IDS[0], 4, preset="3v4")
+    sync = gymnasium.make_vec(IDS[0], num_envs=4, vectorization_mode="sync", preset="3v4")
+    assert isinstance(sync, SyncVectorEnv)
+    assert sync.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    a, _ = native.reset(seed=9)
+    b, _ = sync.reset(seed=9)
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, native.action_space.shape).astype(np.float32)
+        na, nr, nte, ntr, _ = native.step(actions)
+        sa, sr, ste, str_, _ = sync.step(actions)
+        np.testing.assert_array_equal(na, sa)
+        np.testing.assert_array_equal(nr, sr)
+        np.testing.assert_array_equal(nte, ste)
+        np.testing.assert_array_equal(ntr, str_)
+        ended += int((nte | ntr).sum())
+    assert ended >= 8
+
+
+def test_autoreset_step_returns_a_fresh_episode_and_ignores_the_action() -> None:
+    env = ODGTeamVectorEnv(num_envs=2, opponent="zero", max_cycles=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, rew, term, trunc, info = env.step(np.zeros((2, 3, 2)))
+    assert trunc.all() and not term.any()
+    fresh = ODGTeamEnv(opponent="zero", max_cycles=3)
+    fresh.reset(seed=0)
+    for _ in range(3):
+        fresh.step(np.zeros((3, 2)))
+    expected, _ = fresh.reset()  # the next episode of sub-env 0
+    obs, rew, term, trunc, info = env.step(np.ones((2, 3, 2)))  # ignored
+    np.testing.assert_array_equal(obs[0], expected)
+    assert (rew == 0).all() and not term.any() and not trunc.any()
+    assert (info["step"] == 0).all() and info["outcome"].tolist() == ["running"] * 2
+    assert (obs[:, :, 2:4] == 0).all()  # at rest: the ones-action did not move anyone
+
+
+def test_opponent_is_called_once_per_step_on_the_whole_batch() -> None:
+    calls: list[tuple[int, ...]] = []
+
+    class Still:
+        def act(self, obs: np.ndarray) -> np.ndarray:
+            calls.append(obs.shape)
+            return np.zeros((obs.shape[0], 3, 2), np.float32)
+
+    env = ODGTeamVectorEnv(num_envs=5, opponent=Still())
+    env.reset(seed=1)
+    for _ in range(4):
+        env.step(np.zeros((5, 3, 2)))
+    assert calls == [(5, 3, 14)] * 4
+
+
+def test_seeded_reset_is_deterministic_and_seeds_differ() -> None:
+    env = ODGTeamVectorEnv(num_envs=3, opponent="random")
+    a, _ = env.reset(seed=3)
+    steps_a = [env.step(np.zeros((3, 3, 2)))[0] for _ in range(5)]
+    b, _ = env.reset(seed=3)
+    steps_b = [env.step(np.zeros((3, 3, 2)))[0] for _ in range(5)]
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(np.stack(steps_a), np.stack(steps_b))
+    c, _ = env.reset(seed=4)
+    assert not np.array_equal(a, c)
+    np.testing.assert_array_equal(a[1], c[0])  # sub-env k is seeded with seed + k
+
+
+def test_render_rgb_array_one_frame_per_sub_env() -> None:
+    pytest.importorskip("pygame")
+    env = make_vec(IDS[1], 3, render_mode="rgb_array")
+    env.reset(seed=0)
+    frames = env.render()
+    assert frames is not None and len(frames) == 3
+    assert all(f.ndim == 3 and f.dtype == np.uint8 for f in frames)
+    env.close()
