@@ -43,6 +43,9 @@ class Counts:
     scoring_contacts: int = 0
     clipped_actions: int = 0
     sentinels: int = 0
+    hit_while_intercepted: int = 0
+    no_live_defenders: int = 0
+    crash_at_timeout: int = 0
 
     def __iadd__(self, other: Counts) -> Counts:
         for f in fields(self):
@@ -50,7 +53,7 @@ class Counts:
         return self
 
 
-def _count(counts: Counts, ref: RefStep, actions: NDArray[np.float64]) -> None:
+def _count(counts: Counts, ref: RefStep, actions: NDArray[np.float64], n_defenders: int) -> None:
     counts.steps += 1
     counts.crashes += sum(ref.crashed)
     counts.hits += sum(ref.hit_target)
@@ -59,6 +62,9 @@ def _count(counts: Counts, ref: RefStep, actions: NDArray[np.float64]) -> None:
     counts.clipped_actions += int((np.abs(actions[np.array(ref.acted)]) > 1.0).sum())
     # Observations after this step show a frozen agent as the sentinel.
     counts.sentinels += int(any(ref.crashed) or not all(ref.acted))
+    counts.hit_while_intercepted += sum(h and x for h, x in zip(ref.hit_target, ref.intercepted, strict=True))
+    counts.no_live_defenders += int(not any(ref.acted[:n_defenders]))
+    counts.crash_at_timeout += int(ref.outcome == "timeout" and any(ref.crashed))
     if ref.outcome != "running":
         counts.episodes += 1
         counts.attacker_wins += ref.outcome == "attackers_win"
@@ -150,7 +156,7 @@ def run_batched_parity(config: ODGConfig, seed: int, n_steps: int, num_worlds: i
         for k in range(num_worlds):
             where = f"seed={seed} world={k} step={t} (episode step {refs[k].steps + 1})"
             ref_out = refs[k].step(actions[k])
-            _count(counts, ref_out, actions[k])
+            _count(counts, ref_out, actions[k], config.n_defenders)
             _compare_step(out, k, ref_out, where)
             _compare_world(sim, k, refs[k], where, state=state)
         done = np.asarray(sim.done, dtype=bool).copy()
@@ -291,10 +297,12 @@ def test_batched_matches_reference(kwargs: dict[str, Any], expect: set[str]) -> 
 
 def test_parity_sees_every_kind_of_event() -> None:
     """Across a few busy configs the parity check must exercise every rule it compares."""
+    busy = ("1v1-big", "2v5-hetero", "3v5-busy", "4v3", "6v2-flags", "continue", "crash-all-pairs")
     counts = Counts()
     for name, kwargs, _ in CASES:
-        if name in ("1v1-big", "3v5-busy", "6v2-flags", "continue", "crash-all-pairs"):
-            counts += run_batched_parity(ODGConfig.from_kwargs(**kwargs), seed=7, n_steps=30)
+        if name in busy:
+            for seed in (7, 8):
+                counts += run_batched_parity(ODGConfig.from_kwargs(**kwargs), seed=seed, n_steps=30)
     for f in fields(counts):
         assert getattr(counts, f.name) > 0, f"no {f.name} seen: {counts}"
 
@@ -308,6 +316,63 @@ def test_batched_matches_reference_sweep(kwargs: dict[str, Any], expect: set[str
         counts += run_batched_parity(config, seed, n_steps=60, num_worlds=16)
     for name in expect:
         assert getattr(counts, name) > 0, f"no {name} seen: {counts}"
+
+
+# ---------------------------------------------------------------------- scripted corner cases
+def run_scripted_parity(
+    config: ODGConfig,
+    positions: list[tuple[float, float]],
+    target: tuple[float, float],
+    actions: list[list[tuple[float, float]]],
+) -> list[RefStep]:
+    """Put one world in a hand-made state, step core and reference with the given actions, compare."""
+    sim = BatchedODG(config, num_worlds=1)
+    sim.reset(seed=0)
+    sim.pos[0] = np.array(positions, dtype=np.float64)
+    sim.vel[0] = 0.0
+    sim.target[0] = np.array(target, dtype=np.float64)
+    ref = ReferenceWorld(config, np.array(positions, dtype=np.float64), np.array(target))
+    _close("observe", np.stack(ref.observe()), sim.observe()[0], OBS_ATOL, "scripted start")
+    steps = []
+    for t, act in enumerate(actions):
+        a = np.array([act], dtype=np.float64)
+        out = sim.step(a)
+        r = ref.step(a[0])
+        _compare_step(out, 0, r, f"scripted step {t}")
+        _compare_world(sim, 0, ref, f"scripted step {t}", state=sim.state())
+        steps.append(r)
+    return steps
+
+
+def test_last_attacker_hitting_while_intercepted_wins() -> None:
+    """The hit wins over the interception of the last attacker in the same step."""
+    config = ODGConfig(n_defenders=1, n_attackers=1)
+    (r,) = run_scripted_parity(config, [(0.14, 0.07), (0.14, 0.0)], (0.0, 0.0), [[(0.0, 0.0), (0.0, 0.0)]])
+    assert r.hit_target == [False, True] and r.crashed == [True, True]
+    assert r.outcome == "attackers_win"
+
+
+def test_crash_on_the_last_step_terminates_and_the_rest_truncate() -> None:
+    config = ODGConfig(n_defenders=2, n_attackers=2, max_cycles=2)
+    positions = [(0.5, 0.5), (-0.6, 0.6), (0.5, 0.62), (-0.6, -0.6)]
+    steps = run_scripted_parity(
+        config, positions, (0.0, 0.0), [[(0.0, 0.0)] * 4, [(0.0, 1.0)] + [(0.0, 0.0)] * 3]
+    )
+    assert steps[0].outcome == "running" and not any(steps[0].crashed)
+    last = steps[1]
+    assert last.outcome == "timeout" and last.crashed == [True, False, True, False]
+    assert last.terminated == [True, False, True, False] and last.truncated == [False, True, False, True]
+
+
+def test_attackers_without_live_defenders() -> None:
+    """With every defender frozen the attacker's min-distance term is 0 (the documented choice)."""
+    config = ODGConfig(n_defenders=1, n_attackers=2, max_cycles=3)
+    positions = [(0.5, 0.5), (0.5, 0.42), (-0.6, -0.6)]
+    steps = run_scripted_parity(config, positions, (0.0, 0.0), [[(0.0, 0.0), (0.0, 0.0), (1.0, 0.5)]] * 3)
+    assert steps[0].crashed == [True, True, False] and steps[0].outcome == "running"
+    for r in steps[1:]:
+        assert r.acted == [False, False, True] and r.rewards[:2] == [0.0, 0.0]
+    assert steps[-1].outcome == "timeout" and steps[-1].truncated == [False, False, True]
 
 
 # ---------------------------------------------------------------------- PettingZoo parallel env
@@ -339,7 +404,12 @@ def test_parallel_env_matches_reference(kwargs: dict[str, Any]) -> None:
             actions = {a: rng.uniform(-1.5, 1.5, 2).astype(np.float32) for a in live}
             obs, rewards, terms, truncs, infos = env.step(actions)
             r = ref.step({a: np.asarray(v, dtype=np.float64) for a, v in actions.items()})
-            _count(seen, r, np.array([actions.get(a, np.zeros(2)) for a in names], dtype=np.float64))
+            _count(
+                seen,
+                r,
+                np.array([actions.get(a, np.zeros(2)) for a in names], dtype=np.float64),
+                config.n_defenders,
+            )
             where = f"seed={seed} step={ref.steps}"
             for key in (obs, rewards, terms, truncs, infos):
                 assert sorted(key) == sorted(live), (
