@@ -3,6 +3,18 @@
 Registered on ``import odg_env`` as ``odg_env/ODG-Defense-v0`` (the learner is the defending team) and
 ``odg_env/ODG-Attack-v0`` (the attacking team); see :class:`ODGTeamEnv` for the documentation and
 :mod:`odg_env.vector_env` for the native batched version.
+
+Example:
+    >>> import gymnasium
+    >>> import numpy as np
+    >>> import odg_env  # registers the ids
+    >>> env = gymnasium.make("odg_env/ODG-Defense-v0", preset="4v3", opponent="scripted")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, env.action_space.shape
+    ((4, 16), (4, 2))
+    >>> obs, reward, terminated, truncated, info = env.step(np.zeros((4, 2), np.float32))
+    >>> info["outcome"], info["step"]
+    ('running', 1)
 """
 
 from __future__ import annotations

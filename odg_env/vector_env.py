@@ -4,6 +4,18 @@
 returns an :class:`ODGTeamVectorEnv`: ``B`` worlds advanced by one numpy call per step, no subprocesses
 and no copies of a scalar env. Sub-env ``k`` behaves exactly like an :class:`~odg_env.gym_env.ODGTeamEnv`
 seeded with ``seed + k`` (given a deterministic opponent such as the scripted default).
+
+Example:
+    >>> import gymnasium
+    >>> import numpy as np
+    >>> import odg_env  # registers the ids
+    >>> envs = gymnasium.make_vec("odg_env/ODG-Attack-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    >>> obs, infos = envs.reset(seed=0)
+    >>> obs.shape
+    (8, 3, 14)
+    >>> obs, rewards, terminated, truncated, infos = envs.step(np.zeros((8, 3, 2), np.float32))
+    >>> rewards.shape, terminated.dtype
+    ((8,), dtype('bool'))
 """
 
 from __future__ import annotations
@@ -32,6 +44,8 @@ from odg_env.policies import team_sizes
 from odg_env.policy import Policy, Team, check_policy_output, check_team
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
+
+_OUTCOME_NAMES = np.asarray(OUTCOMES, dtype=object)
 
 
 class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -209,7 +223,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
     ) -> dict[str, Any]:
         alive = self.sim.alive
         values: dict[str, NDArray[Any]] = {
-            "outcome": np.array([OUTCOMES[c] for c in self.sim.outcome], dtype=object),
+            "outcome": _OUTCOME_NAMES[self.sim.outcome],
             "step": self.sim.steps.copy(),
             "alive": alive[:, self._mine].copy(),
             "opponent_alive": alive[:, self._theirs].copy(),
