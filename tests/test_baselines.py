@@ -1,0 +1,155 @@
+"""SB3 IPPO baselines through SuperSuit: team env, tiny training runs, save/load, the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("supersuit")
+
+from pettingzoo.test import parallel_api_test
+
+from baselines.sb3_ippo import PPOSettings, SB3TeamPolicy, compare_with_random, load_team_policy, train_team
+from baselines.team_env import make_team_vec_env, team_parallel_env
+from odg_env.config import ODGConfig
+
+TINY = PPOSettings(num_copies=2, n_steps=64, batch_size=128, n_epochs=2)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tiny_attackers() -> SB3TeamPolicy:
+    return train_team("attacker", timesteps=1500, seed=0, opponent="random", ppo=TINY, preset="3v4")
+
+
+def test_team_env_passes_the_parallel_api_test() -> None:
+    parallel_api_test(team_parallel_env("defender", "scripted", preset="3v4"), num_cycles=100)
+
+
+def test_team_env_drives_the_opponent_with_its_policy() -> None:
+    env = team_parallel_env("attacker", "zero", max_cycles=10)
+    obs, _ = env.reset(seed=4)
+    assert env.agents == ["attacker_0", "attacker_1", "attacker_2"]
+    assert set(obs) == set(env.agents)
+    start = env.unwrapped.world.positions[:3].copy()
+    rng = np.random.default_rng(0)
+    while env.agents:
+        _, _, term, trunc, infos = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
+        assert set(infos) == {"attacker_0", "attacker_1", "attacker_2"}
+    # Zero-force defenders never move unless pushed by a contact.
+    w = env.unwrapped.world
+    still = np.linalg.norm(w.positions[:3] - start, axis=1) < 1e-9
+    assert still.sum() >= 1
+    assert all(term.values()) or all(trunc.values())
+    with pytest.raises(ValueError, match="defender_0"):
+        env.reset(seed=0)
+        env.step({"defender_0": np.zeros(2)})
+
+
+def test_vec_env_seeding_is_reproducible() -> None:
+    a = make_team_vec_env("attacker", "random", num_copies=2, seed=3).reset()
+    b = make_team_vec_env("attacker", "random", num_copies=2, seed=3).reset()
+    c = make_team_vec_env("attacker", "random", num_copies=2, seed=4).reset()
+    assert a.shape == (6, ODGConfig().obs_dim)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    # The two copies are different games (seed + i), not clones.
+    assert not np.array_equal(a[:3], a[3:])
+
+
+def test_tiny_training_run_gives_a_team_policy(tiny_attackers: SB3TeamPolicy) -> None:
+    p = tiny_attackers
+    assert p.team == "attacker" and p.n_team == 4
+    assert p.model.num_timesteps >= 1500
+    obs = np.random.default_rng(1).normal(size=(5, 4, p.config.obs_dim)).astype(np.float32)
+    act = p.act(obs)
+    assert act.shape == (5, 4, 2) and act.dtype == np.float32
+    assert np.all(np.abs(act) <= 1.0)
+    # Rows are independent: the shared policy maps each agent's own observation.
+    np.testing.assert_allclose(p.act(obs[:1, ::-1]), act[:1, ::-1], atol=1e-6)
+    with pytest.raises(ValueError, match="shape"):
+        p.act(obs[:, :3])
+
+
+def test_save_load_round_trip(tiny_attackers: SB3TeamPolicy, tmp_path: Path) -> None:
+    path = tiny_attackers.save(tmp_path / "runs" / "att")
+    assert path == tmp_path / "runs" / "att.zip" and path.is_file()
+    record = json.loads((tmp_path / "runs" / "att.json").read_text())
+    assert record["team"] == "attacker" and record["config"]["n_attackers"] == 4
+    assert record["seed"] == 0 and record["opponent"] == "random"
+    loaded = load_team_policy(path)
+    assert loaded.config == tiny_attackers.config
+    obs = np.random.default_rng(2).normal(size=(16, 4, loaded.config.obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(loaded.act(obs), tiny_attackers.act(obs))
+    assert sorted(p.name for p in path.parent.iterdir()) == ["att.json", "att.zip"]
+
+
+def test_training_is_deterministic_given_the_seed(tiny_attackers: SB3TeamPolicy) -> None:
+    again = train_team("attacker", timesteps=1500, seed=0, opponent="random", ppo=TINY, preset="3v4")
+    obs = np.random.default_rng(3).normal(size=(8, 4, again.config.obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(again.act(obs), tiny_attackers.act(obs))
+
+
+def test_evaluation_against_the_opponent(tiny_attackers: SB3TeamPolicy) -> None:
+    res = compare_with_random(tiny_attackers, "scripted", episodes=40)
+    for key in ("trained", "random"):
+        assert sum(res[key]["outcomes"].values()) == 40
+        lo, hi = res[key]["team_return_ci"]
+        assert lo <= res[key]["team_return"] <= hi
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n_steps": 0}, "n_steps"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"hidden": ()}, "hidden"),
+        ({"torch_threads": 0}, "torch_threads"),
+    ],
+)
+def test_bad_settings(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        PPOSettings(**kwargs)
+
+
+def test_bad_training_arguments(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="timesteps"):
+        train_team("attacker", timesteps=0)
+    with pytest.raises(ValueError, match="team"):
+        train_team("goalie", timesteps=10)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="opponent|policy"):
+        train_team("attacker", timesteps=10, opponent="clever")
+    with pytest.raises(FileNotFoundError, match="no model"):
+        load_team_policy(tmp_path / "missing.zip")
+
+
+def test_cli_trains_saves_and_evaluates(tmp_path: Path) -> None:
+    out = tmp_path / "cli_model.zip"
+    cmd = [sys.executable, "-m", "baselines.sb3_ippo", "--team", "defender", "--timesteps", "600"]
+    cmd += ["--num-copies", "1", "--eval-episodes", "20", "--out", str(out), "--no-progress"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["model"] == str(out) and out.is_file()
+    record = json.loads(out.with_suffix(".json").read_text())
+    assert record["team"] == "defender"
+    assert record["evaluation"]["episodes"] == 20
+    assert set(record["evaluation"]) >= {"trained", "random"}
+    loaded = load_team_policy(out)
+    assert loaded.act(np.zeros((1, 3, loaded.config.obs_dim), np.float32)).shape == (1, 3, 2)
+
+
+@pytest.mark.slow
+def test_trained_attackers_beat_random_attackers() -> None:
+    policy = train_team("attacker", timesteps=60_000, seed=0, opponent="random")
+    res = compare_with_random(policy, "random", episodes=1000)
+    trained, rand = res["trained"], res["random"]
+    # Separate confidence intervals, and a clear margin in the win rate.
+    assert trained["team_return_ci"][0] > rand["team_return_ci"][1]
+    assert trained["win_rate"] > rand["win_rate"] + 0.2
