@@ -123,7 +123,7 @@ def test_bad_training_arguments(tmp_path: Path) -> None:
         train_team("attacker", timesteps=0)
     with pytest.raises(ValueError, match="team"):
         train_team("goalie", timesteps=10)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="opponent|policy"):
+    with pytest.raises(ValueError, match=r"opponent|policy"):
         train_team("attacker", timesteps=10, opponent="clever")
     with pytest.raises(FileNotFoundError, match="no model"):
         load_team_policy(tmp_path / "missing.zip")
