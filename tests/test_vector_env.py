@@ -185,3 +185,21 @@ def test_render_rgb_array_one_frame_per_sub_env() -> None:
     assert frames is not None and len(frames) == 3
     assert all(f.ndim == 3 and f.dtype == np.uint8 for f in frames)
     env.close()
+
+
+def test_gymnasium_vector_wrappers_work_on_it() -> None:
+    from gymnasium.wrappers.vector import ClipAction, RecordEpisodeStatistics
+
+    env = RecordEpisodeStatistics(ClipAction(make_vec(IDS[0], 4)))
+    env.reset(seed=0)
+    returns = np.zeros(4)
+    recorded = 0
+    for _ in range(40):
+        _, rew, term, trunc, info = env.step(np.full((4, 3, 2), 2.0, np.float32))  # clipped to 1
+        returns += rew
+        if "episode" in info:
+            done = info["_episode"]
+            np.testing.assert_allclose(info["episode"]["r"][done], returns[done], rtol=1e-5)
+            recorded += int(done.sum())
+        returns[term | trunc] = 0.0
+    assert recorded >= 4
