@@ -111,10 +111,16 @@ get no reward (PettingZoo removes them). The five magnitudes are parameters.
   that attacker is intercepted in the same step).
 - Every attacker has crashed: every live agent terminates, outcome `defenders_win`.
 - `max_cycles` steps (default 25) without either: every live agent is truncated, outcome `timeout`.
+  An agent that crashes on that last step is terminated, not truncated.
+
+A crashed agent's velocity is zeroed on the step it crashes, so its last observation shows zero velocity.
 
 `infos[agent]` always holds `team` and `step`; after a step also `crashed`, `hit_target` and
-`collided_with` (names of the agents it touched in a crashing or scoring contact); on the last step of the
-episode also `outcome`. Stepping after the episode has ended raises a `RuntimeError`.
+`collided_with` (names of the agents it touched in a contact that crashes, by `crash_pairs`, or scores, a
+defender-attacker contact; in either crash mode); on the last step of the episode also `outcome`. The
+batched core reports the same per step as arrays (`StepResult.events`: `contacts`, `crashed`,
+`hit_target`, `intercepted` for attackers touching a defender, `defender_hit` for defenders touching an
+attacker). Stepping after the episode has ended raises a `RuntimeError`.
 
 ### Arguments
 
