@@ -2,13 +2,15 @@
 
 :class:`Renderer` draws a :class:`~odg_env.world.WorldView` with a fixed camera:
 
-- the view is the square ``[-view, view]^2`` with ``view = canvas * (1 + margin)``; the spawn canvas
-  ``[-canvas, canvas]^2`` is outlined in light grey;
+- the picture is ``size`` x ``size`` pixels: a status band at the top, a legend band at the bottom, and
+  between them the square viewport (outlined) showing ``[-view, view]^2`` with
+  ``view = canvas * (1 + margin)``; the spawn canvas ``[-canvas, canvas]^2`` is outlined in light grey;
 - the target is a green disc (its true radius), defenders are blue and attackers red, each drawn at its
   true radius with its index inside; crashed (frozen) agents are grey where they froze (the paper's
   Figure 5);
-- agents are not confined to the canvas; one that leaves the view is drawn *at the edge* of the view,
-  as a hollow circle of its colour, so it never disappears from the picture;
+- agents are not confined to the canvas; one whose centre leaves the viewport is drawn *at the edge*
+  of the viewport, as a hollow circle of its colour, so it never disappears from the picture (one that
+  is only partly outside is clipped at the viewport's border);
 - a status line at the top: step counter ``step t / max_cycles``, live agents per team and the outcome
   once the episode has ended.
 
@@ -37,7 +39,8 @@ RENDER_MODES: tuple[str, ...] = ("human", "rgb_array")
 #: RGB colours of the picture.
 COLORS: dict[str, tuple[int, int, int]] = {
     "background": (255, 255, 255),
-    "canvas": (205, 205, 205),
+    "canvas": (215, 215, 215),
+    "frame": (150, 150, 150),
     "target": (46, 160, 67),
     "defender": (31, 119, 180),
     "attacker": (214, 39, 40),
@@ -104,6 +107,11 @@ class Renderer:
         self.fps = float(fps)
         self.size = size
         self.view = float(config.canvas) * (1.0 + float(margin))
+        # Status band, legend band, and the square viewport between them (pixels).
+        self.top = max(14, size // 26) + 10
+        self.bottom = max(10, size // 40) + 12
+        self.side = size - self.top - self.bottom
+        self.left = (size - self.side) // 2
         self._font: Any = None
         self._small_font: Any = None
         self._window: Any = None
@@ -114,13 +122,13 @@ class Renderer:
     def to_pixels(self, points: NDArray[np.floating[Any]]) -> NDArray[np.float64]:
         """World coordinates ``(..., 2)`` to pixel coordinates (y up in the world, down on screen)."""
         p = np.asarray(points, dtype=np.float64)
-        scale = self.size / (2.0 * self.view)
-        x = (p[..., 0] + self.view) * scale
-        y = (self.view - p[..., 1]) * scale
+        scale = self.side / (2.0 * self.view)
+        x = self.left + (p[..., 0] + self.view) * scale
+        y = self.top + (self.view - p[..., 1]) * scale
         return np.stack([x, y], axis=-1)
 
     def _scale(self, length: float) -> float:
-        return float(length) * self.size / (2.0 * self.view)
+        return float(length) * self.side / (2.0 * self.view)
 
     # ------------------------------------------------------------------ drawing
     def _fonts(self) -> tuple[Any, Any]:
@@ -143,6 +151,8 @@ class Renderer:
         surf.fill(COLORS["background"])
         font, small = self._fonts()
 
+        viewport = pg.Rect(self.left, self.top, self.side, self.side)
+        surf.set_clip(viewport)
         c = self.config.canvas
         top_left = self.to_pixels(np.array([-c, c]))
         side = self._scale(2.0 * c)
@@ -154,17 +164,18 @@ class Renderer:
         # Frozen agents first, so that live agents passing over them stay visible.
         order = np.argsort(world.alive, kind="stable")
         pix = self.to_pixels(world.positions)
-        edge = self.size - 1.0
+        x0, y0 = float(self.left), float(self.top)
+        x1, y1 = x0 + self.side - 1.0, y0 + self.side - 1.0
         for i in order:
             alive = bool(world.alive[i])
             kind = "attacker" if world.team[i] == 1 else "defender"
             colour = COLORS[kind] if alive else COLORS["frozen"]
             r = max(2.0, self._scale(world.radius[i]))
             x, y = pix[i]
-            outside = not (0.0 <= x <= edge and 0.0 <= y <= edge)
+            outside = not (x0 <= x <= x1 and y0 <= y <= y1)
             if outside:
                 # Off the view: pin to the edge, drawn hollow (see the module docstring).
-                x, y = float(np.clip(x, r, edge - r)), float(np.clip(y, r, edge - r))
+                x, y = float(np.clip(x, x0 + r, x1 - r)), float(np.clip(y, y0 + r, y1 - r))
                 pg.draw.circle(surf, colour, (x, y), r, width=max(1, round(r / 3)))
                 continue
             self._disc(surf, colour, (x, y), r)
@@ -175,6 +186,8 @@ class Renderer:
             label = small.render(name.rsplit("_", 1)[-1], True, COLORS["label"])
             surf.blit(label, label.get_rect(center=(x, y)))
 
+        surf.set_clip(None)
+        pg.draw.rect(surf, COLORS["frame"], viewport, width=1)
         live_d = int(np.sum(world.alive & (world.team == 0)))
         live_a = int(np.sum(world.alive & (world.team == 1)))
         status = (
@@ -195,7 +208,7 @@ class Renderer:
         (draw.aacircle if hasattr(draw, "aacircle") else draw.circle)(surf, colour, centre, r)
 
     def _legend(self, surf: Any, font: Any) -> None:
-        x, y = 10.0, self.size - 14.0
+        x, y = 10.0, self.size - self.bottom / 2.0
         for key, text in (
             ("defender", "defender"),
             ("attacker", "attacker"),

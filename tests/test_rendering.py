@@ -90,13 +90,16 @@ def test_agent_off_the_view_is_drawn_hollow_at_the_edge() -> None:
     far = [(5.0, 0.0), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5)]
     frame = r.render(make_world(far, [True, True, True, True]))
     assert frame is not None
-    row = frame[200, 360:]  # the right edge, at the agent's height (y = 0)
+    x_edge, y = (round(v) for v in r.to_pixels(np.array([r.view, 0.0])))
+    x_canvas = round(r.to_pixels(np.array([CONFIG.canvas, 0.0]))[0])
+    row = frame[y, x_canvas + 2 : x_edge]  # between the canvas and the viewport's right edge
     blue = np.all(row == COLORS["defender"], axis=-1)
-    assert blue.any(), "the off-view defender should be drawn at the right edge"
+    assert blue.any(), "the off-view defender should be drawn at the right edge of the viewport"
     # Hollow: background inside the ring.
     first, last = np.flatnonzero(blue)[[0, -1]]
-    inside = row[first:last]
-    assert np.all(inside == COLORS["background"], axis=-1).any()
+    assert np.all(row[first:last] == COLORS["background"], axis=-1).any()
+    # Nothing leaks into the bands or past the viewport.
+    assert not np.all(frame[:, x_edge + 1 :] == COLORS["defender"], axis=-1).any()
 
 
 def test_step_counter_and_outcome_change_the_header_only() -> None:
@@ -107,9 +110,9 @@ def test_step_counter_and_outcome_change_the_header_only() -> None:
     b = r.render(make_world(positions, alive, step=17))
     c = r.render(make_world(positions, alive, step=17, outcome="timeout"))
     assert a is not None and b is not None and c is not None
-    header = slice(0, 30)
+    header = slice(0, r.top)
     assert not np.array_equal(a[header], b[header])
-    np.testing.assert_array_equal(a[30:], b[30:])
+    np.testing.assert_array_equal(a[r.top :], b[r.top :])
     # The outcome is written at the top right.
     assert not np.array_equal(b[header, 300:], c[header, 300:])
     np.testing.assert_array_equal(b[header, :300], c[header, :300])
