@@ -14,6 +14,7 @@ from odg_env import odg_v0, registration
 from odg_env.config import PAIR_KINDS, PRESETS, ODGConfig
 from odg_env.core import BatchedODG, StepResult
 from odg_env.env import ODGParallelEnv, env, parallel_env, raw_env
+from odg_env.fixed_roster import FixedRosterParallelEnv, fixed_roster
 from odg_env.gym_env import ODGTeamEnv
 from odg_env.policies import HeadForTargetAttackers, InterceptDefenders, RandomPolicy, ZeroPolicy, make_policy
 from odg_env.rules import OUTCOMES
@@ -27,6 +28,7 @@ __all__ = [
     "PAIR_KINDS",
     "PRESETS",
     "BatchedODG",
+    "FixedRosterParallelEnv",
     "HeadForTargetAttackers",
     "InterceptDefenders",
     "ODGConfig",
@@ -39,6 +41,7 @@ __all__ = [
     "ZeroPolicy",
     "__version__",
     "env",
+    "fixed_roster",
     "make_policy",
     "odg_v0",
     "parallel_env",
