@@ -1,0 +1,89 @@
+"""Atomic files and checkpoints.
+
+Every file a run writes goes to a temporary file in the same directory first and is then moved into
+place with ``os.replace``, so an interrupted run never leaves a half-written checkpoint, log or result.
+
+A checkpoint (``checkpoint.pt``, ``torch.save`` of a dict of tensors, numbers, strings and dicts, so that
+``torch.load(..., weights_only=True)`` reads it) holds: ``config`` (the :class:`TrainConfig` dict),
+``learner`` (actors, critics, their targets and both Adam optimisers), ``episode``, ``env_steps``,
+``updates``, ``next_update_at``, the RNG states (``torch_rng``; ``rng``, the learner's numpy generator;
+``env_rngs``, one per world), the simulator state and the per-world episode accumulators, and
+``complete``. While a run is in progress its replay buffer is saved beside it as ``buffer.npz`` (needed
+to resume to the same result); the final checkpoint of a finished run drops the buffer.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+CHECKPOINT = "checkpoint.pt"
+BUFFER = "buffer.npz"
+FORMAT = 1
+
+
+def _tmp_path(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    return Path(name)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to ``path`` atomically."""
+    p = Path(path)
+    tmp = _tmp_path(p)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def atomic_torch_save(path: str | os.PathLike[str], obj: Any) -> None:
+    p = Path(path)
+    tmp = _tmp_path(p)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_savez(path: str | os.PathLike[str], arrays: dict[str, Any]) -> None:
+    p = Path(path)
+    tmp = _tmp_path(p)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint (``weights_only=True``) and check its format."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / CHECKPOINT
+    if not p.is_file():
+        raise FileNotFoundError(f"no checkpoint at {p}")
+    data = torch.load(p, map_location=map_location, weights_only=True)
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValueError(f"{p} is not an fa_maddpg checkpoint of format {FORMAT}")
+    return data
+
+
+def load_buffer(path: str | os.PathLike[str]) -> dict[str, Any]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}

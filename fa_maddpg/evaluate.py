@@ -1,0 +1,138 @@
+"""Execution evaluation as in the paper's Section 4.2.2.
+
+All agents of both teams act with their trained actors, deterministically (no noise), in
+``crash_mode="freeze"`` (whatever mode they were trained in), from random initial positions, for a fixed
+budget of environment steps (paper: 50,000). Reported:
+
+- ``episodes``: episodes *completed* within the budget (the paper's "execution episodes"; the episode
+  running when the budget ends is not counted);
+- ``average_reward``: mean over those episodes of the episode reward, the mean over all agents of each
+  agent's summed reward while alive (as in training, see :mod:`fa_maddpg.train`), and
+  ``defender_reward`` / ``attacker_reward`` within each team;
+- ``completion_rate``: fraction of episodes that end because an attacker hit the target or every
+  attacker was intercepted (the paper's task completion), and the split into ``attackers_win``,
+  ``defenders_win`` and ``timeout`` fractions;
+- ``episode_rewards``: the per-episode rewards in order (the paper's Figure 6).
+
+The evaluation worlds are seeded from ``eval_seed`` (by default ``10_000 + seed`` of the run), the same
+for every algorithm, so that the algorithms of one seed meet the same initial positions.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fa_maddpg.checkpoint import atomic_write_json, load_checkpoint
+from fa_maddpg.config import TrainConfig
+from fa_maddpg.policy import load_policy
+from odg_env import OUTCOMES, BatchedODG, ODGConfig
+
+EVAL = "eval.json"
+EVAL_SEED_OFFSET = 10_000
+
+JointAct = Callable[[NDArray[np.float32]], NDArray[np.float32]]
+
+
+def evaluate(act: JointAct, env_config: ODGConfig, steps: int = 50_000, seed: int = 0) -> dict[str, Any]:
+    """Run ``act`` (``(1, N, obs_dim) -> (1, N, 2)``, all agents) for ``steps`` steps in one world.
+
+    Args:
+        act: Joint deterministic policy of every agent.
+        env_config: The game; evaluated as given (use ``crash_mode="freeze"`` for the paper's protocol).
+        steps: Environment step budget.
+        seed: Seed of the evaluation world.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    nd = env_config.n_defenders
+    sim = BatchedODG(env_config, num_worlds=1)
+    obs = sim.reset(seed=seed)
+    n = env_config.n_agents
+    ret = np.zeros(n)
+    rewards, d_rew, a_rew, lengths, crashes, outcomes = [], [], [], [], [], []
+    ep_crash = 0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        res = sim.step(act(obs))
+        ret += res.rewards[0]
+        ep_crash += int(res.events.crashed[0].sum())
+        if res.outcome[0] != 0:
+            rewards.append(float(ret.mean()))
+            d_rew.append(float(ret[:nd].mean()))
+            a_rew.append(float(ret[nd:].mean()))
+            lengths.append(int(sim.steps[0]))
+            crashes.append(ep_crash)
+            outcomes.append(OUTCOMES[res.outcome[0]])
+            ret[:] = 0.0
+            ep_crash = 0
+            obs = sim.reset(mask=np.ones(1, dtype=bool))
+        else:
+            obs = res.obs
+    episodes = len(rewards)
+    count = {k: outcomes.count(k) for k in OUTCOMES[1:]}
+    frac = {k: (v / episodes if episodes else float("nan")) for k, v in count.items()}
+    return {
+        "steps": steps,
+        "seed": seed,
+        "crash_mode": env_config.crash_mode,
+        "episodes": episodes,
+        "average_reward": float(np.mean(rewards)) if episodes else float("nan"),
+        "defender_reward": float(np.mean(d_rew)) if episodes else float("nan"),
+        "attacker_reward": float(np.mean(a_rew)) if episodes else float("nan"),
+        "completion_rate": (count["attackers_win"] + count["defenders_win"]) / episodes
+        if episodes
+        else float("nan"),
+        "attackers_win": frac["attackers_win"],
+        "defenders_win": frac["defenders_win"],
+        "timeout": frac["timeout"],
+        "outcome_counts": count,
+        "mean_length": float(np.mean(lengths)) if episodes else float("nan"),
+        "mean_crashes": float(np.mean(crashes)) if episodes else float("nan"),
+        "episode_rewards": rewards,
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def evaluate_run(
+    run_dir: str | os.PathLike[str],
+    steps: int | None = None,
+    seed: int | None = None,
+    crash_mode: str = "freeze",
+    write: bool = True,
+) -> dict[str, Any]:
+    """Evaluate a trained run directory; by default write ``eval.json`` beside its checkpoint.
+
+    Args:
+        run_dir: Directory with ``checkpoint.pt``.
+        steps: Step budget; ``None`` uses the run's ``eval_steps``.
+        seed: Evaluation seed; ``None`` uses ``10_000 + config.seed``.
+        crash_mode: ``"freeze"`` (the paper's execution protocol) or ``"continue"``.
+        write: Write ``eval.json`` (atomically).
+    """
+    state = load_checkpoint(run_dir)
+    config = TrainConfig.from_dict(state["config"])
+    policy = load_policy(run_dir, team="all")
+    env_cfg = config.env_config(crash_mode=crash_mode)
+    result = evaluate(
+        policy.act,
+        env_cfg,
+        steps=config.eval_steps if steps is None else steps,
+        seed=EVAL_SEED_OFFSET + config.seed if seed is None else seed,
+    )
+    result.update(
+        algorithm=config.algorithm,
+        scenario=config.scenario,
+        train_seed=config.seed,
+        train_episodes=state["episode"],
+        complete=bool(state["complete"]),
+    )
+    if write:
+        atomic_write_json(Path(run_dir) / EVAL, result)
+    return result

@@ -1,0 +1,83 @@
+"""Trained actors as team policies (the shared protocol of :mod:`odg_env.policy`).
+
+A checkpoint holds one actor per agent; :func:`load_policy` takes those of one team and wraps them in a
+:class:`ActorPolicy` with ``act(obs (B, n_team, obs_dim)) -> (B, n_team, 2)``, deterministic (no
+exploration noise), in numpy. It needs no torch at ``act`` time and can be pickled.
+
+Example::
+
+    from fa_maddpg.policy import load_policy
+    defenders = load_policy("results/runs/3v3/fa_maddpg/seed0", team="defender")
+    actions = defenders.act(obs[:, :3])      # obs: (B, N, obs_dim) of a BatchedODG, defenders first
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fa_maddpg.checkpoint import load_checkpoint
+from fa_maddpg.config import TrainConfig
+from odg_env.policy import check_team
+
+
+class ActorPolicy:
+    """Deterministic stacked actors ``a_i = tanh(MLP_i(o_i))`` of ``n`` agents, in numpy.
+
+    Args:
+        weights: Per layer ``(n, in, out)`` weight arrays.
+        biases: Per layer ``(n, 1, out)`` bias arrays.
+        obs_dim: Expected observation length.
+        name: For error messages and leaderboards.
+    """
+
+    def __init__(
+        self,
+        weights: list[NDArray[np.float32]],
+        biases: list[NDArray[np.float32]],
+        obs_dim: int,
+        name: str = "actor",
+    ) -> None:
+        if len(weights) != len(biases) or not weights:
+            raise ValueError("weights and biases must be non-empty lists of the same length")
+        self.weights = [np.ascontiguousarray(w, dtype=np.float32) for w in weights]
+        self.biases = [np.ascontiguousarray(b, dtype=np.float32) for b in biases]
+        self.n_agents = self.weights[0].shape[0]
+        self.obs_dim = obs_dim
+        self.name = name
+
+    def act(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        x = np.asarray(obs, dtype=np.float32)
+        if x.ndim != 3 or x.shape[1:] != (self.n_agents, self.obs_dim):
+            raise ValueError(
+                f"{self.name}: obs must have shape (B, {self.n_agents}, {self.obs_dim}), got {x.shape}"
+            )
+        h = x.transpose(1, 0, 2)
+        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
+            h = np.maximum(h @ w + b, 0.0)
+        out = np.tanh(h @ self.weights[-1] + self.biases[-1])
+        return np.ascontiguousarray(out.transpose(1, 0, 2), dtype=np.float32)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Stateless and deterministic: nothing to reset."""
+
+
+def load_policy(path: str | os.PathLike[str], team: str = "all") -> ActorPolicy:
+    """The trained actors of ``team`` (``"defender"``, ``"attacker"`` or ``"all"``) from a checkpoint.
+
+    Args:
+        path: A run directory or its ``checkpoint.pt``.
+        team: Which agents; ``"all"`` gives every agent in global order (defenders first).
+    """
+    state = load_checkpoint(path)
+    config = TrainConfig.from_dict(state["config"])
+    env_cfg = config.env_config()
+    nd = env_cfg.n_defenders
+    sl = slice(None) if team == "all" else slice(0, nd) if check_team(team) == "defender" else slice(nd, None)
+    actors = state["learner"]["actors"]
+    weights = [actors[f"w{k}"][sl].numpy() for k in range(config.layers + 1)]
+    biases = [actors[f"b{k}"][sl].numpy() for k in range(config.layers + 1)]
+    name = f"{config.algorithm}-{config.scenario}-seed{config.seed}-{team}"
+    return ActorPolicy(weights, biases, env_cfg.obs_dim, name=name)
