@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env import physics, rules
 from odg_env.config import ODGConfig
-from odg_env.observations import global_state, observation_order, observe
+from odg_env.observations import ObservationPlan, global_state, observation_order
 from odg_env.rules import OUTCOMES, RUNNING, Events
 from odg_env.spawn import spawn
 
@@ -171,6 +171,18 @@ class BatchedODG:
         self.outcome = np.zeros(b, dtype=np.int8)
         self.rngs: list[np.random.Generator] = _as_rngs(None, b)
         self._needs_reset = np.ones(b, dtype=bool)
+        # Precomputed tables and constants of the step kernels.
+        lay = self.layout
+        self._action_shape = (b, n, 2)
+        self._force_col = lay.max_force[:, None]
+        self._force_scale = lay.inv_mass[:, None] * config.dt
+        self._contacts = physics.ContactPlan.build(
+            lay.soft_pairs, lay.radius_sum, lay.target_soft, lay.hit_radius
+        )
+        self._rules = rules.RulePlan.build(
+            lay.radius_sum, lay.hit_radius, lay.crash_pairs, config.n_defenders, config.freeze
+        )
+        self._observe = ObservationPlan(lay.obs_order, lay.sentinel, config.alive_flags)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -267,50 +279,53 @@ class BatchedODG:
         if self._needs_reset.any():
             worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
             raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
-        a = self.check_actions(actions)
+        a = np.asarray(actions)
+        if a.shape != self._action_shape or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+            self.check_actions(a)  # raises the precise error
         c, lay = self.config, self.layout
+        pos, vel, target = self.pos, self.vel, self.target
         alive0 = self.alive.copy()
+        all_alive = bool(alive0.all())
+        frozen = None if all_alive else ~alive0
 
-        # Forces at the positions before the step.
-        delta, dist = physics.pairwise_offsets(self.pos)
-        force = a * (lay.max_force[None, :, None] * alive0[..., None])
-        force += physics.contact_forces(
-            delta, dist, alive0, lay.soft_pairs, lay.radius_sum, c.contact_force, c.contact_margin
+        # Forces at the positions before the step (frozen agents' forces are never used).
+        force = np.minimum(np.maximum(a, -1.0), 1.0) * self._force_col
+        physics.plan_forces(
+            self._contacts,
+            pos,
+            target,
+            None if all_alive else alive0,
+            force,
+            c.contact_force,
+            c.contact_margin,
         )
-        if c.target_collides:
-            t_delta = self.pos - self.target[:, None, :]
-            t_dist = np.sqrt(t_delta[..., 0] ** 2 + t_delta[..., 1] ** 2)
-            t_force = physics.soft_contact(
-                t_delta, t_dist, lay.radius + c.target_radius, c.contact_force, c.contact_margin
-            )
-            force += t_force * (lay.target_soft[None, :] & alive0)[..., None]
-        pos, vel = physics.integrate(
-            self.pos, self.vel, force, alive0, lay.inv_mass, lay.max_speed, c.dt, c.damping
+        pos1, vel1 = physics.integrate_into(
+            pos, vel, force, frozen, 1.0 - c.damping, self._force_scale, lay.max_speed, c.dt
         )
 
         # Rules at the positions after the step.
-        _, dist1 = physics.pairwise_offsets(pos)
-        t_delta1 = pos - self.target[:, None, :]
-        target_dist = np.sqrt(t_delta1[..., 0] ** 2 + t_delta1[..., 1] ** 2)
-        events = rules.detect_events(
-            dist1, target_dist, alive0, lay.is_attacker, lay.radius_sum, lay.hit_radius,
-            lay.opponents, lay.crash_pairs, c.freeze,
-        )  # fmt: skip
-        rew = rules.rewards(dist1, target_dist, alive0, lay.is_attacker, events, c)
-        alive1 = alive0 & ~events.crashed
-        vel[events.crashed] = 0.0
+        rel1 = pos1 - target[:, None, :]
+        events, rew = rules.judge(self._rules, pos1, rel1, alive0, c)
+        crashed = events.crashed
+        if c.freeze:
+            alive1 = alive0 & ~crashed
+            np.copyto(vel1, 0.0, where=crashed[..., None])
+        else:
+            alive1 = alive0.copy()
         steps = self.steps + 1
-        code = rules.outcome(events, alive1, lay.is_attacker, steps, c.max_cycles)
+        code = rules.outcome_codes(events.hit_target, alive1, c.n_defenders, steps, c.max_cycles)
 
         ended = code != RUNNING
-        won = (code != RUNNING) & (code != rules.TIMEOUT)
-        terminated = alive0 & (events.crashed | won[:, None])
-        truncated = alive0 & ~terminated & (code == rules.TIMEOUT)[:, None]
+        won = ended & (code != rules.TIMEOUT)
+        terminated = crashed | won[:, None]
+        terminated &= alive0
+        truncated = (code == rules.TIMEOUT)[:, None] & alive0
+        truncated &= ~terminated
 
-        self.pos, self.vel, self.alive, self.steps, self.outcome = pos, vel, alive1, steps, code.copy()
+        self.pos, self.vel, self.alive, self.steps, self.outcome = pos1, vel1, alive1, steps, code.copy()
         self._needs_reset = ended
         return StepResult(
-            obs=self.observe(),
+            obs=self._observe(rel1, vel1, alive1),
             rewards=rew,
             terminated=terminated,
             truncated=truncated,
@@ -322,10 +337,7 @@ class BatchedODG:
     # ------------------------------------------------------------------ views
     def observe(self) -> NDArray[np.float32]:
         """``(B, N, obs_dim)`` observations of the current state."""
-        lay = self.layout
-        return observe(
-            self.pos, self.vel, self.alive, self.target, lay.obs_order, lay.sentinel, self.config.alive_flags
-        )
+        return self._observe(self.pos - self.target[:, None, :], self.vel, self.alive)
 
     def state(self) -> NDArray[np.float32]:
         """``(B, state_dim)`` global states (see :func:`odg_env.observations.global_state`)."""

@@ -7,15 +7,26 @@ All functions are pure and work on arrays with a leading batch axis ``B`` (world
 2. ``force += contact forces`` computed at the positions *before* the step;
 3. ``v <- v * (1 - damping)``; ``v <- v + force / mass * dt``; ``v`` clipped to ``max_speed``;
 4. ``p <- p + v * dt`` (semi-implicit: the new velocity moves the agent).
+
+Two forms are provided. :func:`pairwise_offsets`, :func:`contact_forces` and :func:`integrate` are the
+dense reference kernels over all ``N x N`` pairs. :class:`ContactPlan` with :func:`plan_forces` and
+:func:`integrate_into` is what the simulator runs: the same arithmetic, operation for operation, on
+the unordered pairs that can touch softly only (each computed once) plus the agent-target pairs,
+updating in place. Both give bitwise-identical results: every pair force is computed with the same
+floating-point operations, ``f_ji = -f_ij`` exactly, and each agent's forces are summed in the same
+order (partners in ascending index, as ``einsum`` does).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 
 
 def pairwise_offsets(pos: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -98,3 +109,168 @@ def integrate(
     keep = ~movable[..., None]
     new_pos = np.where(keep, pos, pos + new_vel * dt)
     return new_pos, np.where(keep, vel, new_vel)
+
+
+# ---------------------------------------------------------------------------------------- fast path
+@dataclass(frozen=True)
+class ContactPlan:
+    """Index tables for the soft contacts of one agent layout, built once by :meth:`build`.
+
+    The ``Q = P + T`` contact "pairs" are the ``P`` unordered agent pairs ``i < j`` that push each other
+    followed by the ``T`` agents that bounce off the target. Positions and the target are stacked into
+    one ``(B, N + 1, 2)`` array (the target is entity ``N``) and each pair's offset is
+    ``entity[first] - entity[second]``.
+
+    Attributes:
+        first, second: ``(Q,)`` entity indices of the pairs (``first < second``).
+        dist_min: ``(Q,)`` sums of radii (agent radius plus target radius for target pairs).
+        n_pairs: ``P``, the number of agent-agent pairs.
+        partner: ``(N, K)`` for agent ``i``, the pair index of its ``k``-th soft partner, in ascending
+            partner order; rows with fewer partners are padded with ``P``, a zero force.
+        sign: ``(N, K, 1)`` ``+1`` where agent ``i`` is the pair's first member, ``-1`` where it is the
+            second, ``0`` on padding.
+        padded: Whether any row of ``partner`` is padded.
+        target_agents: ``(T,)`` agents that bounce off the target.
+    """
+
+    first: IntArray
+    second: IntArray
+    dist_min: FloatArray
+    n_pairs: int
+    partner: IntArray
+    sign: FloatArray
+    padded: bool
+    target_agents: IntArray
+
+    @classmethod
+    def build(
+        cls,
+        soft_pairs: BoolArray,
+        radius_sum: FloatArray,
+        target_soft: BoolArray,
+        hit_radius: FloatArray,
+    ) -> ContactPlan:
+        """Tables for ``soft_pairs`` ``(N, N)`` and the agents ``target_soft`` ``(N,)``."""
+        n = soft_pairs.shape[0]
+        first, second = (v.astype(np.intp) for v in np.nonzero(np.triu(soft_pairs, k=1)))
+        target_agents = np.flatnonzero(target_soft).astype(np.intp)
+        p = len(first)
+        rows: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+        for k, (i, j) in enumerate(zip(first.tolist(), second.tolist(), strict=True)):
+            rows[i].append((j, k))
+            rows[j].append((i, k))
+        width = max(1, max(len(r) for r in rows))
+        partner = np.full((n, width), p, dtype=np.intp)
+        sign = np.zeros((n, width, 1))
+        for i, r in enumerate(rows):
+            for slot, (j, k) in enumerate(sorted(r)):
+                partner[i, slot] = k
+                sign[i, slot] = 1.0 if i < j else -1.0
+        return cls(
+            first=np.concatenate([first, target_agents]),
+            second=np.concatenate([second, np.full(len(target_agents), n, dtype=np.intp)]),
+            dist_min=np.concatenate([radius_sum[first, second], hit_radius[target_agents]]),
+            n_pairs=p,
+            partner=partner,
+            sign=sign,
+            padded=any(len(r) < width for r in rows),
+            target_agents=target_agents,
+        )
+
+
+def plan_forces(
+    plan: ContactPlan,
+    pos: FloatArray,
+    target: FloatArray,
+    alive: BoolArray | None,
+    force: FloatArray,
+    stiffness: float,
+    margin: float,
+) -> FloatArray:
+    """Add the soft contact forces, then the target contact forces, to ``force`` in place.
+
+    Bitwise equal to ``force + contact_forces(...)`` followed by ``+ target force`` of the dense
+    kernels for every live agent (frozen agents' forces are left unspecified: they do not move).
+
+    Args:
+        plan: Tables from :meth:`ContactPlan.build`.
+        pos: ``(B, N, 2)`` positions before the step; target: ``(B, 2)``.
+        alive: ``(B, N)`` live agents, or ``None`` when every agent is alive.
+        force: ``(B, N, 2)`` action forces, updated in place and returned.
+    """
+    p, q = plan.n_pairs, len(plan.dist_min)
+    if q == 0:
+        return force
+    entities = np.concatenate((pos, target[:, None, :]), axis=1)  # (B, N + 1, 2)
+    delta = np.take(entities, plan.first, axis=1)
+    delta -= np.take(entities, plan.second, axis=1)  # (B, Q, 2)
+    sq = delta * delta
+    dist = sq[..., 0] + sq[..., 1]
+    np.sqrt(dist, out=dist)
+    # penetration = logaddexp(0, -(dist - dist_min) / margin) * margin, as in soft_contact
+    # (-(a - b) is exactly b - a in IEEE arithmetic).
+    x = np.subtract(plan.dist_min, dist)
+    x /= margin
+    np.logaddexp(0.0, x, out=x)
+    x *= margin
+    x *= stiffness
+    np.copyto(dist, np.inf, where=dist <= 0.0)
+    x /= dist  # scale
+    if alive is not None and p:
+        x[:, :p] *= np.take(alive, plan.first[:p], axis=1) & np.take(alive, plan.second[:p], axis=1)
+    delta *= x[..., None]  # pair forces
+    if p:
+        pairs = delta[:, :p]
+        if plan.padded:
+            pairs = np.concatenate((pairs, np.zeros_like(delta[:, :1])), axis=1)
+        each = np.take(pairs, plan.partner, axis=1)  # (B, N, K, 2)
+        each *= plan.sign
+        total = each[:, :, 0]
+        for k in range(1, each.shape[2]):
+            total += each[:, :, k]
+        force += total
+    if q > p:
+        force[:, plan.target_agents] += delta[:, p:]
+    return force
+
+
+def integrate_into(
+    pos: FloatArray,
+    vel: FloatArray,
+    force: FloatArray,
+    frozen: BoolArray | None,
+    vel_scale: float,
+    force_scale: FloatArray,
+    max_speed: FloatArray,
+    dt: float,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`integrate` with its constants folded, reusing ``force`` as scratch space.
+
+    Args:
+        pos, vel: ``(B, N, 2)``, left unchanged.
+        force: ``(B, N, 2)``, overwritten.
+        frozen: ``(B, N)`` agents that keep their position and velocity, or ``None`` for none.
+        vel_scale: ``1 - damping``.
+        force_scale: ``(N, 1)`` ``inv_mass * dt``.
+        max_speed: ``(N,)``.
+
+    Returns:
+        New ``(pos, vel)`` arrays, bitwise equal to :func:`integrate`'s.
+    """
+    new_vel = vel * vel_scale
+    force *= force_scale
+    new_vel += force
+    sq = np.multiply(new_vel, new_vel, out=force)
+    speed = sq[..., 0] + sq[..., 1]
+    np.sqrt(speed, out=speed)
+    np.copyto(speed, np.inf, where=speed <= 0.0)
+    np.divide(max_speed, speed, out=speed)
+    np.minimum(speed, 1.0, out=speed)
+    new_vel *= speed[..., None]
+    new_pos = new_vel * dt
+    new_pos += pos
+    if frozen is not None:
+        keep = frozen[..., None]
+        np.copyto(new_pos, pos, where=keep)
+        np.copyto(new_vel, vel, where=keep)
+    return new_pos, new_vel
