@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from fa_maddpg.checkpoint import load_checkpoint
 from fa_maddpg.config import TrainConfig
+from odg_env.config import ODGConfig
 from odg_env.policy import check_team
 
 
@@ -81,3 +82,33 @@ def load_policy(path: str | os.PathLike[str], team: str = "all") -> ActorPolicy:
     biases = [actors[f"b{k}"][sl].numpy() for k in range(config.layers + 1)]
     name = f"{config.algorithm}-{config.scenario}-seed{config.seed}-{team}"
     return ActorPolicy(weights, biases, env_cfg.obs_dim, name=name)
+
+
+#: Environment variable naming the checkpoint that :func:`checkpoint_policy` loads.
+CHECKPOINT_ENV = "FA_MADDPG_CHECKPOINT"
+
+
+def checkpoint_policy(config: ODGConfig, team: str) -> ActorPolicy:
+    """A policy factory ``(config, team) -> Policy`` for ``odg_env.evaluation`` and the leaderboard.
+
+    Loads the run named by the environment variable ``FA_MADDPG_CHECKPOINT``, for example::
+
+        FA_MADDPG_CHECKPOINT=results/runs/3v3/fa_maddpg/seed0 \\
+            odg-env leaderboard --team defender fa_maddpg.policy:checkpoint_policy
+
+    Raises:
+        ValueError: if the variable is unset or the game's team sizes differ from the run's.
+    """
+    path = os.environ.get(CHECKPOINT_ENV)
+    if not path:
+        raise ValueError(f"set {CHECKPOINT_ENV} to a run directory or checkpoint.pt")
+    run = TrainConfig.from_dict(load_checkpoint(path)["config"]).env_config()
+    if (run.n_defenders, run.n_attackers) != (
+        config.n_defenders,
+        config.n_attackers,
+    ) or run.obs_dim != config.obs_dim:
+        raise ValueError(
+            f"{path} was trained for {run.n_defenders}v{run.n_attackers} (obs_dim {run.obs_dim}), "
+            f"the game is {config.n_defenders}v{config.n_attackers} (obs_dim {config.obs_dim})"
+        )
+    return load_policy(path, team)

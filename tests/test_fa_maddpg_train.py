@@ -250,3 +250,18 @@ def test_evaluate_run_writes_eval_json(tmp_path):
     ev = evaluate_run(cfg.out_dir)
     assert ev["crash_mode"] == "freeze" and ev["steps"] == cfg.eval_steps and ev["seed"] == 10_000
     assert json.loads((tmp_path / "run" / "eval.json").read_text())["episodes"] == ev["episodes"]
+
+
+def test_checkpoint_policy_plays_in_the_shared_evaluation(tmp_path, monkeypatch):
+    from odg_env.evaluation import evaluate as shared_evaluate
+
+    cfg = tiny(tmp_path, episodes=4)
+    train(cfg)
+    monkeypatch.setenv("FA_MADDPG_CHECKPOINT", cfg.out_dir)
+    res = shared_evaluate("fa_maddpg.policy:checkpoint_policy", "random", cfg.env_config(), episodes=8, seed=0)
+    assert res is not None
+    monkeypatch.setenv("FA_MADDPG_CHECKPOINT", cfg.out_dir)
+    with pytest.raises(ValueError, match="3v3"):
+        from fa_maddpg.policy import checkpoint_policy
+
+        checkpoint_policy(ODGConfig.from_kwargs(preset="4v3"), "defender")

@@ -1,0 +1,110 @@
+"""Speed of the fa_maddpg trainer (a benchmark script, not a test).
+
+Measures:
+
+1. a full training run (default: FA-MADDPG, 3v3, 8000 episodes, the paper's hyperparameters, one
+   torch thread): wall time, environment steps per second and gradient updates per second;
+2. one MADDPG update of every agent (critics, actors, targets; batch 1024), batched over agents
+   (:func:`fa_maddpg.maddpg.update`) against the same math as a per-agent loop
+   (:func:`fa_maddpg.looped.looped_update`), and their ratio.
+
+Usage::
+
+    python benchmarks/bench_maddpg.py                      # both parts
+    python benchmarks/bench_maddpg.py --episodes 500       # a shorter training run
+    python benchmarks/bench_maddpg.py --skip-train --scenario 3v5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import tempfile
+import time
+
+import numpy as np
+import torch
+
+from fa_maddpg.config import TrainConfig
+from fa_maddpg.looped import LoopedMADDPG, looped_update
+from fa_maddpg.maddpg import MADDPG, TensorBatch, update
+from fa_maddpg.train import train
+from odg_env import ODGConfig
+
+
+def bench_update(scenario: str, batch_size: int, repeats: int, seed: int = 0) -> dict[str, float]:
+    """Seconds per full update, batched and looped, on the same random batch."""
+    env = ODGConfig.from_kwargs(preset=scenario)
+    n, d = env.n_agents, env.obs_dim
+    rng = np.random.default_rng(seed)
+    b = TensorBatch(
+        obs=torch.tensor(rng.normal(size=(batch_size, n, d)), dtype=torch.float32),
+        act=torch.tensor(rng.uniform(-1, 1, (batch_size, n, 2)), dtype=torch.float32),
+        rew=torch.tensor(rng.normal(size=(batch_size, n)), dtype=torch.float32),
+        next_obs=torch.tensor(rng.normal(size=(batch_size, n, d)), dtype=torch.float32),
+        done=torch.zeros(batch_size, n),
+        alive=torch.ones(batch_size, n),
+        next_alive=torch.ones(batch_size, n),
+    )
+    m = MADDPG.create(n, d, 64, 2, 0.01, 0.01, torch.Generator().manual_seed(seed))
+    lm = LoopedMADDPG.from_batched(m, 0.01, 0.01)
+
+    def timed(fn: object) -> float:
+        fn()  # type: ignore[operator]
+        t = time.perf_counter()
+        for _ in range(repeats):
+            fn()  # type: ignore[operator]
+        return (time.perf_counter() - t) / repeats
+
+    batched = timed(lambda: update(m, b, 0.95, 0.01, 0.5))
+    looped = timed(lambda: looped_update(lm, b, 0.95, 0.01, 0.5))
+    return {
+        "scenario": scenario,
+        "n_agents": n,
+        "batch_size": batch_size,
+        "batched_update_ms": 1e3 * batched,
+        "looped_update_ms": 1e3 * looped,
+        "batched_updates_per_s": 1.0 / batched,
+        "speedup": looped / batched,
+    }
+
+
+def bench_train(scenario: str, episodes: int, algorithm: str) -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = TrainConfig(
+            algorithm=algorithm,  # type: ignore[arg-type]
+            scenario=scenario,
+            episodes=episodes,
+            out_dir=tmp,
+            progress=False,
+            checkpoint_every=0,
+        )
+        s = train(cfg)
+    return {"scenario": scenario, "algorithm": algorithm, **s}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="3v3")
+    p.add_argument("--algorithm", default="fa_maddpg")
+    p.add_argument("--episodes", type=int, default=8000)
+    p.add_argument("--batch-size", type=int, default=1024)
+    p.add_argument("--repeats", type=int, default=30)
+    p.add_argument("--skip-train", action="store_true")
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    out: dict[str, object] = {
+        "machine": {"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
+                    "threads": args.threads},  # fmt: skip
+        "update": bench_update(args.scenario, args.batch_size, args.repeats),
+    }
+    print(json.dumps(out["update"], indent=2), flush=True)
+    if not args.skip_train:
+        out["train"] = bench_train(args.scenario, args.episodes, args.algorithm)
+        print(json.dumps(out["train"], indent=2), flush=True)
+
+
+if __name__ == "__main__":
+    main()
