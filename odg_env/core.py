@@ -176,6 +176,7 @@ class BatchedODG:
         self._action_shape = (b, n, 2)
         self._force_col = lay.max_force[:, None]
         self._force_scale = lay.inv_mass[:, None] * config.dt
+        self._max_speed = lay.max_speed[:, None]
         self._contacts = physics.ContactPlan.build(
             lay.soft_pairs, lay.radius_sum, lay.target_soft, lay.hit_radius
         )
@@ -282,38 +283,51 @@ class BatchedODG:
         a = np.asarray(actions)
         if a.shape != self._action_shape or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
             self.check_actions(a)  # raises the precise error
-        c, lay = self.config, self.layout
-        pos, vel, target = self.pos, self.vel, self.target
+        c = self.config
+        b, n = self._action_shape[:2]
+        target = self.target
         alive0 = self.alive.copy()
         all_alive = bool(alive0.all())
-        frozen = None if all_alive else ~alive0
+        alive_t = alive0.T
+        frozen = None if all_alive else ~alive_t
+
+        # World-minor working copies: (2, N, B), the target as entity N.
+        entities = np.empty((2, n + 1, b))
+        pos_t = entities[:, :n]
+        pos_t[...] = self.pos.transpose(2, 1, 0)
+        entities[:, n] = target.T
+        vel_t = np.ascontiguousarray(self.vel.transpose(2, 1, 0))
 
         # Forces at the positions before the step (frozen agents' forces are never used).
-        force = np.minimum(np.maximum(a, -1.0), 1.0) * self._force_col
+        force = np.empty((2, n, b))
+        np.maximum(a.transpose(2, 1, 0), -1.0, out=force)
+        np.minimum(force, 1.0, out=force)
+        force *= self._force_col
         physics.plan_forces(
             self._contacts,
-            pos,
-            target,
-            None if all_alive else alive0,
+            entities,
+            None if all_alive else alive_t,
             force,
             c.contact_force,
             c.contact_margin,
         )
         pos1, vel1 = physics.integrate_into(
-            pos, vel, force, frozen, 1.0 - c.damping, self._force_scale, lay.max_speed, c.dt
+            pos_t, vel_t, force, frozen, 1.0 - c.damping, self._force_scale, self._max_speed, c.dt
         )
 
         # Rules at the positions after the step.
-        rel1 = pos1 - target[:, None, :]
-        events, rew = rules.judge(self._rules, pos1, rel1, alive0, c)
+        events, rew, any_hit, attackers_left = rules.judge(self._rules, pos1, target, alive0, c)
         crashed = events.crashed
         if c.freeze:
             alive1 = alive0 & ~crashed
-            np.copyto(vel1, 0.0, where=crashed[..., None])
+            np.copyto(vel1, 0.0, where=crashed.T)
         else:
             alive1 = alive0.copy()
         steps = self.steps + 1
-        code = rules.outcome_codes(events.hit_target, alive1, c.n_defenders, steps, c.max_cycles)
+        code = rules.outcome_codes(any_hit, attackers_left, steps, c.max_cycles)
+        rel1 = pos1 - target.T[:, None, :]
+        pos1 = np.ascontiguousarray(pos1.transpose(2, 1, 0))
+        vel1 = np.ascontiguousarray(vel1.transpose(2, 1, 0))
 
         ended = code != RUNNING
         won = ended & (code != rules.TIMEOUT)
@@ -325,7 +339,7 @@ class BatchedODG:
         self.pos, self.vel, self.alive, self.steps, self.outcome = pos1, vel1, alive1, steps, code.copy()
         self._needs_reset = ended
         return StepResult(
-            obs=self._observe(rel1, vel1, alive1),
+            obs=self._observe(rel1.transpose(2, 1, 0), vel1, alive1),
             rewards=rew,
             terminated=terminated,
             truncated=truncated,
@@ -337,7 +351,8 @@ class BatchedODG:
     # ------------------------------------------------------------------ views
     def observe(self) -> NDArray[np.float32]:
         """``(B, N, obs_dim)`` observations of the current state."""
-        return self._observe(self.pos - self.target[:, None, :], self.vel, self.alive)
+        rel_t = self.pos.transpose(2, 1, 0) - self.target.T[:, None, :]
+        return self._observe(rel_t.transpose(2, 1, 0), self.vel, self.alive)
 
     def state(self) -> NDArray[np.float32]:
         """``(B, state_dim)`` global states (see :func:`odg_env.observations.global_state`)."""

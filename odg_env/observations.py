@@ -78,8 +78,9 @@ class ObservationPlan:
     """One gather that builds every observation, precomputed for a layout.
 
     :func:`observe` in two moves: the per-agent pieces (relative position, velocity, relative position
-    or sentinel, alive bit) are cast to float32 into one ``(B, S)`` source row per world, then a single
-    fancy index picks each agent's observation out of it.
+    or sentinel) are cast to float32 into one source row per world, then a single fancy index picks
+    each agent's observation out of it. Each ``(x, y)`` float32 pair moves as one 8-byte word, which
+    halves the gather.
 
     Args:
         order: ``(N, N - 1)`` from :func:`observation_order`.
@@ -90,16 +91,13 @@ class ObservationPlan:
     def __init__(self, order: NDArray[np.intp], sentinel: NDArray[np.float64], alive_flags: bool) -> None:
         n = order.shape[0]
         self.n_agents = n
+        self.order = order
         self.alive_flags = alive_flags
-        self.sentinel = np.asarray(sentinel, dtype=np.float64).astype(np.float32)
-        self.width = 7 * n if alive_flags else 6 * n  # rel | vel | rel or sentinel | alive
-        others = np.stack([4 * n + 2 * order, 4 * n + 2 * order + 1], axis=2).reshape(n, -1)
+        self.sentinel = np.asarray(sentinel, dtype=np.float64).astype(np.float32).view(np.int64)[0]
+        # Source words per world: rel (N) | vel (N) | rel or sentinel (N).
         own = np.arange(n)[:, None]
-        parts = [2 * own, 2 * own + 1, 2 * n + 2 * own, 2 * n + 2 * own + 1, others]
-        if alive_flags:
-            parts.append(6 * n + order)
-        self.columns = np.concatenate(parts, axis=1).reshape(-1).astype(np.intp)
-        self.obs_dim = self.columns.size // n
+        self.columns = np.concatenate([own, n + own, 2 * n + order], axis=1).reshape(-1).astype(np.intp)
+        self.obs_dim = 4 + 2 * (n - 1) + ((n - 1) if alive_flags else 0)
 
     def __call__(
         self, rel: NDArray[np.float64], vel: NDArray[np.float64], alive: NDArray[np.bool_]
@@ -107,20 +105,23 @@ class ObservationPlan:
         """Observations (bitwise equal to :func:`observe`) from positions relative to the target.
 
         Args:
-            rel: ``(B, N, 2)`` positions minus the world's target.
-            vel: ``(B, N, 2)``.
+            rel: ``(B, N, 2)`` positions minus the world's target (any memory layout).
+            vel: ``(B, N, 2)`` (any memory layout).
             alive: ``(B, N)``.
 
         Returns:
             A new ``(B, N, obs_dim)`` float32 array.
         """
         b, n = alive.shape
-        src = np.empty((b, self.width), dtype=np.float32)
-        src[:, : 2 * n] = rel.reshape(b, 2 * n)
-        src[:, 2 * n : 4 * n] = vel.reshape(b, 2 * n)
-        masked = src[:, 4 * n : 6 * n]
-        masked[...] = src[:, : 2 * n]
-        np.copyto(masked.reshape(b, n, 2), self.sentinel, where=~alive[:, :, None])
-        if self.alive_flags:
-            src[:, 6 * n :] = alive
-        return src[:, self.columns].reshape(b, n, self.obs_dim)
+        words = np.empty((b, 3, n), dtype=np.int64)
+        pairs = words.view(np.float32).reshape(b, 3, n, 2)
+        pairs[:, 0] = rel
+        pairs[:, 1] = vel
+        words[:, 2] = words[:, 0]
+        np.copyto(words[:, 2], self.sentinel, where=~alive)
+        gathered = np.take(words.reshape(b, 3 * n), self.columns, axis=1)  # C order, unlike [:, cols]
+        main = gathered.view(np.float32).reshape(b, n, 2 * n + 2)
+        if not self.alive_flags:
+            return main
+        flags = alive[:, self.order]  # (B, N, N - 1)
+        return np.concatenate((main, flags), axis=2, dtype=np.float32)

@@ -125,11 +125,10 @@ class ContactPlan:
         first, second: ``(Q,)`` entity indices of the pairs (``first < second``).
         dist_min: ``(Q,)`` sums of radii (agent radius plus target radius for target pairs).
         n_pairs: ``P``, the number of agent-agent pairs.
-        partner: ``(N, K)`` for agent ``i``, the pair index of its ``k``-th soft partner, in ascending
-            partner order; rows with fewer partners are padded with ``P``, a zero force.
-        sign: ``(N, K, 1)`` ``+1`` where agent ``i`` is the pair's first member, ``-1`` where it is the
-            second, ``0`` on padding.
-        padded: Whether any row of ``partner`` is padded.
+        partner: ``(N, K)`` for agent ``i``, its ``k``-th soft partner (ascending partner order) as an
+            index into the signed pair forces ``[+f_0 .. +f_{P-1}, -f_0 .. -f_{P-1}, 0]``: ``k`` where
+            ``i`` is the pair's first member, ``P + k`` where it is the second; rows with fewer partners
+            are padded with ``2 P``, a zero force.
         target_agents: ``(T,)`` agents that bounce off the target.
     """
 
@@ -138,8 +137,6 @@ class ContactPlan:
     dist_min: FloatArray
     n_pairs: int
     partner: IntArray
-    sign: FloatArray
-    padded: bool
     target_agents: IntArray
 
     @classmethod
@@ -160,28 +157,23 @@ class ContactPlan:
             rows[i].append((j, k))
             rows[j].append((i, k))
         width = max(1, max(len(r) for r in rows))
-        partner = np.full((n, width), p, dtype=np.intp)
-        sign = np.zeros((n, width, 1))
+        partner = np.full((n, width), 2 * p, dtype=np.intp)
         for i, r in enumerate(rows):
             for slot, (j, k) in enumerate(sorted(r)):
-                partner[i, slot] = k
-                sign[i, slot] = 1.0 if i < j else -1.0
+                partner[i, slot] = k if i < j else p + k
         return cls(
             first=np.concatenate([first, target_agents]),
             second=np.concatenate([second, np.full(len(target_agents), n, dtype=np.intp)]),
             dist_min=np.concatenate([radius_sum[first, second], hit_radius[target_agents]]),
             n_pairs=p,
             partner=partner,
-            sign=sign,
-            padded=any(len(r) < width for r in rows),
             target_agents=target_agents,
         )
 
 
 def plan_forces(
     plan: ContactPlan,
-    pos: FloatArray,
-    target: FloatArray,
+    entities: FloatArray,
     alive: BoolArray | None,
     force: FloatArray,
     stiffness: float,
@@ -189,27 +181,29 @@ def plan_forces(
 ) -> FloatArray:
     """Add the soft contact forces, then the target contact forces, to ``force`` in place.
 
-    Bitwise equal to ``force + contact_forces(...)`` followed by ``+ target force`` of the dense
-    kernels for every live agent (frozen agents' forces are left unspecified: they do not move).
+    Everything is laid out world-minor (``(2, N, B)``: coordinate, agent, world) so that every
+    operation runs over long contiguous rows whatever ``N``. Bitwise equal to
+    ``force + contact_forces(...)`` followed by ``+ target force`` of the dense kernels for every live
+    agent (frozen agents' forces are left unspecified: they do not move).
 
     Args:
         plan: Tables from :meth:`ContactPlan.build`.
-        pos: ``(B, N, 2)`` positions before the step; target: ``(B, 2)``.
-        alive: ``(B, N)`` live agents, or ``None`` when every agent is alive.
-        force: ``(B, N, 2)`` action forces, updated in place and returned.
+        entities: ``(2, N + 1, B)`` positions before the step, the target as entity ``N``.
+        alive: ``(N, B)`` live agents, or ``None`` when every agent is alive.
+        force: ``(2, N, B)`` action forces, updated in place and returned.
     """
     p, q = plan.n_pairs, len(plan.dist_min)
     if q == 0:
         return force
-    entities = np.concatenate((pos, target[:, None, :]), axis=1)  # (B, N + 1, 2)
+    b = entities.shape[2]
     delta = np.take(entities, plan.first, axis=1)
-    delta -= np.take(entities, plan.second, axis=1)  # (B, Q, 2)
+    delta -= np.take(entities, plan.second, axis=1)  # (2, Q, B)
     sq = delta * delta
-    dist = sq[..., 0] + sq[..., 1]
+    dist = np.add(sq[0], sq[1], out=sq[0])  # (Q, B)
     np.sqrt(dist, out=dist)
     # penetration = logaddexp(0, -(dist - dist_min) / margin) * margin, as in soft_contact
     # (-(a - b) is exactly b - a in IEEE arithmetic).
-    x = np.subtract(plan.dist_min, dist)
+    x = np.subtract(plan.dist_min[:, None], dist)
     x /= margin
     np.logaddexp(0.0, x, out=x)
     x *= margin
@@ -217,20 +211,26 @@ def plan_forces(
     np.copyto(dist, np.inf, where=dist <= 0.0)
     x /= dist  # scale
     if alive is not None and p:
-        x[:, :p] *= np.take(alive, plan.first[:p], axis=1) & np.take(alive, plan.second[:p], axis=1)
-    delta *= x[..., None]  # pair forces
+        x[:p] *= np.take(alive, plan.first[:p], axis=0) & np.take(alive, plan.second[:p], axis=0)
     if p:
-        pairs = delta[:, :p]
-        if plan.padded:
-            pairs = np.concatenate((pairs, np.zeros_like(delta[:, :1])), axis=1)
-        each = np.take(pairs, plan.partner, axis=1)  # (B, N, K, 2)
-        each *= plan.sign
+        # [+f | -f | 0]: each agent gathers its partners' forces with the right sign.
+        signed = np.empty((2, 2 * p + 1, b))
+        np.multiply(delta[:, :p], x[:p], out=signed[:, :p])
+        np.negative(signed[:, :p], out=signed[:, p : 2 * p])
+        signed[:, 2 * p] = 0.0
+        each = np.take(signed, plan.partner, axis=1)  # (2, N, K, B)
         total = each[:, :, 0]
         for k in range(1, each.shape[2]):
             total += each[:, :, k]
         force += total
     if q > p:
-        force[:, plan.target_agents] += delta[:, p:]
+        t_force = delta[:, p:]
+        t_force *= x[p:]
+        ta = plan.target_agents
+        if ta[-1] - ta[0] == len(ta) - 1:  # a contiguous range (the defenders): a cheap slice
+            force[:, ta[0] : ta[-1] + 1] += t_force
+        else:
+            force[:, ta] += t_force
     return force
 
 
@@ -244,33 +244,32 @@ def integrate_into(
     max_speed: FloatArray,
     dt: float,
 ) -> tuple[FloatArray, FloatArray]:
-    """:func:`integrate` with its constants folded, reusing ``force`` as scratch space.
+    """:func:`integrate` on world-minor arrays, with its constants folded; ``force`` is scratch space.
 
     Args:
-        pos, vel: ``(B, N, 2)``, left unchanged.
-        force: ``(B, N, 2)``, overwritten.
-        frozen: ``(B, N)`` agents that keep their position and velocity, or ``None`` for none.
+        pos, vel: ``(2, N, B)``, left unchanged.
+        force: ``(2, N, B)``, overwritten.
+        frozen: ``(N, B)`` agents that keep their position and velocity, or ``None`` for none.
         vel_scale: ``1 - damping``.
         force_scale: ``(N, 1)`` ``inv_mass * dt``.
-        max_speed: ``(N,)``.
+        max_speed: ``(N, 1)``.
 
     Returns:
-        New ``(pos, vel)`` arrays, bitwise equal to :func:`integrate`'s.
+        New ``(pos, vel)`` arrays, ``(2, N, B)``, bitwise equal to :func:`integrate`'s.
     """
     new_vel = vel * vel_scale
     force *= force_scale
     new_vel += force
     sq = np.multiply(new_vel, new_vel, out=force)
-    speed = sq[..., 0] + sq[..., 1]
+    speed = np.add(sq[0], sq[1], out=sq[0])
     np.sqrt(speed, out=speed)
     np.copyto(speed, np.inf, where=speed <= 0.0)
     np.divide(max_speed, speed, out=speed)
     np.minimum(speed, 1.0, out=speed)
-    new_vel *= speed[..., None]
+    new_vel *= speed
     new_pos = new_vel * dt
     new_pos += pos
     if frozen is not None:
-        keep = frozen[..., None]
-        np.copyto(new_pos, pos, where=keep)
-        np.copyto(new_vel, vel, where=keep)
+        np.copyto(new_pos, pos, where=frozen)
+        np.copyto(new_vel, vel, where=frozen)
     return new_pos, new_vel

@@ -212,111 +212,157 @@ class RulePlan:
         )
 
 
-def _block_dist(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``(B, n, m)`` centre distances between ``(B, n, 2)`` and ``(B, m, 2)`` positions."""
-    delta = a[:, :, None, :] - b[:, None, :, :]
-    np.multiply(delta, delta, out=delta)
-    dist = delta[..., 0] + delta[..., 1]
-    return np.sqrt(dist, out=dist)
+def row_sum(terms: list[FloatArray | None]) -> FloatArray:
+    """The sum of ``terms`` (``None`` is an exact zero) in the order of numpy's ``np.add.reduce``.
+
+    numpy sums a contiguous row of ``n`` floats with its pairwise scheme: sequentially when
+    ``n < 8``, else in eight interleaved partial sums combined as a tree, halving blocks longer than
+    128. Reproducing that order on whole arrays keeps the world-minor kernels bitwise equal to
+    ``x.sum(axis=-1)`` over rows laid out like ``terms``.
+    """
+    n = len(terms)
+    if n < 8:
+        total: FloatArray | None = None
+        for t in terms:
+            total = t if total is None else (total if t is None else total + t)
+        return np.zeros(()) if total is None else np.asarray(total)
+    if n <= 128:
+        acc = list(terms[:8])
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                acc[j] = _add(acc[j], terms[i + j])
+            i += 8
+        res = _add(
+            _add(_add(acc[0], acc[1]), _add(acc[2], acc[3])), _add(_add(acc[4], acc[5]), _add(acc[6], acc[7]))
+        )
+        for t in terms[i:]:
+            res = _add(res, t)
+        return np.zeros(()) if res is None else np.asarray(res)
+    half = n // 2
+    half -= half % 8
+    return np.asarray(row_sum(terms[:half]) + row_sum(terms[half:]))
 
 
-def _same_team_touch(pos: FloatArray, alive: BoolArray, radius: FloatArray) -> BoolArray:
-    touch = _block_dist(pos, pos) < radius
-    touch &= alive[:, :, None]
-    touch &= alive[:, None, :]
-    return touch
+def _add(a: FloatArray | None, b: FloatArray | None) -> FloatArray | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return a + b
 
 
 def judge(
     plan: RulePlan,
-    pos: FloatArray,
-    rel: FloatArray,
+    pt: FloatArray,
+    target: FloatArray,
     alive0: BoolArray,
     config: ODGConfig,
-) -> tuple[Events, FloatArray]:
-    """:func:`detect_events` and :func:`rewards` in one pass over the pairs the rules need.
+) -> tuple[Events, FloatArray, BoolArray, BoolArray]:
+    """:func:`detect_events`, :func:`rewards` and the inputs of :func:`outcome` in one pass.
 
-    Bitwise equal to the dense kernels (the same operations in the same order on the same values;
-    sums over opponents run over the same zero-padded rows).
+    Only the pairs the rules need are evaluated, laid out world-minor (``(.., B)``) so that every
+    operation runs over long contiguous rows. Bitwise equal to the dense kernels: the same
+    operations in the same order on the same values (sums follow :func:`row_sum`).
 
     Args:
         plan: Constants from :meth:`RulePlan.build`.
-        pos: ``(B, N, 2)`` positions after the step.
-        rel: ``(B, N, 2)`` positions after the step relative to the target.
+        pt: ``(2, N, B)`` positions after the step (world-minor); target: ``(B, 2)``.
         alive0: ``(B, N)`` agents alive at the start of the step.
 
     Returns:
-        The step's events and ``(B, N)`` rewards.
+        The step's events, ``(B, N)`` rewards, ``(B,)`` worlds where an attacker hit the target and
+        ``(B,)`` worlds with a live attacker after the step's crashes.
     """
     b, n = alive0.shape
     nd = plan.n_defenders
-    def0, att0 = alive0[:, :nd], alive0[:, nd:]
-    dist = _block_dist(pos[:, :nd], pos[:, nd:])  # (B, nd, na)
-    duel = dist < plan.radius_da
-    duel &= def0[:, :, None]
-    duel &= att0[:, None, :]
+    na = n - nd
+    at = alive0.T  # (N, B)
+    def0, att0 = at[:nd], at[nd:]
+    delta = pt[:, :nd, None, :] - pt[:, None, nd:, :]  # (2, nd, na, B)
+    np.multiply(delta, delta, out=delta)
+    dist = np.add(delta[0], delta[1], out=delta[0])
+    np.sqrt(dist, out=dist)  # (nd, na, B)
+    duel = dist < plan.radius_da[:, :, None]
+    duel &= def0[:, None, :]
+    duel &= att0[None, :, :]
     contacts = np.zeros((b, n, n), dtype=bool)
-    contacts[:, :nd, nd:] = duel
-    contacts[:, nd:, :nd] = duel.transpose(0, 2, 1)
-    def_hit = duel.any(axis=2)  # (B, nd)
-    att_hit = duel.any(axis=1)  # (B, na)
     crashed = np.zeros((b, n), dtype=bool)
-    if plan.freeze and plan.crash_da:
-        crashed[:, :nd] = def_hit
-        crashed[:, nd:] = att_hit
+    intercepted = np.zeros((b, n), dtype=bool)
+    defender_hit = np.zeros((b, n), dtype=bool)
+    any_duel = bool(duel.any())
+    if any_duel:
+        contacts[:, :nd, nd:] = duel.transpose(2, 0, 1)
+        contacts[:, nd:, :nd] = duel.transpose(2, 1, 0)
+        def_hit = duel.any(axis=1)  # (nd, B)
+        att_hit = duel.any(axis=0)  # (na, B)
+        defender_hit[:, :nd] = def_hit.T
+        intercepted[:, nd:] = att_hit.T
+        if plan.freeze and plan.crash_da:
+            crashed[:, :nd] = def_hit.T
+            crashed[:, nd:] = att_hit.T
     for block, radius in ((slice(0, nd), plan.radius_dd), (slice(nd, n), plan.radius_aa)):
         if radius is not None:
-            touch = _same_team_touch(pos[:, block], alive0[:, block], radius)
-            contacts[:, block, block] = touch
-            if plan.freeze:
-                crashed[:, block] |= touch.any(axis=2)
-    sq = rel[:, nd:] * rel[:, nd:]
-    target_dist = sq[..., 0] + sq[..., 1]  # (B, na), attackers only
-    np.sqrt(target_dist, out=target_dist)
-    hit = target_dist < plan.hit_radius
+            p = pt[:, block]
+            d2 = p[:, :, None, :] - p[:, None, :, :]
+            np.multiply(d2, d2, out=d2)
+            same = np.add(d2[0], d2[1], out=d2[0])
+            np.sqrt(same, out=same)
+            touch = same < radius[:, :, None]
+            touch &= at[block, None, :]
+            touch &= at[None, block, :]
+            if touch.any():
+                contacts[:, block, block] = touch.transpose(2, 0, 1)
+                if plan.freeze:
+                    crashed[:, block] |= touch.any(axis=1).T
+    rel = pt[:, nd:] - target.T[:, None, :]  # (2, na, B)
+    np.multiply(rel, rel, out=rel)
+    target_dist = np.add(rel[0], rel[1], out=rel[0])
+    np.sqrt(target_dist, out=target_dist)  # (na, B)
+    hit = target_dist < plan.hit_radius[:, None]
     hit &= att0
+    any_hit = hit.any(axis=0)  # (B,)
     hit_target = np.zeros((b, n), dtype=bool)
-    hit_target[:, nd:] = hit
-    intercepted = np.zeros((b, n), dtype=bool)
-    intercepted[:, nd:] = att_hit
-    defender_hit = np.zeros((b, n), dtype=bool)
-    defender_hit[:, :nd] = def_hit
+    if any_hit.any():
+        hit_target[:, nd:] = hit.T
     events = Events(contacts, crashed, hit_target, intercepted, defender_hit)
 
     # Attackers: -d(i, target) + min over live defenders + hit bonus - interception penalty.
-    to_def = np.where(def0[:, :, None], dist, np.inf).min(axis=1)  # (B, na)
+    to_def = np.where(def0[:, None, :], dist, np.inf).min(axis=0)  # (na, B)
     np.copyto(to_def, 0.0, where=to_def == np.inf)
     r_att = np.negative(target_dist)
     r_att += to_def
     r_att += config.target_hit_reward * hit
-    r_att -= config.intercept_penalty * att_hit
-    # Defenders.
-    nearest_att = np.where(att0, target_dist, np.inf).min(axis=1, keepdims=True)  # (B, 1)
+    if any_duel:
+        r_att -= config.intercept_penalty * att_hit
+    # Defenders: nearest attacker's distance to the target, penalties, distances to live attackers
+    # summed over a row of all N agents with zeros for defenders (as rewards() does).
+    nearest_att = np.where(att0, target_dist, np.inf).min(axis=0)  # (B,)
     np.copyto(nearest_att, 0.0, where=nearest_att == np.inf)
-    # sum_j d(i, attacker_j) over a row of all N agents with zeros for defenders, like rewards().
-    padded = np.zeros((b, nd, n))
-    np.copyto(padded[:, :, nd:], dist, where=att0[:, None, :])
-    sum_att = padded.sum(axis=2)  # (B, nd)
-    r_def = nearest_att - config.defender_target_penalty * hit.any(axis=1, keepdims=True)
+    masked = np.where(att0[None, :, :], dist, 0.0)  # (nd, na, B)
+    sum_att = row_sum([None] * nd + list(masked.transpose(1, 0, 2)))  # (nd, B)
+    r_def = nearest_att - config.defender_target_penalty * any_hit
     r_def = r_def - sum_att
-    r_def -= config.defender_collision_penalty * def_hit
-    out = np.zeros((b, n))
+    if any_duel:
+        r_def -= config.defender_collision_penalty * def_hit
+    out = np.empty((b, n))
     if config.shared_defender_reward:
-        np.copyto(out[:, :nd], r_def, where=def0)
-        n_def = def0.sum(axis=1, keepdims=True)
-        out[:, :nd] = out.sum(axis=1, keepdims=True) / np.maximum(n_def, 1)
+        kept = np.where(def0, r_def, 0.0)
+        n_def = def0.sum(axis=0)
+        out[:, :nd] = (row_sum(list(kept) + [None] * na) / np.maximum(n_def, 1))[:, None]
     else:
-        out[:, :nd] = r_def
-    out[:, nd:] = r_att
+        out[:, :nd] = r_def.T
+    out[:, nd:] = r_att.T
     np.copyto(out, 0.0, where=~alive0)
-    return events, out
+    attackers_left: BoolArray = np.asarray((att0 & ~crashed[:, nd:].T).any(axis=0))
+    return events, out, any_hit, attackers_left
 
 
 def outcome_codes(
-    hit_target: BoolArray, alive1: BoolArray, n_defenders: int, steps: NDArray[np.int64], max_cycles: int
+    any_hit: BoolArray, attackers_left: BoolArray, steps: NDArray[np.int64], max_cycles: int
 ) -> NDArray[np.int8]:
-    """:func:`outcome` for a layout whose attackers are the agents from ``n_defenders`` on."""
+    """:func:`outcome` from ``(B,)`` target hits and live attackers (from :func:`judge`)."""
     code = np.where(steps >= max_cycles, np.int8(TIMEOUT), np.int8(RUNNING))
-    code[~alive1[:, n_defenders:].any(axis=1)] = DEFENDERS_WIN
-    code[hit_target.any(axis=1)] = ATTACKERS_WIN
+    code[~attackers_left] = DEFENDERS_WIN
+    code[any_hit] = ATTACKERS_WIN
     return code

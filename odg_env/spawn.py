@@ -41,33 +41,38 @@ def spawn(
     """
     w, n = len(rngs), len(radii)
     n_entities = n + (1 if random_target else 0)
-    # One draw per world: (entities, candidates, 2) candidate centres.
-    draws = (
-        np.stack([rng.uniform(-canvas, canvas, size=(n_entities, CANDIDATES, 2)) for rng in rngs])
-        if w
-        else np.zeros((0, n_entities, CANDIDATES, 2))
-    )
+    # One draw per world of (entities, candidates, 2) centres, exactly rng.uniform(-canvas, canvas)
+    # (which is low + (high - low) * next_double), the affine map applied to all worlds at once.
+    draws = np.empty((w, n_entities, CANDIDATES, 2))
+    for k, rng in enumerate(rngs):
+        rng.random(out=draws[k])
+    draws *= canvas - (-canvas)
+    draws += -canvas
+    # World-minor copies, so that every operation below runs over rows of W worlds.
+    cand_t = np.ascontiguousarray(draws.transpose(1, 3, 2, 0))  # (entities, 2, C, W)
     all_radii = np.concatenate([[target_radius], radii])
-    placed = np.empty((w, n + 1, 2))
+    placed = np.empty((2, n + 1, w))  # (xy, entity, W)
     first = 0
     if random_target:
-        placed[:, 0] = draws[:, 0, 0]
+        placed[:, 0] = cand_t[0, :, 0]
         first = 1
     else:
-        placed[:, 0] = target_position
+        placed[:, 0] = np.asarray(target_position, dtype=np.float64)[:, None]
+    worlds = np.arange(w)
     for k in range(n):
-        cand = draws[:, first + k]  # (W, C, 2)
-        prev = placed[:, : k + 1]  # (W, k+1, 2)
-        gap = cand[:, :, None, :] - prev[:, None, :, :]
-        dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)  # (W, C, k+1)
-        ok = (dist >= all_radii[None, None, : k + 1] + radii[k]).all(axis=2)  # (W, C)
-        choice = ok.argmax(axis=1)
-        placed[:, k + 1] = cand[np.arange(w), choice]
-        for world in np.flatnonzero(~ok.any(axis=1)):
-            placed[world, k + 1] = _place_one(
-                rngs[int(world)], placed[world, : k + 1], all_radii[: k + 1], radii[k], canvas
+        cand = cand_t[first + k]  # (2, C, W)
+        gap = cand[:, :, None, :] - placed[:, None, : k + 1, :]  # (2, C, k+1, W)
+        np.multiply(gap, gap, out=gap)
+        dist = np.add(gap[0], gap[1], out=gap[0])
+        np.sqrt(dist, out=dist)
+        ok = (dist >= (all_radii[: k + 1] + radii[k])[None, :, None]).all(axis=1)  # (C, W)
+        choice = ok.argmax(axis=0)
+        placed[:, k + 1] = cand[:, choice, worlds]
+        for world in np.flatnonzero(~ok.any(axis=0)):
+            placed[:, k + 1, world] = _place_one(
+                rngs[int(world)], placed[:, : k + 1, world].T, all_radii[: k + 1], radii[k], canvas
             )
-    return placed[:, 1:], placed[:, 0]
+    return placed[:, 1:].transpose(2, 1, 0), placed[:, 0].T
 
 
 def _place_one(
