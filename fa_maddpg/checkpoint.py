@@ -32,6 +32,7 @@ def _tmp_path(path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
+    os.chmod(name, 0o644)  # mkstemp's 0600 is too strict for results meant to be shared
     return Path(name)
 
 

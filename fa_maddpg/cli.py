@@ -28,10 +28,11 @@ from fa_maddpg.config import ALGORITHMS, TrainConfig
 
 
 def _parse_env(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` items as a dict, each value parsed as JSON when it is JSON (else a string)."""
     env: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"--env expects KEY=VALUE, got {item!r}")
+            raise SystemExit(f"expected KEY=VALUE, got {item!r}")
         key, raw = item.split("=", 1)
         try:
             env[key] = json.loads(raw)
@@ -125,6 +126,7 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         num_envs=args.num_envs,
         report=None if args.report == "" else args.report,
         command=command,
+        **_parse_env(args.set),
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
     return 0
@@ -179,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--eval-steps", type=int, default=50_000)
     r.add_argument("--num-envs", type=int, default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")
+    r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a TrainConfig field for every run, e.g. strict_crash_transition=true")  # fmt: skip
 
     pl = sub.add_parser("plot", help="figures from a runs directory or a single run")
     pl.add_argument("root", help="results/runs (scenario/algorithm/seedK dirs) or one run dir")

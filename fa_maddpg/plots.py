@@ -13,6 +13,7 @@ Runs are found as ``<root>/<scenario>/<algorithm>/seed<k>/`` holding ``log.jsonl
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 from pathlib import Path
@@ -31,8 +32,17 @@ SCENARIO_ORDER = ("3v3", "3v4", "3v5", "4v3")
 
 
 def read_log(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    with open(path, encoding="utf-8") as f:
+    """Episode records of ``log.jsonl`` (or of its packed copy ``log.jsonl.gz``)."""
+    p = Path(path)
+    if not p.exists() and p.with_name(p.name + ".gz").exists():
+        with gzip.open(p.with_name(p.name + ".gz"), "rt", encoding="utf-8") as f:
+            return [json.loads(line) for line in f if line.strip()]
+    with open(p, encoding="utf-8") as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def has_log(d: Path) -> bool:
+    return (d / "log.jsonl").exists() or (d / "log.jsonl.gz").exists()
 
 
 def moving_average(x: NDArray[np.float64], window: int) -> NDArray[np.float64]:
@@ -96,7 +106,7 @@ def plot_training_curves(
         for alg in _algorithms(runs):
             curves = []
             for d in runs.get((sc, alg), []):
-                if (d / "log.jsonl").exists():
+                if has_log(d):
                     rew = np.array([r["reward"] for r in read_log(d / "log.jsonl")])
                     if len(rew):
                         curves.append(moving_average(rew, window))

@@ -13,12 +13,15 @@ Example::
 
 from __future__ import annotations
 
+import json
 import os
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from fa_maddpg.checkpoint import load_checkpoint
+from fa_maddpg.checkpoint import CHECKPOINT, atomic_savez, load_checkpoint
 from fa_maddpg.config import TrainConfig
 from odg_env.config import ODGConfig
 from odg_env.policy import check_team
@@ -65,21 +68,57 @@ class ActorPolicy:
         """Stateless and deterministic: nothing to reset."""
 
 
-def load_policy(path: str | os.PathLike[str], team: str = "all") -> ActorPolicy:
-    """The trained actors of ``team`` (``"defender"``, ``"attacker"`` or ``"all"``) from a checkpoint.
+POLICY_FILE = "policy.npz"
+
+
+def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str] | None = None) -> Path:
+    """Write the actors of a checkpoint (no critics, no optimiser state) to a small ``policy.npz``.
 
     Args:
-        path: A run directory or its ``checkpoint.pt``.
+        run: A run directory or its ``checkpoint.pt``.
+        path: Destination; default ``<run dir>/policy.npz``.
+    """
+    state = load_checkpoint(run)
+    config = TrainConfig.from_dict(state["config"])
+    actors = state["learner"]["actors"]
+    arrays: dict[str, Any] = {k: v.numpy() for k, v in actors.items()}
+    arrays["config_json"] = np.array(json.dumps(config.to_dict()))
+    arrays["episode"] = np.array(int(state["episode"]))
+    run_path = Path(run)
+    dest = (
+        Path(path) if path is not None else (run_path if run_path.is_dir() else run_path.parent) / POLICY_FILE
+    )
+    atomic_savez(dest, arrays)
+    return dest
+
+
+def _load_actor_arrays(path: str | os.PathLike[str]) -> tuple[TrainConfig, dict[str, NDArray[np.float32]]]:
+    p = Path(path)
+    if p.is_dir() and not (p / CHECKPOINT).exists() and (p / POLICY_FILE).exists():
+        p = p / POLICY_FILE
+    if p.suffix == ".npz":
+        with np.load(p, allow_pickle=False) as z:
+            config = TrainConfig.from_dict(json.loads(str(z["config_json"])))
+            return config, {k: z[k] for k in z.files if k[0] in "wb" and k[1:].isdigit()}
+    state = load_checkpoint(p)
+    config = TrainConfig.from_dict(state["config"])
+    return config, {k: v.numpy() for k, v in state["learner"]["actors"].items()}
+
+
+def load_policy(path: str | os.PathLike[str], team: str = "all") -> ActorPolicy:
+    """The trained actors of ``team`` (``"defender"``, ``"attacker"`` or ``"all"``).
+
+    Args:
+        path: A run directory (its ``checkpoint.pt``, else its ``policy.npz``), a ``checkpoint.pt`` or a
+            ``policy.npz`` written by :func:`export_policy`.
         team: Which agents; ``"all"`` gives every agent in global order (defenders first).
     """
-    state = load_checkpoint(path)
-    config = TrainConfig.from_dict(state["config"])
+    config, actors = _load_actor_arrays(path)
     env_cfg = config.env_config()
     nd = env_cfg.n_defenders
     sl = slice(None) if team == "all" else slice(0, nd) if check_team(team) == "defender" else slice(nd, None)
-    actors = state["learner"]["actors"]
-    weights = [actors[f"w{k}"][sl].numpy() for k in range(config.layers + 1)]
-    biases = [actors[f"b{k}"][sl].numpy() for k in range(config.layers + 1)]
+    weights = [actors[f"w{k}"][sl] for k in range(config.layers + 1)]
+    biases = [actors[f"b{k}"][sl] for k in range(config.layers + 1)]
     name = f"{config.algorithm}-{config.scenario}-seed{config.seed}-{team}"
     return ActorPolicy(weights, biases, env_cfg.obs_dim, name=name)
 
@@ -102,7 +141,7 @@ def checkpoint_policy(config: ODGConfig, team: str) -> ActorPolicy:
     path = os.environ.get(CHECKPOINT_ENV)
     if not path:
         raise ValueError(f"set {CHECKPOINT_ENV} to a run directory or checkpoint.pt")
-    run = TrainConfig.from_dict(load_checkpoint(path)["config"]).env_config()
+    run = _load_actor_arrays(path)[0].env_config()
     if (run.n_defenders, run.n_attackers) != (
         config.n_defenders,
         config.n_attackers,

@@ -15,6 +15,7 @@ every scenario and algorithm.
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import multiprocessing
@@ -30,7 +31,8 @@ import numpy as np
 from fa_maddpg.checkpoint import atomic_write_json, atomic_write_text
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.evaluate import EVAL, evaluate_run
-from fa_maddpg.plots import LABELS, SCENARIO_ORDER, plot_all
+from fa_maddpg.plots import LABELS, SCENARIO_ORDER, plot_all, read_log
+from fa_maddpg.policy import export_policy
 from fa_maddpg.train import train
 
 #: Table 3 of the paper: scenario -> algorithm -> (execution episodes, average reward).
@@ -66,6 +68,32 @@ def run_one(config: dict[str, Any]) -> dict[str, Any]:
         "episodes": ev["episodes"],
         "average_reward": ev["average_reward"],
     }
+
+
+def pack_run(d: Path, digits: int = 4) -> None:
+    """Small committable copies of a finished run: ``policy.npz`` (actors only) and ``log.jsonl.gz``.
+
+    The log's floats are rounded to ``digits`` decimals; ``checkpoint.pt`` and ``log.jsonl`` stay (the
+    results directory's ``.gitignore`` keeps them out of version control).
+    """
+    if not (d / "checkpoint.pt").exists() or not (d / "log.jsonl").exists():
+        return
+    export_policy(d)
+    lines = []
+    for rec in read_log(d / "log.jsonl"):
+        lines.append(json.dumps({k: round(v, digits) if isinstance(v, float) else v for k, v in rec.items()}))
+    data = gzip.compress(("\n".join(lines) + "\n").encode("utf-8"), mtime=0)
+    tmp = d / ".log.jsonl.gz.tmp"
+    tmp.write_bytes(data)
+    os.replace(tmp, d / "log.jsonl.gz")
+
+
+def pack_results(out: str | os.PathLike[str]) -> int:
+    """:func:`pack_run` every evaluated run under ``<out>/runs``; returns how many."""
+    runs = [p.parent for p in sorted((Path(out) / "runs").glob("*/*/seed*/eval.json"))]
+    for d in runs:
+        pack_run(d)
+    return len(runs)
 
 
 def bootstrap_ci(
@@ -323,6 +351,7 @@ def reproduce(
                         f"{r['out_dir']}: {r.get('wall_s', 0):.0f} s, {r.get('episodes')} execution episodes, "
                         f"average reward {r.get('average_reward', float('nan')):.2f}"
                     )
+    pack_results(out)
     plot_all(Path(out) / "runs", out)
     wall = time.perf_counter() - t0
     with open(Path(out) / "invocations.jsonl", "a", encoding="utf-8") as f:

@@ -14,7 +14,7 @@ from fa_maddpg import checkpoint as ckpt
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.evaluate import evaluate, evaluate_run
 from fa_maddpg.maddpg import MADDPG
-from fa_maddpg.policy import ActorPolicy, load_policy
+from fa_maddpg.policy import ActorPolicy, export_policy, load_policy
 from fa_maddpg.reproduce import bootstrap_ci
 from fa_maddpg.train import make_learner, seeds, train
 from odg_env import BatchedODG, ODGConfig
@@ -164,6 +164,9 @@ def test_checkpoint_round_trip_and_policy_export(tmp_path):
     np.testing.assert_allclose(a.act(obs[:, 3:]), m.act(obs)[:, 3:], rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="shape"):
         d.act(obs)
+    small = export_policy(cfg.out_dir, tmp_path / "policy.npz")  # actors only, for committing and sharing
+    np.testing.assert_array_equal(load_policy(small, "attacker").act(obs[:, 3:]), a.act(obs[:, 3:]))
+    assert small.stat().st_size < (tmp_path / "run" / ckpt.CHECKPOINT).stat().st_size / 3
     with pytest.raises(ValueError, match="team"):
         load_policy(cfg.out_dir, "referee")
     with pytest.raises(FileNotFoundError):
