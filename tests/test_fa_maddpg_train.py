@@ -232,6 +232,9 @@ def test_cli_train_evaluate_plot(tmp_path):
         capture_output=True, text=True, check=True,
     )  # fmt: skip
     assert json.loads(out.stdout)["episodes"] == 5
+    again = subprocess.run([*base, "train", "--out-dir", str(run), "--resume", "--no-progress"],
+                           capture_output=True, text=True, check=True)  # fmt: skip
+    assert json.loads(again.stdout)["episodes"] == 5  # the stored config is used; the run is complete
     out = subprocess.run(
         [*base, "evaluate", str(run), "--steps", "100"], capture_output=True, text=True, check=True
     )
