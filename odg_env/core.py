@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -177,6 +177,11 @@ class BatchedODG:
         self._force_col = lay.max_force[:, None]
         self._force_scale = lay.inv_mass[:, None] * config.dt
         self._max_speed = lay.max_speed[:, None]
+        self._max_force_list = lay.max_force.tolist()
+        self._force_scale_list = self._force_scale[:, 0].tolist()
+        self._max_speed_list = lay.max_speed.tolist()
+        self._order_list = lay.obs_order.tolist()
+        self._sentinel_list = tuple(lay.sentinel.tolist())
         self._contacts = physics.ContactPlan.build(
             lay.soft_pairs, lay.radius_sum, lay.target_soft, lay.hit_radius
         )
@@ -283,6 +288,8 @@ class BatchedODG:
         a = np.asarray(actions)
         if a.shape != self._action_shape or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
             self.check_actions(a)  # raises the precise error
+        if self.num_worlds == 1:
+            return self._step_one(a)
         c = self.config
         b, n = self._action_shape[:2]
         target = self.target
@@ -346,6 +353,90 @@ class BatchedODG:
             acted=alive0,
             events=events,
             outcome=code,
+        )
+
+    def _step_one(self, a: NDArray[Any]) -> StepResult:
+        """:meth:`step` for a single world on Python floats (bitwise the same; ~3x faster at B = 1)."""
+        c, lay = self.config, self.layout
+        n, nd = c.n_agents, c.n_defenders
+        alive0 = self.alive[0].tolist()
+        target = self.target[0].tolist()
+        force = [
+            [min(max(ax, -1.0), 1.0) * mf, min(max(ay, -1.0), 1.0) * mf]
+            for (ax, ay), mf in zip(a[0].tolist(), self._max_force_list, strict=True)
+        ]
+        pos1, vel1 = physics.world_step(
+            self._contacts,
+            self.pos[0].tolist(),
+            self.vel[0].tolist(),
+            alive0,
+            target,
+            force,
+            c.contact_force,
+            c.contact_margin,
+            1.0 - c.damping,
+            self._force_scale_list,
+            self._max_speed_list,
+            c.dt,
+        )
+        w = rules.judge_world(self._rules, pos1, target, alive0, c)
+        alive1 = [al and not cr for al, cr in zip(alive0, w.crashed, strict=True)] if c.freeze else alive0
+        for i in range(n):
+            if w.crashed[i] and c.freeze:
+                vel1[i] = [0.0, 0.0]
+        steps = int(self.steps[0]) + 1
+        if w.any_hit:
+            code = rules.ATTACKERS_WIN
+        elif not w.attackers_left:
+            code = rules.DEFENDERS_WIN
+        elif steps >= c.max_cycles:
+            code = rules.TIMEOUT
+        else:
+            code = RUNNING
+        won = code in (rules.ATTACKERS_WIN, rules.DEFENDERS_WIN)
+        terminated = [al and (cr or won) for al, cr in zip(alive0, w.crashed, strict=True)]
+        truncated = [
+            al and not te and code == rules.TIMEOUT for al, te in zip(alive0, terminated, strict=True)
+        ]
+
+        tx, ty = target
+        rel = [(x - tx, y - ty) for x, y in pos1]
+        sx, sy = self._sentinel_list
+        seen = [r if al else (sx, sy) for r, al in zip(rel, alive1, strict=True)]
+        obs: list[float] = []
+        for i, others in enumerate(self._order_list):
+            obs += rel[i]
+            obs += vel1[i]
+            for j in others:
+                obs += seen[j]
+            if c.alive_flags:
+                obs += [float(alive1[j]) for j in others]
+        contacts = np.zeros((1, n, n), dtype=bool)
+        for i, j in w.contacts:
+            contacts[0, i, j] = True
+        events = Events(
+            contacts,
+            np.array([w.crashed]),
+            np.array([w.hit_target]),
+            np.array([w.intercepted]),
+            np.array([w.defender_hit]),
+        )
+        code_arr = np.array([code], dtype=np.int8)
+        self.pos = np.array([pos1])
+        self.vel = np.array([vel1])
+        self.alive = np.array([alive1])
+        self.steps = np.array([steps], dtype=np.int64)
+        self.outcome = code_arr.copy()
+        self._needs_reset = np.array([code != RUNNING])
+        del lay, nd
+        return StepResult(
+            obs=np.array(obs, dtype=np.float32).reshape(1, n, c.obs_dim),
+            rewards=np.array([w.rewards]),
+            terminated=np.array([terminated]),
+            truncated=np.array([truncated]),
+            acted=np.array([alive0]),
+            events=events,
+            outcome=code_arr,
         )
 
     # ------------------------------------------------------------------ views

@@ -19,7 +19,8 @@ order (partners in ascending index, as ``einsum`` does).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -138,6 +139,10 @@ class ContactPlan:
     n_pairs: int
     partner: IntArray
     target_agents: IntArray
+    # The same tables as Python lists, for world_step.
+    pair_list: list[tuple[int, int, float]] = field(default_factory=list)
+    partner_list: list[list[int]] = field(default_factory=list)
+    target_list: list[int] = field(default_factory=list)
 
     @classmethod
     def build(
@@ -161,13 +166,19 @@ class ContactPlan:
         for i, r in enumerate(rows):
             for slot, (j, k) in enumerate(sorted(r)):
                 partner[i, slot] = k if i < j else p + k
+        all_first = np.concatenate([first, target_agents])
+        all_second = np.concatenate([second, np.full(len(target_agents), n, dtype=np.intp)])
+        dist_min = np.concatenate([radius_sum[first, second], hit_radius[target_agents]])
         return cls(
-            first=np.concatenate([first, target_agents]),
-            second=np.concatenate([second, np.full(len(target_agents), n, dtype=np.intp)]),
-            dist_min=np.concatenate([radius_sum[first, second], hit_radius[target_agents]]),
+            first=all_first,
+            second=all_second,
+            dist_min=dist_min,
             n_pairs=p,
             partner=partner,
             target_agents=target_agents,
+            pair_list=list(zip(all_first.tolist(), all_second.tolist(), dist_min.tolist(), strict=True)),
+            partner_list=partner.tolist(),
+            target_list=target_agents.tolist(),
         )
 
 
@@ -272,4 +283,103 @@ def integrate_into(
     if frozen is not None:
         np.copyto(new_pos, pos, where=frozen)
         np.copyto(new_vel, vel, where=frozen)
+    return new_pos, new_vel
+
+
+# ---------------------------------------------------------------------------------------- one world
+_LOGE2 = 0.693147180559945309417232121458176568  # NPY_LOGE2
+
+
+def logaddexp0(v: float) -> float:
+    """``np.logaddexp(0.0, v)`` for a Python float, bit for bit (numpy's ``npy_logaddexp``)."""
+    if v == 0.0:
+        return _LOGE2
+    if v < 0.0:
+        return 0.0 + math.log1p(math.exp(v))
+    return v + math.log1p(math.exp(-v))
+
+
+def world_step(
+    plan: ContactPlan,
+    pos: list[list[float]],
+    vel: list[list[float]],
+    alive: list[bool],
+    target: list[float],
+    force: list[list[float]],
+    stiffness: float,
+    margin: float,
+    vel_scale: float,
+    force_scale: list[float],
+    max_speed: list[float],
+    dt: float,
+) -> tuple[list[list[float]], list[list[float]]]:
+    """:func:`plan_forces` then :func:`integrate_into` for one world, on Python floats.
+
+    The same IEEE operations in the same order as the array kernels, so the result is bitwise equal;
+    for one world it avoids the fixed cost of ~40 numpy calls (the PettingZoo env steps one world).
+
+    Args:
+        pos, vel: ``N`` ``[x, y]`` lists; alive: ``N`` flags; target: ``[x, y]``.
+        force: ``N`` ``[fx, fy]`` action forces (``clip(a) * max_force``), overwritten.
+        force_scale, max_speed: per-agent ``inv_mass * dt`` and ``max_speed``.
+
+    Returns:
+        New ``(pos, vel)`` lists.
+    """
+    n = len(pos)
+    p = plan.n_pairs
+    if plan.pair_list:
+        ent = [*pos, target]
+        every_alive = all(alive)
+        fx: list[float] = []
+        fy: list[float] = []
+        sqrt, inf, log1p, exp = math.sqrt, math.inf, math.log1p, math.exp
+        for q, (i, j, d_min) in enumerate(plan.pair_list):
+            dx = ent[i][0] - ent[j][0]
+            dy = ent[i][1] - ent[j][1]
+            d = sqrt(dx * dx + dy * dy)
+            v = (d_min - d) / margin  # logaddexp0(v), inlined
+            if v < 0.0:
+                s = 0.0 + log1p(exp(v))
+            elif v > 0.0:
+                s = v + log1p(exp(-v))
+            else:
+                s = _LOGE2
+            s = s * margin * stiffness
+            s /= d if d > 0.0 else inf
+            if q < p and not every_alive and not (alive[i] and alive[j]):
+                s *= 0.0
+            fx.append(dx * s)
+            fy.append(dy * s)
+        if p:
+            sx = fx[:p] + [-f for f in fx[:p]] + [0.0]
+            sy = fy[:p] + [-f for f in fy[:p]] + [0.0]
+            for i, row in enumerate(plan.partner_list):
+                tx = sx[row[0]]
+                ty = sy[row[0]]
+                for k in row[1:]:
+                    tx += sx[k]
+                    ty += sy[k]
+                force[i][0] += tx
+                force[i][1] += ty
+        for q, i in enumerate(plan.target_list, start=p):
+            force[i][0] += fx[q]
+            force[i][1] += fy[q]
+    new_pos = []
+    new_vel = []
+    for i in range(n):
+        if not alive[i]:
+            new_pos.append(pos[i])
+            new_vel.append(vel[i])
+            continue
+        fs = force_scale[i]
+        wx = vel[i][0] * vel_scale + force[i][0] * fs
+        wy = vel[i][1] * vel_scale + force[i][1] * fs
+        speed = math.sqrt(wx * wx + wy * wy)
+        r = max_speed[i] / (speed if speed > 0.0 else math.inf)
+        r = min(r, 1.0)
+        wx *= r
+        wy *= r
+        new_pos.append([wx * dt + pos[i][0], wy * dt + pos[i][1]])
+        new_vel.append([wx, wy])
     return new_pos, new_vel

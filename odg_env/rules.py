@@ -7,7 +7,9 @@ step (``alive0``). Frozen agents take part in nothing.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -21,6 +23,7 @@ FloatArray = NDArray[np.float64]
 #: Outcome codes of a world, ``OUTCOMES[code]`` is its name.
 RUNNING, ATTACKERS_WIN, DEFENDERS_WIN, TIMEOUT = 0, 1, 2, 3
 OUTCOMES: tuple[str, ...] = ("running", "attackers_win", "defenders_win", "timeout")
+_RUNNING8, _TIMEOUT8 = np.int8(RUNNING), np.int8(TIMEOUT)
 
 
 class Events(NamedTuple):
@@ -182,6 +185,8 @@ class RulePlan:
     radius_dd: FloatArray | None
     radius_aa: FloatArray | None
     freeze: bool
+    radius_da_list: list[list[float]] = field(default_factory=list)
+    hit_radius_list: list[float] = field(default_factory=list)
 
     @classmethod
     def build(
@@ -209,6 +214,8 @@ class RulePlan:
             radius_dd=same_team(slice(0, nd)),
             radius_aa=same_team(slice(nd, None)),
             freeze=freeze,
+            radius_da_list=radius_sum[:nd, nd:].tolist(),
+            hit_radius_list=hit_radius[nd:].tolist(),
         )
 
 
@@ -291,6 +298,7 @@ def judge(
     intercepted = np.zeros((b, n), dtype=bool)
     defender_hit = np.zeros((b, n), dtype=bool)
     any_duel = bool(duel.any())
+    any_crash = False
     if any_duel:
         contacts[:, :nd, nd:] = duel.transpose(2, 0, 1)
         contacts[:, nd:, :nd] = duel.transpose(2, 1, 0)
@@ -301,6 +309,7 @@ def judge(
         if plan.freeze and plan.crash_da:
             crashed[:, :nd] = def_hit.T
             crashed[:, nd:] = att_hit.T
+            any_crash = True
     for block, radius in ((slice(0, nd), plan.radius_dd), (slice(nd, n), plan.radius_aa)):
         if radius is not None:
             p = pt[:, block]
@@ -315,6 +324,7 @@ def judge(
                 contacts[:, block, block] = touch.transpose(2, 0, 1)
                 if plan.freeze:
                     crashed[:, block] |= touch.any(axis=1).T
+                    any_crash = True
     rel = pt[:, nd:] - target.T[:, None, :]  # (2, na, B)
     np.multiply(rel, rel, out=rel)
     target_dist = np.add(rel[0], rel[1], out=rel[0])
@@ -340,7 +350,9 @@ def judge(
     nearest_att = np.where(att0, target_dist, np.inf).min(axis=0)  # (B,)
     np.copyto(nearest_att, 0.0, where=nearest_att == np.inf)
     masked = np.where(att0[None, :, :], dist, 0.0)  # (nd, na, B)
-    sum_att = row_sum([None] * nd + list(masked.transpose(1, 0, 2)))  # (nd, B)
+    # numpy sums rows shorter than 8 sequentially, as an outer-axis sum does.
+    short = n < 8
+    sum_att = masked.sum(axis=1) if short else row_sum([None] * nd + list(masked.transpose(1, 0, 2)))
     r_def = nearest_att - config.defender_target_penalty * any_hit
     r_def = r_def - sum_att
     if any_duel:
@@ -349,12 +361,16 @@ def judge(
     if config.shared_defender_reward:
         kept = np.where(def0, r_def, 0.0)
         n_def = def0.sum(axis=0)
-        out[:, :nd] = (row_sum(list(kept) + [None] * na) / np.maximum(n_def, 1))[:, None]
+        total = kept.sum(axis=0) if n < 8 else row_sum(list(kept) + [None] * na)
+        out[:, :nd] = (total / np.maximum(n_def, 1))[:, None]
     else:
         out[:, :nd] = r_def.T
     out[:, nd:] = r_att.T
     np.copyto(out, 0.0, where=~alive0)
-    attackers_left: BoolArray = np.asarray((att0 & ~crashed[:, nd:].T).any(axis=0))
+    if plan.freeze and any_crash:
+        attackers_left: BoolArray = np.asarray((att0 & ~crashed[:, nd:].T).any(axis=0))
+    else:
+        attackers_left = np.asarray(att0.any(axis=0))
     return events, out, any_hit, attackers_left
 
 
@@ -362,7 +378,169 @@ def outcome_codes(
     any_hit: BoolArray, attackers_left: BoolArray, steps: NDArray[np.int64], max_cycles: int
 ) -> NDArray[np.int8]:
     """:func:`outcome` from ``(B,)`` target hits and live attackers (from :func:`judge`)."""
-    code = np.where(steps >= max_cycles, np.int8(TIMEOUT), np.int8(RUNNING))
+    code = np.where(steps >= max_cycles, _TIMEOUT8, _RUNNING8)
     code[~attackers_left] = DEFENDERS_WIN
     code[any_hit] = ATTACKERS_WIN
     return code
+
+
+# ---------------------------------------------------------------------------------------- one world
+def _float_row_sum(terms: Sequence[float | None]) -> float:
+    """:func:`row_sum` on Python floats."""
+    n = len(terms)
+    if n < 8:
+        total: float | None = None
+        for t in terms:
+            if t is not None:
+                total = t if total is None else total + t
+        return 0.0 if total is None else total
+    if n <= 128:
+        acc = list(terms[:8])
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                acc[j] = _add_f(acc[j], terms[i + j])
+            i += 8
+        res = _add_f(
+            _add_f(_add_f(acc[0], acc[1]), _add_f(acc[2], acc[3])),
+            _add_f(_add_f(acc[4], acc[5]), _add_f(acc[6], acc[7])),
+        )
+        for t in terms[i:]:
+            res = _add_f(res, t)
+        return 0.0 if res is None else res
+    half = n // 2
+    half -= half % 8
+    return _float_row_sum(terms[:half]) + _float_row_sum(terms[half:])
+
+
+def _add_f(a: float | None, b: float | None) -> float | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return a + b
+
+
+class WorldRules(NamedTuple):
+    """What :func:`judge_world` finds in one world, as Python values."""
+
+    contacts: list[tuple[int, int]]  # touching pairs (i, j), both orders
+    crashed: list[bool]
+    hit_target: list[bool]
+    intercepted: list[bool]
+    defender_hit: list[bool]
+    rewards: list[float]
+    any_hit: bool
+    attackers_left: bool
+
+
+def judge_world(
+    plan: RulePlan,
+    pos: list[list[float]],
+    target: list[float],
+    alive0: list[bool],
+    config: ODGConfig,
+) -> WorldRules:
+    """:func:`judge` for one world on Python floats, bitwise equal (same operations, same order)."""
+    n = len(pos)
+    nd = plan.n_defenders
+    na = n - nd
+    sqrt, inf = math.sqrt, math.inf
+    rs = plan.radius_da_list
+    contacts: list[tuple[int, int]] = []
+    crashed = [False] * n
+    intercepted = [False] * n
+    defender_hit = [False] * n
+    crash_da = plan.freeze and plan.crash_da
+    short = n < 8  # rows shorter than 8 are summed sequentially (see row_sum)
+    to_def = [inf] * na
+    sum_att: list[float] = []
+    rows: list[list[float]] = []
+    for i in range(nd):
+        xi, yi = pos[i]
+        live_i = alive0[i]
+        rs_i = rs[i]
+        row_total = 0.0
+        row: list[float] = []
+        for a in range(na):
+            j = nd + a
+            dx = xi - pos[j][0]
+            dy = yi - pos[j][1]
+            d = sqrt(dx * dx + dy * dy)
+            live_j = alive0[j]
+            if live_i and d < to_def[a]:
+                to_def[a] = d
+            term = d if live_j else 0.0
+            if short:
+                row_total = term if a == 0 else row_total + term
+            else:
+                row.append(term)
+            if d < rs_i[a] and live_i and live_j:
+                contacts.append((i, j))
+                contacts.append((j, i))
+                defender_hit[i] = intercepted[j] = True
+                if crash_da:
+                    crashed[i] = crashed[j] = True
+        if short:
+            sum_att.append(row_total)
+        else:
+            rows.append(row)
+    if not short:
+        pad: list[float | None] = [None] * nd
+        sum_att = [_float_row_sum(pad + list(row)) for row in rows]
+    for lo, radius in ((0, plan.radius_dd), (nd, plan.radius_aa)):
+        if radius is None:
+            continue
+        rl = radius.tolist()
+        m = len(rl)
+        for u in range(m):
+            for v in range(m):
+                i, j = lo + u, lo + v
+                dx = pos[i][0] - pos[j][0]
+                dy = pos[i][1] - pos[j][1]
+                if sqrt(dx * dx + dy * dy) < rl[u][v] and alive0[i] and alive0[j]:
+                    contacts.append((i, j))
+                    if plan.freeze:
+                        crashed[i] = True
+    hit_target = [False] * n
+    target_dist = []
+    for a in range(n - nd):
+        j = nd + a
+        rx = pos[j][0] - target[0]
+        ry = pos[j][1] - target[1]
+        td = sqrt(rx * rx + ry * ry)
+        target_dist.append(td)
+        hit_target[j] = td < plan.hit_radius_list[a] and alive0[j]
+    any_hit = any(hit_target)
+
+    c = config
+    rewards = [0.0] * n
+    for a in range(na):
+        j = nd + a
+        r = -target_dist[a]
+        r += to_def[a] if to_def[a] != inf else 0.0
+        r += c.target_hit_reward * float(hit_target[j])
+        r -= c.intercept_penalty * float(intercepted[j])
+        rewards[j] = r
+    nearest = min((target_dist[a] if alive0[nd + a] else inf) for a in range(n - nd))
+    if nearest == inf:
+        nearest = 0.0
+    base = nearest - c.defender_target_penalty * float(any_hit)
+    r_def = []
+    for i in range(nd):
+        r = base - sum_att[i]
+        r -= c.defender_collision_penalty * float(defender_hit[i])
+        r_def.append(r)
+    if c.shared_defender_reward:
+        kept = [r if alive0[i] else 0.0 for i, r in enumerate(r_def)]
+        total = _float_row_sum(kept) if short else _float_row_sum([*kept] + [None] * na)
+        mean = total / max(sum(alive0[:nd]), 1)
+        r_def = [mean] * nd
+    rewards[:nd] = r_def
+    for i in range(n):
+        if not alive0[i]:
+            rewards[i] = 0.0
+    attackers_left = any(alive0[j] and not crashed[j] for j in range(nd, n))
+    return WorldRules(
+        contacts, crashed, hit_target, intercepted, defender_hit, rewards, any_hit, attackers_left
+    )
