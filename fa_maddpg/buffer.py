@@ -108,8 +108,10 @@ def insert_step(
     crashed: NDArray[np.bool_],
     terminated: NDArray[np.bool_],
     strict: bool = False,
-) -> NDArray[np.bool_]:
-    """Store one vector step of ``B`` worlds by the algorithm's rule; returns the worlds still open (FA).
+) -> StepRows:
+    """Store one vector step of ``B`` worlds by the algorithm's rule; returns the rule's decision.
+
+    ``result.open_next`` are the worlds still open (FA), ``result.keep`` the worlds whose row was stored.
 
     Args:
         buffer: Destination.
@@ -132,7 +134,7 @@ def insert_step(
         o2 = np.where(nx[..., None], o2, np.float32(DEAD_OBS))
         a = a * al[..., None]
     buffer.add(o, a, r, o2, d, al, nx)
-    return rows.open_next
+    return rows
 
 
 class ReplayBuffer:

@@ -18,7 +18,7 @@ after its crash, so its pre-crash return, crash penalty included, is what it con
 ``"continue"`` mode every agent is alive throughout); ``defender_reward`` and ``attacker_reward`` (the
 same mean within each team); ``outcome``; ``length`` (steps); ``crashes`` (agents frozen);
 ``intercepts`` (attacker-steps touching a defender, the collision count that ``"continue"`` mode has in
-place of crashes); ``env_steps`` and ``updates`` so far. Every episode counts, including the parts that
+place of crashes); ``stored`` (transitions of the episode put in the replay buffer); ``env_steps`` and ``updates`` so far. Every episode counts, including the parts that
 FA-MADDPG does not store.
 
 Checkpoints (:mod:`fa_maddpg.checkpoint`) every ``checkpoint_every`` episodes hold everything the loop
@@ -143,6 +143,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
     ep_len = np.zeros(b_envs, dtype=np.int64)
     ep_crash = np.zeros(b_envs, dtype=np.int64)
     ep_inter = np.zeros(b_envs, dtype=np.int64)
+    ep_store = np.zeros(b_envs, dtype=np.int64)
     fa_open = np.ones(b_envs, dtype=bool)
     ckpt_path, buf_path, log_path = out / ckpt.CHECKPOINT, out / ckpt.BUFFER, out / LOG
 
@@ -167,6 +168,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
         acc = state["accum"]
         ep_ret, ep_len = acc["ep_ret"].numpy().copy(), acc["ep_len"].numpy().copy()
         ep_crash, ep_inter = acc["ep_crash"].numpy().copy(), acc["ep_inter"].numpy().copy()
+        ep_store = acc["ep_store"].numpy().copy()
         fa_open = acc["fa_open"].numpy().copy()
         obs = acc["obs"].numpy().copy()
         _rewrite_log(log_path, episode)
@@ -206,6 +208,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                 "ep_len": torch.from_numpy(ep_len.copy()),
                 "ep_crash": torch.from_numpy(ep_crash.copy()),
                 "ep_inter": torch.from_numpy(ep_inter.copy()),
+                "ep_store": torch.from_numpy(ep_store.copy()),
                 "fa_open": torch.from_numpy(fa_open.copy()),
                 "obs": torch.from_numpy(obs.copy()),
             },
@@ -229,8 +232,10 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
             res = sim.step(actions)
             crashed = res.events.crashed
             # 3. store (FA-MADDPG: only until the first crash of each episode)
-            fa_open = insert_step(buffer, algorithm, fa_open, obs, actions, res.rewards, res.obs, res.acted,
-                                  crashed, res.terminated, config.strict_crash_transition)  # fmt: skip
+            rows = insert_step(buffer, algorithm, fa_open, obs, actions, res.rewards, res.obs, res.acted,
+                               crashed, res.terminated, config.strict_crash_transition)  # fmt: skip
+            fa_open = rows.open_next
+            ep_store += rows.keep
             ep_ret += res.rewards
             ep_len += 1
             ep_crash += crashed.sum(axis=1)
@@ -264,6 +269,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                         "length": int(ep_len[w]),
                         "crashes": int(ep_crash[w]),
                         "intercepts": int(ep_inter[w]),
+                        "stored": int(ep_store[w]),
                         "env_steps": env_steps,
                         "updates": updates,
                     }
@@ -273,7 +279,13 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                     if episode % 50 == 0:
                         rate = (env_steps - steps0) / max(time.perf_counter() - t0, 1e-9)
                         bar.set_postfix(reward=f"{np.mean(recent):.2f}", steps_s=f"{rate:.0f}", refresh=False)
-                ep_ret[ended], ep_len[ended], ep_crash[ended], ep_inter[ended] = 0.0, 0, 0, 0
+                ep_ret[ended], ep_len[ended], ep_crash[ended], ep_inter[ended], ep_store[ended] = (
+                    0.0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
                 fa_open[ended] = True
                 obs = sim.reset(mask=ended)
                 every = config.checkpoint_every
@@ -295,6 +307,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
         "updates_per_s": (updates - updates0) / max(t_update, 1e-9) if updates > updates0 else math.nan,
         "update_time_s": t_update,
         "final_reward_100": float(np.mean(recent)) if recent else math.nan,
+        "buffer_size": len(buffer),
     }
     try:
         save(complete=episode >= config.episodes, summary=summary)

@@ -304,7 +304,7 @@ def test_fa_buffer_never_yields_post_crash_or_sentinel_data(seed, worlds, strict
         res = sim.step(act)
         crashes_seen += int(res.events.crashed.any())
         open_ = insert_step(buf, "fa_maddpg", open_, obs, act, res.rewards, res.obs, res.acted,
-                            res.events.crashed, res.terminated, strict)  # fmt: skip
+                            res.events.crashed, res.terminated, strict).open_next  # fmt: skip
         ended = res.outcome != 0
         if ended.any():
             open_[ended] = True

@@ -57,6 +57,11 @@ def test_training_writes_a_complete_run(tmp_path, algorithm):
     log = read_log(cfg)
     assert [r["episode"] for r in log] == list(range(1, 13))
     assert sum(r["length"] for r in log) == summary["env_steps"]
+    if algorithm == "fa_maddpg":  # stored up to and including the first crash
+        assert all(r["stored"] < r["length"] for r in log if r["crashes"]) and any(r["crashes"] for r in log)
+        assert all(r["stored"] == r["length"] for r in log if not r["crashes"])
+    else:
+        assert all(r["stored"] == r["length"] for r in log)
     for r in log:
         assert r["outcome"] in ("attackers_win", "defenders_win", "timeout")
         assert r["reward"] == pytest.approx((3 * r["defender_reward"] + 3 * r["attacker_reward"]) / 6)
@@ -264,7 +269,9 @@ def test_checkpoint_policy_plays_in_the_shared_evaluation(tmp_path, monkeypatch)
     cfg = tiny(tmp_path, episodes=4)
     train(cfg)
     monkeypatch.setenv("FA_MADDPG_CHECKPOINT", cfg.out_dir)
-    res = shared_evaluate("fa_maddpg.policy:checkpoint_policy", "random", cfg.env_config(), episodes=8, seed=0)
+    res = shared_evaluate(
+        "fa_maddpg.policy:checkpoint_policy", "random", cfg.env_config(), episodes=8, seed=0
+    )
     assert res is not None
     monkeypatch.setenv("FA_MADDPG_CHECKPOINT", cfg.out_dir)
     with pytest.raises(ValueError, match="3v3"):
