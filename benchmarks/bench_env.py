@@ -12,7 +12,8 @@ num_obstacles=0, continuous_actions=True, max_cycles=25``) with uniformly random
 * each measurement runs a warm-up (excluded), then ``--repeats`` timed repeats of at least
   ``--min-time`` seconds each; the table shows the median (and the JSON every repeat);
 * peak memory is measured separately (not timed) with :mod:`tracemalloc`, which traces the Python heap
-  and numpy's array buffers: the peak over one ``reset`` and 25 steps at ``B = 4096``.
+  and numpy's array buffers: the peak over building the simulator, one ``reset`` and 3 steps (with
+  resets) at ``B = 4096``; the step's temporaries are the same every step.
 
 Usage::
 
@@ -164,14 +165,14 @@ def vector_env_loop(envs: Any, num_envs: int, seed: int) -> Callable[[int], int]
 
 
 def peak_memory_mib(config: ODGConfig, num_worlds: int, seed: int) -> float:
-    """Peak traced memory (MiB) of building a simulator, one reset and 25 steps with resets."""
+    """Peak traced memory (MiB) of building a simulator, one reset and 3 steps with resets."""
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1.0, 1.0, (num_worlds, config.n_agents, 2))
     tracemalloc.start()
     try:
         sim = BatchedODG(config, num_worlds=num_worlds)
         sim.reset(seed=seed)
-        for _ in range(25):
+        for _ in range(3):
             sim.step(actions)
             done = sim.done
             if done.any():
@@ -450,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
                 "min_time_s": min_time,
                 "actions": f"uniform random, pre-generated outside the timed region (pool of {ACTION_POOL})",
                 "resets": "included (PettingZoo: reset at episode end; core: reset(mask=done); make_vec: autoreset)",
-                "peak_memory": f"tracemalloc peak over construction, reset and 25 steps at B={MEMORY_BATCH}",
+                "peak_memory": f"tracemalloc peak over construction, reset and 3 steps at B={MEMORY_BATCH}",
                 "mpe2_kwargs": MPE2_KWARGS,
             },
             "rows": [asdict(r) for r in rows],
