@@ -284,7 +284,7 @@ def judge(
     b, n = alive0.shape
     nd = plan.n_defenders
     na = n - nd
-    at = alive0.T  # (N, B)
+    at = np.ascontiguousarray(alive0.T)  # (N, B)
     def0, att0 = at[:nd], at[nd:]
     delta = pt[:, :nd, None, :] - pt[:, None, nd:, :]  # (2, nd, na, B)
     np.multiply(delta, delta, out=delta)
@@ -294,21 +294,18 @@ def judge(
     duel &= def0[:, None, :]
     duel &= att0[None, :, :]
     contacts = np.zeros((b, n, n), dtype=bool)
-    crashed = np.zeros((b, n), dtype=bool)
-    intercepted = np.zeros((b, n), dtype=bool)
-    defender_hit = np.zeros((b, n), dtype=bool)
+    # Per-agent events, world-minor (N, B); transposed once at the end.
+    crashed = np.zeros((n, b), dtype=bool)
+    hit_any = np.zeros((n, b), dtype=bool)  # defender_hit for defenders, intercepted for attackers
     any_duel = bool(duel.any())
     any_crash = False
     if any_duel:
         contacts[:, :nd, nd:] = duel.transpose(2, 0, 1)
         contacts[:, nd:, :nd] = duel.transpose(2, 1, 0)
-        def_hit = duel.any(axis=1)  # (nd, B)
-        att_hit = duel.any(axis=0)  # (na, B)
-        defender_hit[:, :nd] = def_hit.T
-        intercepted[:, nd:] = att_hit.T
+        np.logical_or.reduce(duel, axis=1, out=hit_any[:nd])
+        np.logical_or.reduce(duel, axis=0, out=hit_any[nd:])
         if plan.freeze and plan.crash_da:
-            crashed[:, :nd] = def_hit.T
-            crashed[:, nd:] = att_hit.T
+            crashed[...] = hit_any
             any_crash = True
     for block, radius in ((slice(0, nd), plan.radius_dd), (slice(nd, n), plan.radius_aa)):
         if radius is not None:
@@ -323,7 +320,7 @@ def judge(
             if touch.any():
                 contacts[:, block, block] = touch.transpose(2, 0, 1)
                 if plan.freeze:
-                    crashed[:, block] |= touch.any(axis=1).T
+                    crashed[block] |= touch.any(axis=1)
                     any_crash = True
     rel = pt[:, nd:] - target.T[:, None, :]  # (2, na, B)
     np.multiply(rel, rel, out=rel)
@@ -331,11 +328,19 @@ def judge(
     np.sqrt(target_dist, out=target_dist)  # (na, B)
     hit = target_dist < plan.hit_radius[:, None]
     hit &= att0
-    any_hit = hit.any(axis=0)  # (B,)
+    any_hit = np.logical_or.reduce(hit, axis=0)  # (B,)
     hit_target = np.zeros((b, n), dtype=bool)
     if any_hit.any():
         hit_target[:, nd:] = hit.T
-    events = Events(contacts, crashed, hit_target, intercepted, defender_hit)
+    intercepted = np.zeros((b, n), dtype=bool)
+    defender_hit = np.zeros((b, n), dtype=bool)
+    if any_duel:
+        defender_hit[:, :nd] = hit_any[:nd].T
+        intercepted[:, nd:] = hit_any[nd:].T
+    events = Events(
+        contacts, np.ascontiguousarray(crashed.T) if any_crash else np.zeros((b, n), dtype=bool),
+        hit_target, intercepted, defender_hit,
+    )  # fmt: skip
 
     # Attackers: -d(i, target) + min over live defenders + hit bonus - interception penalty.
     to_def = np.where(def0[:, None, :], dist, np.inf).min(axis=0)  # (na, B)
@@ -344,33 +349,44 @@ def judge(
     r_att += to_def
     r_att += config.target_hit_reward * hit
     if any_duel:
-        r_att -= config.intercept_penalty * att_hit
+        r_att -= config.intercept_penalty * hit_any[nd:]
     # Defenders: nearest attacker's distance to the target, penalties, distances to live attackers
     # summed over a row of all N agents with zeros for defenders (as rewards() does).
     nearest_att = np.where(att0, target_dist, np.inf).min(axis=0)  # (B,)
     np.copyto(nearest_att, 0.0, where=nearest_att == np.inf)
     masked = np.where(att0[None, :, :], dist, 0.0)  # (nd, na, B)
-    # numpy sums rows shorter than 8 sequentially, as an outer-axis sum does.
+    # numpy sums rows shorter than 8 sequentially; longer ones follow row_sum.
     short = n < 8
-    sum_att = masked.sum(axis=1) if short else row_sum([None] * nd + list(masked.transpose(1, 0, 2)))
+    if short:
+        sum_att = masked[:, 0].copy()
+        for a in range(1, na):
+            sum_att += masked[:, a]
+    else:
+        sum_att = row_sum([None] * nd + list(masked.transpose(1, 0, 2)))
     r_def = nearest_att - config.defender_target_penalty * any_hit
     r_def = r_def - sum_att
     if any_duel:
-        r_def -= config.defender_collision_penalty * def_hit
+        r_def -= config.defender_collision_penalty * hit_any[:nd]
     out = np.empty((b, n))
     if config.shared_defender_reward:
         kept = np.where(def0, r_def, 0.0)
-        n_def = def0.sum(axis=0)
-        total = kept.sum(axis=0) if n < 8 else row_sum(list(kept) + [None] * na)
+        if short:
+            total = kept[0].copy()
+            for i in range(1, nd):
+                total += kept[i]
+        else:
+            total = row_sum(list(kept) + [None] * na)
+        n_def = np.count_nonzero(def0, axis=0)
         out[:, :nd] = (total / np.maximum(n_def, 1))[:, None]
     else:
         out[:, :nd] = r_def.T
     out[:, nd:] = r_att.T
     np.copyto(out, 0.0, where=~alive0)
-    if plan.freeze and any_crash:
-        attackers_left: BoolArray = np.asarray((att0 & ~crashed[:, nd:].T).any(axis=0))
+    if any_crash:
+        alive_att = att0 & ~crashed[nd:]
+        attackers_left: BoolArray = np.logical_or.reduce(alive_att, axis=0)
     else:
-        attackers_left = np.asarray(att0.any(axis=0))
+        attackers_left = np.logical_or.reduce(att0, axis=0)
     return events, out, any_hit, attackers_left
 
 
