@@ -19,6 +19,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -286,10 +287,12 @@ class BatchedODG:
             worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
             raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
         a = np.asarray(actions)
-        if a.shape != self._action_shape or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+        if a.shape != self._action_shape or a.dtype.kind not in "fiu":
             self.check_actions(a)  # raises the precise error
         if self.num_worlds == 1:
             return self._step_one(a)
+        if not np.isfinite(a).all():
+            self.check_actions(a)
         c = self.config
         b, n = self._action_shape[:2]
         target = self.target
@@ -357,13 +360,16 @@ class BatchedODG:
 
     def _step_one(self, a: NDArray[Any]) -> StepResult:
         """:meth:`step` for a single world on Python floats (bitwise the same; ~3x faster at B = 1)."""
-        c, lay = self.config, self.layout
-        n, nd = c.n_agents, c.n_defenders
+        c = self.config
+        n = c.n_agents
+        acts = a[0].tolist()
+        if not all(math.isfinite(v) for xy in acts for v in xy):
+            self.check_actions(a)  # raises the precise error
         alive0 = self.alive[0].tolist()
         target = self.target[0].tolist()
         force = [
             [min(max(ax, -1.0), 1.0) * mf, min(max(ay, -1.0), 1.0) * mf]
-            for (ax, ay), mf in zip(a[0].tolist(), self._max_force_list, strict=True)
+            for (ax, ay), mf in zip(acts, self._max_force_list, strict=True)
         ]
         pos1, vel1 = physics.world_step(
             self._contacts,
@@ -414,28 +420,24 @@ class BatchedODG:
         contacts = np.zeros((1, n, n), dtype=bool)
         for i, j in w.contacts:
             contacts[0, i, j] = True
-        events = Events(
-            contacts,
-            np.array([w.crashed]),
-            np.array([w.hit_target]),
-            np.array([w.intercepted]),
-            np.array([w.defender_hit]),
-        )
+        # One allocation for the per-agent flags; every returned array is a separate row of it.
+        flags = np.array(
+            [w.crashed, w.hit_target, w.intercepted, w.defender_hit, terminated, truncated, alive0, alive1]
+        )[:, None, :]
         code_arr = np.array([code], dtype=np.int8)
         self.pos = np.array([pos1])
         self.vel = np.array([vel1])
-        self.alive = np.array([alive1])
+        self.alive = flags[7]
         self.steps = np.array([steps], dtype=np.int64)
         self.outcome = code_arr.copy()
         self._needs_reset = np.array([code != RUNNING])
-        del lay, nd
         return StepResult(
             obs=np.array(obs, dtype=np.float32).reshape(1, n, c.obs_dim),
             rewards=np.array([w.rewards]),
-            terminated=np.array([terminated]),
-            truncated=np.array([truncated]),
-            acted=np.array([alive0]),
-            events=events,
+            terminated=flags[4],
+            truncated=flags[5],
+            acted=flags[6],
+            events=Events(contacts, flags[0], flags[1], flags[2], flags[3]),
             outcome=code_arr,
         )
 
