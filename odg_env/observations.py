@@ -119,7 +119,8 @@ class ObservationPlan:
         pairs[:, 1] = vel
         words[:, 2] = words[:, 0]
         np.copyto(words[:, 2], self.sentinel, where=~alive)
-        gathered = np.take(words.reshape(b, 3 * n), self.columns, axis=1)  # C order, unlike [:, cols]
+        # np.take returns C order (unlike [:, cols]); mode="clip" skips the bounds checks.
+        gathered = np.take(words.reshape(b, 3 * n), self.columns, axis=1, mode="clip")
         main = gathered.view(np.float32).reshape(b, n, 2 * n + 2)
         if not self.alive_flags:
             return main

@@ -207,8 +207,9 @@ def plan_forces(
     if q == 0:
         return force
     b = entities.shape[2]
-    delta = np.take(entities, plan.first, axis=1)
-    delta -= np.take(entities, plan.second, axis=1)  # (2, Q, B)
+    # mode="clip" skips the bounds checks (the tables are valid by construction).
+    delta = np.take(entities, plan.first, axis=1, mode="clip")
+    delta -= np.take(entities, plan.second, axis=1, mode="clip")  # (2, Q, B)
     sq = delta * delta
     dist = np.add(sq[0], sq[1], out=sq[0])  # (Q, B)
     np.sqrt(dist, out=dist)
@@ -229,7 +230,7 @@ def plan_forces(
         np.multiply(delta[:, :p], x[:p], out=signed[:, :p])
         np.negative(signed[:, :p], out=signed[:, p : 2 * p])
         signed[:, 2 * p] = 0.0
-        each = np.take(signed, plan.partner, axis=1)  # (2, N, K, B)
+        each = np.take(signed, plan.partner, axis=1, mode="clip")  # (2, N, K, B)
         total = each[:, :, 0]
         for k in range(1, each.shape[2]):
             total += each[:, :, k]
