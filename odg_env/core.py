@@ -178,7 +178,7 @@ class BatchedODG:
         self._force_col = lay.max_force[:, None]
         self._force_scale = lay.inv_mass[:, None] * config.dt
         self._max_speed = lay.max_speed[:, None]
-        self._max_force_list = lay.max_force.tolist()
+        self._max_force_pairs = np.repeat(lay.max_force, 2).tolist()
         self._force_scale_list = self._force_scale[:, 0].tolist()
         self._max_speed_list = lay.max_speed.tolist()
         self._order_list = lay.obs_order.tolist()
@@ -362,14 +362,15 @@ class BatchedODG:
         """:meth:`step` for a single world on Python floats (bitwise the same; ~3x faster at B = 1)."""
         c = self.config
         n = c.n_agents
-        acts = a[0].tolist()
-        if not all(math.isfinite(v) for xy in acts for v in xy):
+        flat = a.ravel().tolist()
+        if not all(map(math.isfinite, flat)):
             self.check_actions(a)  # raises the precise error
         alive0 = self.alive[0].tolist()
         target = self.target[0].tolist()
+        mf = self._max_force_pairs
         force = [
-            [min(max(ax, -1.0), 1.0) * mf, min(max(ay, -1.0), 1.0) * mf]
-            for (ax, ay), mf in zip(acts, self._max_force_list, strict=True)
+            [min(max(flat[k], -1.0), 1.0) * mf[k], min(max(flat[k + 1], -1.0), 1.0) * mf[k]]
+            for k in range(0, 2 * n, 2)
         ]
         pos1, vel1 = physics.world_step(
             self._contacts,

@@ -230,10 +230,17 @@ def plan_forces(
         np.multiply(delta[:, :p], x[:p], out=signed[:, :p])
         np.negative(signed[:, :p], out=signed[:, p : 2 * p])
         signed[:, 2 * p] = 0.0
-        each = np.take(signed, plan.partner, axis=1, mode="clip")  # (2, N, K, B)
-        total = each[:, :, 0]
-        for k in range(1, each.shape[2]):
-            total += each[:, :, k]
+        width = plan.partner.shape[1]
+        if width <= 4:  # few partners: one gather
+            each = np.take(signed, plan.partner, axis=1, mode="clip")  # (2, N, K, B)
+            total = each[:, :, 0]
+            for k in range(1, width):
+                total += each[:, :, k]
+        else:  # many partners: one cache-sized gather per partner slot
+            total = np.take(signed, plan.partner[:, 0], axis=1, mode="clip")  # (2, N, B)
+            part = np.empty_like(total)
+            for k in range(1, width):
+                total += np.take(signed, plan.partner[:, k], axis=1, out=part, mode="clip")
         force += total
     if q > p:
         t_force = delta[:, p:]
