@@ -8,13 +8,20 @@ All functions are pure and work on arrays with a leading batch axis ``B`` (world
 3. ``v <- v * (1 - damping)``; ``v <- v + force / mass * dt``; ``v`` clipped to ``max_speed``;
 4. ``p <- p + v * dt`` (semi-implicit: the new velocity moves the agent).
 
-Two forms are provided. :func:`pairwise_offsets`, :func:`contact_forces` and :func:`integrate` are the
-dense reference kernels over all ``N x N`` pairs. :class:`ContactPlan` with :func:`plan_forces` and
-:func:`integrate_into` is what the simulator runs: the same arithmetic, operation for operation, on
-the unordered pairs that can touch softly only (each computed once) plus the agent-target pairs,
-updating in place. Both give bitwise-identical results: every pair force is computed with the same
-floating-point operations, ``f_ji = -f_ij`` exactly, and each agent's forces are summed in the same
-order (partners in ascending index, as ``einsum`` does).
+Three forms are provided, all bitwise identical:
+
+* :func:`pairwise_offsets`, :func:`contact_forces` and :func:`integrate`: the dense reference
+  kernels over all ``N x N`` pairs, world-major ``(B, N, 2)``;
+* :class:`ContactPlan` with :func:`plan_forces` and :func:`integrate_into`: what the simulator runs.
+  The same arithmetic, operation for operation, on the unordered pairs that can touch softly (each
+  computed once) plus the agent-target pairs, in a world-minor ``(2, N, B)`` layout so that every
+  numpy operation runs over long contiguous rows;
+* :func:`world_step`: the same operations on Python floats for a single world, where the fixed cost
+  of each numpy call would dominate.
+
+They agree bit for bit because every pair force is computed with the same IEEE operations in the same
+order, ``f_ji = -f_ij`` exactly, and each agent's forces are summed in the same order (partners in
+ascending index, as ``einsum`` does); adding exact zeros for pairs that do not push changes nothing.
 """
 
 from __future__ import annotations
@@ -298,15 +305,6 @@ def integrate_into(
 _LOGE2 = 0.693147180559945309417232121458176568  # NPY_LOGE2
 
 
-def logaddexp0(v: float) -> float:
-    """``np.logaddexp(0.0, v)`` for a Python float, bit for bit (numpy's ``npy_logaddexp``)."""
-    if v == 0.0:
-        return _LOGE2
-    if v < 0.0:
-        return 0.0 + math.log1p(math.exp(v))
-    return v + math.log1p(math.exp(-v))
-
-
 def world_step(
     plan: ContactPlan,
     pos: list[list[float]],
@@ -346,7 +344,8 @@ def world_step(
             dx = ent[i][0] - ent[j][0]
             dy = ent[i][1] - ent[j][1]
             d = sqrt(dx * dx + dy * dy)
-            v = (d_min - d) / margin  # logaddexp0(v), inlined
+            # np.logaddexp(0.0, v) bit for bit: numpy's npy_logaddexp with libm's exp and log1p.
+            v = (d_min - d) / margin
             if v < 0.0:
                 s = 0.0 + log1p(exp(v))
             elif v > 0.0:

@@ -3,6 +3,11 @@
 Everything here is evaluated at the positions *after* the step's integration (the MPE convention:
 rewards are computed after ``world.step()``), over the agents that were alive at the *start* of the
 step (``alive0``). Frozen agents take part in nothing.
+
+:func:`detect_events`, :func:`rewards` and :func:`outcome` are the dense reference forms over all
+``N x N`` pairs. :func:`judge` (with a :class:`RulePlan`) is what the simulator runs on batches: only the
+pairs the rules need, world-minor; :func:`judge_world` is the same on Python floats for one world. All
+three agree bit for bit (sums keep numpy's summation order, see :func:`row_sum`).
 """
 
 from __future__ import annotations
