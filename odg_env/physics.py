@@ -120,6 +120,26 @@ def integrate(
 
 
 # ---------------------------------------------------------------------------------------- fast path
+#: ``np.logaddexp(0, x)`` is exactly ``0.0`` for ``x <= UNDERFLOW``: ``exp(x)`` rounds to zero below
+#: ``log(2**-1075) = -745.133``, and ``log1p(0) = 0``.
+UNDERFLOW = -745.2
+
+
+def softplus(x: FloatArray, out: FloatArray) -> FloatArray:
+    """``np.logaddexp(0, x, out=out)``, bit for bit, skipping the elements where it is exactly 0.
+
+    ``np.logaddexp`` costs ~20 ns an element (two libm calls, slower still where ``exp`` is
+    subnormal); in the contact force about half the pairs are so far apart that it underflows to 0.
+    ``x`` and ``out`` are C-contiguous and may be the same array.
+    """
+    flat = x.reshape(-1)
+    live = np.flatnonzero(flat > UNDERFLOW)
+    values = np.logaddexp(0.0, flat[live])
+    out.fill(0.0)
+    out.reshape(-1)[live] = values
+    return out
+
+
 @dataclass(frozen=True)
 class ContactPlan:
     """Index tables for the soft contacts of one agent layout, built once by :meth:`build`.
@@ -224,7 +244,7 @@ def plan_forces(
     # (-(a - b) is exactly b - a in IEEE arithmetic).
     x = np.subtract(plan.dist_min[:, None], dist)
     x /= margin
-    np.logaddexp(0.0, x, out=x)
+    softplus(x, out=x)
     x *= margin
     x *= stiffness
     np.copyto(dist, np.inf, where=dist <= 0.0)
