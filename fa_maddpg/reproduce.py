@@ -184,10 +184,60 @@ def _agreement(table: dict[str, Any]) -> list[str]:
     )
     lines.append(
         f"- Completion rate: FA-MADDPG's is higher in {len(higher_comp)} of {len(scen)} scenarios "
-        f"({', '.join(higher_comp) or 'none'}); the mean difference is {np.mean(comp_gap):+.1%} "
-        "(paper: nearly +37 percentage points)."
+        f"({', '.join(higher_comp) or 'none'}); the mean difference is {100 * np.mean(comp_gap):+.1f} "
+        "percentage points (paper: nearly +37)."
     )
     return lines
+
+
+def paired_differences(out: str | os.PathLike[str], a: str, b: str) -> dict[str, dict[str, Any]]:
+    """Per scenario, ``a - b`` of each metric paired by seed (same training seed, same evaluation worlds).
+
+    Returns ``scenario -> metric -> {"mean", "lo", "hi", "n", "clear"}`` where ``clear`` says whether the
+    95% bootstrap interval of the mean paired difference excludes 0.
+    """
+    res = collect(out)
+    table: dict[str, dict[str, Any]] = {}
+    for sc, algs in res.items():
+        if a not in algs or b not in algs:
+            continue
+        ea = {e["train_seed"]: e for e in algs[a]}
+        eb = {e["train_seed"]: e for e in algs[b]}
+        common = sorted(set(ea) & set(eb))
+        if not common:
+            continue
+        row: dict[str, Any] = {}
+        for key in ("episodes", "average_reward", "completion_rate"):
+            diffs = [float(ea[k][key]) - float(eb[k][key]) for k in common]
+            m, lo, hi = bootstrap_ci(diffs)
+            row[key] = {"mean": m, "lo": lo, "hi": hi, "n": len(common), "clear": bool(lo > 0 or hi < 0)}
+        table[sc] = row
+    return table
+
+
+def _paired_lines(out: str | os.PathLike[str]) -> list[str]:
+    L = [
+        "| scenario | comparison | seeds | episodes | average reward | completion rate (points) |",
+        "|---|---|---|---|---|---|",
+    ]
+    any_row = False
+    for a, b in (("fa_maddpg", "maddpg"), ("masked", "maddpg"), ("masked", "fa_maddpg")):
+        diffs = paired_differences(out, a, b)
+        for sc in [s for s in SCENARIO_ORDER if s in diffs] + sorted(set(diffs) - set(SCENARIO_ORDER)):
+            r = diffs[sc]
+
+            def cell(key: str, scale: float = 1.0, digits: int = 1, r: dict[str, Any] = r) -> str:
+                d = r[key]
+                text = _fmt(scale * d["mean"], scale * d["lo"], scale * d["hi"], digits)
+                return f"**{text}**" if d["clear"] else text
+
+            n = r["episodes"]["n"]
+            L.append(
+                f"| {sc} | {LABELS[a]} - {LABELS[b]} | {n} | {cell('episodes', digits=0)} | "
+                f"{cell('average_reward', digits=2)} | {cell('completion_rate', 100.0)} |"
+            )
+            any_row = True
+    return L if any_row else []
 
 
 def write_report(
@@ -267,6 +317,13 @@ def write_report(
         "",
         "Paper (Figure 7, read from the text): FA-MADDPG's completion rate is on average nearly 37 percentage "
         "points higher than MADDPG's.",
+        "",
+        "## Paired differences (by seed)",
+        "",
+        "Differences between two algorithms trained with the same seed and evaluated on the same worlds, "
+        "mean over seeds with a 95% bootstrap interval; **bold** where the interval excludes 0.",
+        "",
+        *_paired_lines(out),
         "",
         "## Where we agree with the paper and where not (computed from the table)",
         "",
