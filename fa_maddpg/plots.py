@@ -90,6 +90,7 @@ def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(f".{p.name}.tmp.png")
+    fig.tight_layout()
     fig.savefig(tmp, dpi=110, bbox_inches="tight")
     plt.close(fig)
     os.replace(tmp, p)
