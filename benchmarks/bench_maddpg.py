@@ -13,6 +13,7 @@ Usage::
     python benchmarks/bench_maddpg.py                      # both parts
     python benchmarks/bench_maddpg.py --episodes 500       # a shorter training run
     python benchmarks/bench_maddpg.py --skip-train --scenario 3v5
+    python benchmarks/bench_maddpg.py --num-envs 8         # parallel rollouts (a deviation)
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def bench_update(scenario: str, batch_size: int, repeats: int, seed: int = 0) ->
     }
 
 
-def bench_train(scenario: str, episodes: int, algorithm: str) -> dict[str, float]:
+def bench_train(scenario: str, episodes: int, algorithm: str, num_envs: int = 1) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         cfg = TrainConfig(
             algorithm=algorithm,  # type: ignore[arg-type]
@@ -79,9 +80,10 @@ def bench_train(scenario: str, episodes: int, algorithm: str) -> dict[str, float
             out_dir=tmp,
             progress=False,
             checkpoint_every=0,
+            num_envs=num_envs,
         )
         s = train(cfg)
-    return {"scenario": scenario, "algorithm": algorithm, **s}
+    return {"scenario": scenario, "algorithm": algorithm, "num_envs": num_envs, **s}
 
 
 def main() -> None:
@@ -93,6 +95,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--skip-train", action="store_true")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--num-envs", type=int, default=1, help="parallel training worlds (1: the paper's protocol)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     out: dict[str, object] = {
@@ -102,7 +105,7 @@ def main() -> None:
     }
     print(json.dumps(out["update"], indent=2), flush=True)
     if not args.skip_train:
-        out["train"] = bench_train(args.scenario, args.episodes, args.algorithm)
+        out["train"] = bench_train(args.scenario, args.episodes, args.algorithm, args.num_envs)
         print(json.dumps(out["train"], indent=2), flush=True)
 
 
