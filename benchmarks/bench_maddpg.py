@@ -95,12 +95,17 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--skip-train", action="store_true")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--num-envs", type=int, default=1, help="parallel training worlds (1: the paper's protocol)")
+    p.add_argument(
+        "--num-envs", type=int, default=1, help="parallel training worlds (1: the paper's protocol)"
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     out: dict[str, object] = {
-        "machine": {"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
-                    "threads": args.threads},  # fmt: skip
+        "machine": {
+            "cpu": platform.processor() or platform.machine(),
+            "torch": torch.__version__,
+            "threads": args.threads,
+        },
         "update": bench_update(args.scenario, args.batch_size, args.repeats),
     }
     print(json.dumps(out["update"], indent=2), flush=True)
