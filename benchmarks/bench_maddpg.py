@@ -34,7 +34,7 @@ from fa_maddpg.train import train
 from odg_env import ODGConfig
 
 
-def bench_update(scenario: str, batch_size: int, repeats: int, seed: int = 0) -> dict[str, float]:
+def bench_update(scenario: str, batch_size: int, repeats: int, seed: int = 0) -> dict[str, object]:
     """Seconds per full update, batched and looped, on the same random batch."""
     env = ODGConfig.from_kwargs(preset=scenario)
     n, d = env.n_agents, env.obs_dim
@@ -71,7 +71,7 @@ def bench_update(scenario: str, batch_size: int, repeats: int, seed: int = 0) ->
     }
 
 
-def bench_train(scenario: str, episodes: int, algorithm: str, num_envs: int = 1) -> dict[str, float]:
+def bench_train(scenario: str, episodes: int, algorithm: str, num_envs: int = 1) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         cfg = TrainConfig(
             algorithm=algorithm,  # type: ignore[arg-type]
