@@ -237,33 +237,52 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
     ]:
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
-        self._actions[:] = 0.0
-        self._fill_actions(actions)
+        live = self.agents
+        self._actions.fill(0.0)
+        try:
+            # Fast path for well-formed input; anything unusual goes through _fill_actions, which
+            # raises the precise error.
+            if not isinstance(actions, dict) or len(actions) != len(live):
+                raise ValueError
+            arr = np.asarray([actions[a] for a in live], dtype=np.float64)
+            if arr.shape != (len(live), 2) or not np.isfinite(arr).all():
+                raise ValueError
+            self._actions[0, [self._index[a] for a in live]] = arr
+        except (KeyError, TypeError, ValueError):
+            self._fill_actions(actions)
         out = self.sim.step(self._actions)
         names = self.possible_agents
-        obs, rew, term, trunc = out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0]
+        obs = out.obs[0]
+        rew = out.rewards[0].tolist()
+        term = out.terminated[0].tolist()
+        trunc = out.truncated[0].tolist()
+        crashed = out.events.crashed[0].tolist()
+        hit = out.events.hit_target[0].tolist()
+        touched: dict[int, list[str]] = {}
         contacts = out.events.contacts[0]
-        crashed, hit = out.events.crashed[0], out.events.hit_target[0]
+        if contacts.any():
+            for i, j in zip(*np.nonzero(contacts), strict=True):
+                touched.setdefault(int(i), []).append(names[int(j)])
         code = int(out.outcome[0])
         step = int(self.sim.steps[0])
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
-        for a in self.agents:
+        for a in live:
             i = self._index[a]
             observations[a] = obs[i]
-            rewards[a] = float(rew[i])
-            terminations[a] = bool(term[i])
-            truncations[a] = bool(trunc[i])
+            rewards[a] = rew[i]
+            terminations[a] = term[i]
+            truncations[a] = trunc[i]
             info: dict[str, Any] = {
                 "team": self._team[a],
                 "step": step,
-                "crashed": bool(crashed[i]),
-                "hit_target": bool(hit[i]),
-                "collided_with": [names[j] for j in np.flatnonzero(contacts[i])],
+                "crashed": crashed[i],
+                "hit_target": hit[i],
+                "collided_with": touched.get(i, []),
             }
             if code != RUNNING:
                 info["outcome"] = OUTCOMES[code]
             infos[a] = info
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        self.agents = [a for a in live if not (term[self._index[a]] or trunc[self._index[a]])]
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
