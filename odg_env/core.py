@@ -5,6 +5,10 @@
 arrays with a leading batch axis; every API of the package (PettingZoo, Gymnasium, vector env) and every
 trainer drives this class.
 
+``step`` runs the batched pair-table kernels for ``B > 1`` and their Python-float forms for ``B = 1``;
+both are bitwise equal to the dense all-pairs reference step of ``tests/dense_kernels.py``
+(``tests/test_kernels.py`` checks it on random configs and states).
+
 Example:
     >>> import numpy as np
     >>> from odg_env import BatchedODG, ODGConfig

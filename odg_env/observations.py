@@ -8,6 +8,10 @@ Observation of agent ``i`` (length ``obs_dim = 4 + 2 (N - 1)``, plus ``N - 1`` w
 The other agents come in a fixed order: teammates in index order (skipping ``i``), then opponents in
 index order. A frozen (crashed) agent's relative position is replaced by the sentinel, ``(-1, -1)`` by
 default: the paper's frozen-agent observation convention.
+
+:func:`observe` is the plain form (the observations of arbitrary ``(B, N, 2)`` states, used by tests and
+by the dense reference step of ``tests/dense_kernels.py``); the simulator runs
+:class:`ObservationPlan`, bitwise equal to it (``tests/test_kernels.py`` checks the equality).
 """
 
 from __future__ import annotations

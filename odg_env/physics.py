@@ -8,20 +8,23 @@ All functions are pure and work on arrays with a leading batch axis ``B`` (world
 3. ``v <- v * (1 - damping)``; ``v <- v + force / mass * dt``; ``v`` clipped to ``max_speed``;
 4. ``p <- p + v * dt`` (semi-implicit: the new velocity moves the agent).
 
-Three forms are provided, all bitwise identical:
+Two forms are provided, bitwise identical to each other and to the dense reference kernels over all
+``N x N`` pairs, world-major ``(B, N, 2)`` (``pairwise_offsets``, ``soft_contact``,
+``contact_forces``, ``integrate`` in ``tests/dense_kernels.py``; ``tests/test_kernels.py`` checks the
+equality on random configs and states):
 
-* :func:`pairwise_offsets`, :func:`contact_forces` and :func:`integrate`: the dense reference
-  kernels over all ``N x N`` pairs, world-major ``(B, N, 2)``;
-* :class:`ContactPlan` with :func:`plan_forces` and :func:`integrate_into`: what the simulator runs.
-  The same arithmetic, operation for operation, on the unordered pairs that can touch softly (each
-  computed once) plus the agent-target pairs, in a world-minor ``(2, N, B)`` layout so that every
+* :class:`ContactPlan` with :func:`plan_forces` and :func:`integrate_into`: what the simulator runs on
+  batches. The dense arithmetic, operation for operation, on the unordered pairs that can touch softly
+  (each computed once) plus the agent-target pairs, in a world-minor ``(2, N, B)`` layout so that every
   numpy operation runs over long contiguous rows;
 * :func:`world_step`: the same operations on Python floats for a single world, where the fixed cost
   of each numpy call would dominate.
 
 They agree bit for bit because every pair force is computed with the same IEEE operations in the same
-order, ``f_ji = -f_ij`` exactly, and each agent's forces are summed in the same order (partners in
-ascending index, as ``einsum`` does); adding exact zeros for pairs that do not push changes nothing.
+order (MPE's ``stiffness * delta / dist * softplus(-(dist - dist_min) / margin) * margin``, no force for
+a pair at the same centre), ``f_ji = -f_ij`` exactly, and each agent's forces are summed in the same
+order (partners in ascending index, as the dense ``einsum`` does); adding exact zeros for pairs that do
+not push changes nothing.
 """
 
 from __future__ import annotations
@@ -35,88 +38,6 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
-
-
-def pairwise_offsets(pos: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Offsets ``pos_i - pos_j`` and centre distances of every pair.
-
-    Args:
-        pos: ``(B, N, 2)`` positions.
-
-    Returns:
-        ``(B, N, N, 2)`` offsets and ``(B, N, N)`` distances.
-    """
-    delta = pos[:, :, None, :] - pos[:, None, :, :]
-    dist = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
-    return delta, dist
-
-
-def soft_contact(
-    delta: FloatArray, dist: FloatArray, dist_min: FloatArray, stiffness: float, margin: float
-) -> FloatArray:
-    """MPE's soft contact force ``stiffness * delta / dist * softplus(-(dist - dist_min) / margin) * margin``.
-
-    ``delta`` is ``(..., 2)``, ``dist`` and ``dist_min`` broadcast to ``delta.shape[:-1]``. A pair at
-    the same centre (``dist == 0``) gets no force rather than a NaN.
-    """
-    penetration = np.logaddexp(0.0, -(dist - dist_min) / margin) * margin
-    scale = stiffness * penetration / np.where(dist > 0.0, dist, np.inf)
-    return delta * scale[..., None]
-
-
-def contact_forces(
-    delta: FloatArray,
-    dist: FloatArray,
-    alive: BoolArray,
-    soft_pairs: BoolArray,
-    radius_sum: FloatArray,
-    stiffness: float,
-    margin: float,
-) -> FloatArray:
-    """Net soft contact force on every agent from every other live agent it may touch softly.
-
-    Args:
-        delta: ``(B, N, N, 2)`` offsets ``pos_i - pos_j``.
-        dist: ``(B, N, N)`` distances.
-        alive: ``(B, N)`` live agents; frozen agents neither exert nor receive forces.
-        soft_pairs: ``(N, N)`` pairs that push each other (the diagonal is false).
-        radius_sum: ``(N, N)`` sums of radii.
-
-    Returns:
-        ``(B, N, 2)`` forces.
-    """
-    pair_force = soft_contact(delta, dist, radius_sum, stiffness, margin)
-    active = soft_pairs[None] & alive[:, :, None] & alive[:, None, :]
-    return np.einsum("bij,bijk->bik", active.astype(np.float64), pair_force)
-
-
-def integrate(
-    pos: FloatArray,
-    vel: FloatArray,
-    force: FloatArray,
-    movable: BoolArray,
-    inv_mass: FloatArray,
-    max_speed: FloatArray,
-    dt: float,
-    damping: float,
-) -> tuple[FloatArray, FloatArray]:
-    """One semi-implicit Euler step with MPE's damping and speed clipping.
-
-    Args:
-        pos, vel, force: ``(B, N, 2)``.
-        movable: ``(B, N)``; agents that are not movable keep their position and velocity.
-        inv_mass, max_speed: ``(N,)`` per-agent constants.
-
-    Returns:
-        New ``(pos, vel)``.
-    """
-    new_vel = vel * (1.0 - damping) + force * (inv_mass[:, None] * dt)
-    speed = np.sqrt(new_vel[..., 0] ** 2 + new_vel[..., 1] ** 2)
-    factor = np.minimum(1.0, max_speed / np.where(speed > 0.0, speed, np.inf))
-    new_vel *= factor[..., None]
-    keep = ~movable[..., None]
-    new_pos = np.where(keep, pos, pos + new_vel * dt)
-    return new_pos, np.where(keep, vel, new_vel)
 
 
 # ---------------------------------------------------------------------------------------- fast path
@@ -220,9 +141,9 @@ def plan_forces(
     """Add the soft contact forces, then the target contact forces, to ``force`` in place.
 
     Everything is laid out world-minor (``(2, N, B)``: coordinate, agent, world) so that every
-    operation runs over long contiguous rows whatever ``N``. Bitwise equal to
-    ``force + contact_forces(...)`` followed by ``+ target force`` of the dense kernels for every live
-    agent (frozen agents' forces are left unspecified: they do not move).
+    operation runs over long contiguous rows whatever ``N``. Bitwise equal to the dense kernels'
+    ``force + contact_forces(...)`` followed by ``+ target force`` (``tests/dense_kernels.py``) for
+    every live agent (frozen agents' forces are left unspecified: they do not move).
 
     Args:
         plan: Tables from :meth:`ContactPlan.build`.
@@ -240,7 +161,7 @@ def plan_forces(
     sq = delta * delta
     dist = np.add(sq[0], sq[1], out=sq[0])  # (Q, B)
     np.sqrt(dist, out=dist)
-    # penetration = logaddexp(0, -(dist - dist_min) / margin) * margin, as in soft_contact
+    # penetration = logaddexp(0, -(dist - dist_min) / margin) * margin, as in the dense soft_contact
     # (-(a - b) is exactly b - a in IEEE arithmetic).
     x = np.subtract(plan.dist_min[:, None], dist)
     x /= margin
@@ -290,7 +211,7 @@ def integrate_into(
     max_speed: FloatArray,
     dt: float,
 ) -> tuple[FloatArray, FloatArray]:
-    """:func:`integrate` on world-minor arrays, with its constants folded; ``force`` is scratch space.
+    """The dense ``integrate`` on world-minor arrays, with its constants folded; ``force`` is scratch space.
 
     Args:
         pos, vel: ``(2, N, B)``, left unchanged.
@@ -301,7 +222,7 @@ def integrate_into(
         max_speed: ``(N, 1)``.
 
     Returns:
-        New ``(pos, vel)`` arrays, ``(2, N, B)``, bitwise equal to :func:`integrate`'s.
+        New ``(pos, vel)`` arrays, ``(2, N, B)``, bitwise equal to the dense ``integrate``'s.
     """
     new_vel = vel * vel_scale
     force *= force_scale

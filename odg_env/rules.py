@@ -4,10 +4,21 @@ Everything here is evaluated at the positions *after* the step's integration (th
 rewards are computed after ``world.step()``), over the agents that were alive at the *start* of the
 step (``alive0``). Frozen agents take part in nothing.
 
-:func:`detect_events`, :func:`rewards` and :func:`outcome` are the dense reference forms over all
-``N x N`` pairs. :func:`judge` (with a :class:`RulePlan`) is what the simulator runs on batches: only the
-pairs the rules need, world-minor; :func:`judge_world` is the same on Python floats for one world. All
-three agree bit for bit (sums keep numpy's summation order, see :func:`row_sum`).
+:func:`judge` (with a :class:`RulePlan`) is what the simulator runs on batches: only the pairs the
+rules need, world-minor; :func:`judge_world` is the same on Python floats for one world. Both agree bit
+for bit with the dense reference forms over all ``N x N`` pairs (``detect_events``, ``rewards`` and
+``outcome`` in ``tests/dense_kernels.py``; ``tests/test_kernels.py`` checks the equality): sums keep
+numpy's summation order, see :func:`row_sum`.
+
+The rules, for agents alive at the start of the step: two agents touch when their centre distance is
+below the sum of their radii; defender-attacker contacts score (and crash, if declared in
+``crash_pairs``), same-team contacts crash only if declared; an attacker hits the target below its
+radius plus the target radius. Rewards are the paper's equations (5), (6) and (7): attacker ``i`` gets
+``-d(i, target) + min_j d(i, defender_j) + 5 [i hits target] - 5 [i intercepted]``; defender ``i`` gets
+``min_j d(target, attacker_j) - 5 [any attacker hits target] - sum_j d(i, attacker_j) - 1 [i hits an
+attacker]``, averaged over the live defenders with ``shared_defender_reward`` (eq. 7); a minimum or sum
+over no live opponent contributes 0 and frozen agents get 0. A target hit wins for the attackers, else
+no live attacker after the crashes wins for the defenders, else ``steps >= max_cycles`` is a timeout.
 """
 
 from __future__ import annotations
@@ -48,120 +59,6 @@ class Events(NamedTuple):
     hit_target: BoolArray
     intercepted: BoolArray
     defender_hit: BoolArray
-
-
-def detect_events(
-    dist: FloatArray,
-    target_dist: FloatArray,
-    alive0: BoolArray,
-    is_attacker: BoolArray,
-    radius_sum: FloatArray,
-    hit_radius: FloatArray,
-    opponents: BoolArray,
-    crash_pairs: BoolArray,
-    freeze: bool,
-) -> Events:
-    """Contacts and their consequences.
-
-    Args:
-        dist: ``(B, N, N)`` centre distances after the step.
-        target_dist: ``(B, N)`` distances to the target after the step.
-        alive0: ``(B, N)`` agents alive at the start of the step.
-        is_attacker: ``(N,)``.
-        radius_sum: ``(N, N)`` sums of radii; touching means ``dist < radius_sum``.
-        hit_radius: ``(N,)`` agent radius plus target radius.
-        opponents: ``(N, N)`` defender-attacker pairs.
-        crash_pairs: ``(N, N)`` pairs that crash on contact (in ``"freeze"`` mode).
-        freeze: whether contacts crash agents.
-    """
-    live_pair = alive0[:, :, None] & alive0[:, None, :]
-    touching = (dist < radius_sum[None]) & live_pair
-    duel = touching & opponents[None]
-    crash = touching & crash_pairs[None]
-    contacts = duel | crash
-    crashed = np.asarray(crash.any(axis=2)) if freeze else np.zeros_like(alive0)
-    hit_target = alive0 & is_attacker[None] & (target_dist < hit_radius[None])
-    hit_any = duel.any(axis=2)
-    return Events(
-        contacts=contacts,
-        crashed=crashed,
-        hit_target=hit_target,
-        intercepted=hit_any & is_attacker[None],
-        defender_hit=hit_any & ~is_attacker[None],
-    )
-
-
-def rewards(
-    dist: FloatArray,
-    target_dist: FloatArray,
-    alive0: BoolArray,
-    is_attacker: BoolArray,
-    events: Events,
-    config: ODGConfig,
-) -> FloatArray:
-    """The paper's equations (5), (6) and (7), batched.
-
-    Attacker ``i``: ``-d(i, target) + min_j d(i, defender_j) + 5 [i hits target] - 5 [i intercepted]``.
-    Defender ``i``: ``min_j d(target, attacker_j) - 5 [any attacker hits target]
-    - sum_j d(i, attacker_j) - 1 [i hits an attacker]``; with ``shared_defender_reward`` every defender
-    gets the mean over the defenders alive at the start of the step (eq. 7).
-
-    ``j`` runs over the opponents alive at the start of the step. A minimum or sum over an empty set
-    contributes 0 (only reachable for the attackers' defender term, once every defender has crashed).
-    Agents that were already frozen get 0.
-
-    Returns:
-        ``(B, N)`` rewards.
-    """
-    is_defender = ~is_attacker
-    att0 = alive0 & is_attacker[None]  # (B, N)
-    def0 = alive0 & is_defender[None]
-    # Attackers: distance to the nearest live defender (0 if none).
-    to_def = np.where(def0[:, None, :], dist, np.inf).min(axis=2)
-    to_def = np.where(np.isfinite(to_def), to_def, 0.0)
-    r_att = (
-        -target_dist
-        + to_def
-        + config.target_hit_reward * events.hit_target
-        - config.intercept_penalty * events.intercepted
-    )
-    # Defenders.
-    nearest_att = np.where(att0, target_dist, np.inf).min(axis=1, keepdims=True)  # (B, 1)
-    nearest_att = np.where(np.isfinite(nearest_att), nearest_att, 0.0)
-    any_hit = events.hit_target.any(axis=1, keepdims=True)
-    sum_att = np.where(att0[:, None, :], dist, 0.0).sum(axis=2)  # (B, N)
-    r_def = (
-        nearest_att
-        - config.defender_target_penalty * any_hit
-        - sum_att
-        - config.defender_collision_penalty * events.defender_hit
-    )
-    if config.shared_defender_reward:
-        n_def = def0.sum(axis=1, keepdims=True)
-        mean_def = np.where(def0, r_def, 0.0).sum(axis=1, keepdims=True) / np.maximum(n_def, 1)
-        r_def = np.broadcast_to(mean_def, r_def.shape)
-    out = np.where(is_attacker[None], r_att, r_def)
-    return np.where(alive0, out, 0.0)
-
-
-def outcome(
-    events: Events, alive1: BoolArray, is_attacker: BoolArray, steps: NDArray[np.int64], max_cycles: int
-) -> NDArray[np.int8]:
-    """Outcome code of every world after the step.
-
-    A target hit wins for the attackers (even if the hitting attacker is intercepted in the same step);
-    otherwise every attacker frozen wins for the defenders; otherwise ``steps >= max_cycles`` is a
-    timeout; otherwise the world runs on.
-
-    Args:
-        alive1: ``(B, N)`` alive flags after this step's crashes.
-        steps: ``(B,)`` steps taken, this one included.
-    """
-    code = np.full(alive1.shape[0], RUNNING, dtype=np.int8)
-    code[steps >= max_cycles] = TIMEOUT
-    code[~(alive1 & is_attacker[None]).any(axis=1)] = DEFENDERS_WIN
-    code[events.hit_target.any(axis=1)] = ATTACKERS_WIN
-    return code
 
 
 # ---------------------------------------------------------------------------------------- fast path
@@ -271,11 +168,12 @@ def judge(
     alive0: BoolArray,
     config: ODGConfig,
 ) -> tuple[Events, FloatArray, BoolArray, BoolArray]:
-    """:func:`detect_events`, :func:`rewards` and the inputs of :func:`outcome` in one pass.
+    """The step's events, rewards and the inputs of :func:`outcome_codes` in one pass.
 
     Only the pairs the rules need are evaluated, laid out world-minor (``(.., B)``) so that every
-    operation runs over long contiguous rows. Bitwise equal to the dense kernels: the same
-    operations in the same order on the same values (sums follow :func:`row_sum`).
+    operation runs over long contiguous rows. Bitwise equal to the dense kernels of
+    ``tests/dense_kernels.py``: the same operations in the same order on the same values (sums follow
+    :func:`row_sum`).
 
     Args:
         plan: Constants from :meth:`RulePlan.build`.
@@ -356,7 +254,7 @@ def judge(
     if any_duel:
         r_att -= config.intercept_penalty * hit_any[nd:]
     # Defenders: nearest attacker's distance to the target, penalties, distances to live attackers
-    # summed over a row of all N agents with zeros for defenders (as rewards() does).
+    # summed over a row of all N agents with zeros for defenders (as the dense rewards does).
     nearest_att = np.where(att0, target_dist, np.inf).min(axis=0)  # (B,)
     np.copyto(nearest_att, 0.0, where=nearest_att == np.inf)
     masked = np.where(att0[None, :, :], dist, 0.0)  # (nd, na, B)
@@ -398,7 +296,12 @@ def judge(
 def outcome_codes(
     any_hit: BoolArray, attackers_left: BoolArray, steps: NDArray[np.int64], max_cycles: int
 ) -> NDArray[np.int8]:
-    """:func:`outcome` from ``(B,)`` target hits and live attackers (from :func:`judge`)."""
+    """``(B,)`` outcome codes from ``(B,)`` target hits and live attackers (from :func:`judge`).
+
+    A target hit wins for the attackers (even if the hitting attacker is intercepted in the same step);
+    otherwise no live attacker wins for the defenders; otherwise ``steps >= max_cycles`` (``steps``
+    counting this one) is a timeout; otherwise the world runs on.
+    """
     code = np.where(steps >= max_cycles, _TIMEOUT8, _RUNNING8)
     code[~attackers_left] = DEFENDERS_WIN
     code[any_hit] = ATTACKERS_WIN
