@@ -126,6 +126,17 @@ class StepResult(NamedTuple):
     outcome: NDArray[np.int8]
 
 
+class _Advance(NamedTuple):
+    """One step's result and the new state of the worlds it advanced."""
+
+    result: StepResult
+    pos: NDArray[np.float64]
+    vel: NDArray[np.float64]
+    alive: NDArray[np.bool_]
+    steps: NDArray[np.int64]
+    ended: NDArray[np.bool_]  # worlds whose episode ended this step
+
+
 def _as_rngs(seed: int | Sequence[int | None] | None, count: int) -> list[np.random.Generator]:
     if seed is None or isinstance(seed, int | np.integer):
         if seed is not None and isinstance(seed, bool):
@@ -277,16 +288,25 @@ class BatchedODG:
             raise ValueError(f"action of {name} in world {world} is not finite: {a[world, agent]}")
         return np.clip(a, -1.0, 1.0)
 
-    def step(self, actions: ArrayLike) -> StepResult:
-        """Advance every world by one step.
+    def step(self, actions: ArrayLike, active: ArrayLike | None = None) -> StepResult:
+        """Advance every world (or the worlds selected by ``active``) by one step.
 
         Args:
             actions: ``(B, N, 2)`` forces in ``[-1, 1]`` (values outside are clipped; frozen agents'
-                actions are ignored).
+                actions and inactive worlds' actions are ignored, the latter need not be finite).
+            active: ``(B,)`` bool selecting the worlds to advance; ``None`` (the default, at no extra
+                cost) advances all. An inactive world is not touched at all (positions, velocities,
+                alive flags, ``steps``, ``outcome`` and its generator stay as they are, a finished world
+                stays finished); its row of the result is its current observation, the current
+                ``outcome``, reward 0 and all-false ``terminated``, ``truncated``, ``acted`` and
+                ``events``. Only the active worlds must be running.
 
         Raises:
-            RuntimeError: if a world has ended and was not reset.
+            RuntimeError: if a world to advance has ended and was not reset.
+            ValueError: if ``active`` is not a ``(B,)`` bool array.
         """
+        if active is not None:
+            return self._step_masked(actions, active)
         if self._needs_reset.any():
             worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
             raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
@@ -294,13 +314,95 @@ class BatchedODG:
         if a.shape != self._action_shape or a.dtype.kind not in "fiu":
             self.check_actions(a)  # raises the precise error
         if self.num_worlds == 1:
-            return self._step_one(a)
-        if not np.isfinite(a).all():
-            self.check_actions(a)
-        c = self.config
+            adv = self._advance_one(a, self.pos, self.vel, self.alive, self.target, self.steps)
+        else:
+            if not np.isfinite(a).all():
+                self.check_actions(a)
+            adv = self._advance(a, self.pos, self.vel, self.alive, self.target, self.steps)
+        self.pos, self.vel, self.alive, self.steps, self._needs_reset = adv[1:]
+        self.outcome = adv.result.outcome.copy()
+        return adv.result
+
+    def _step_masked(self, actions: ArrayLike, active: ArrayLike) -> StepResult:
+        """:meth:`step` with an ``active`` mask: the selected worlds advance as a sub-batch."""
+        m = np.asarray(active)
+        if m.shape != (self.num_worlds,) or m.dtype != bool:
+            raise ValueError(
+                f"active must be a bool array of shape ({self.num_worlds},), got {m.dtype} {m.shape}"
+            )
+        blocked = self._needs_reset & m
+        if blocked.any():
+            worlds = np.flatnonzero(blocked)[:8].tolist()
+            raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
+        a = np.asarray(actions)
+        if a.shape != self._action_shape or a.dtype.kind not in "fiu":
+            self.check_actions(a)  # raises the precise error
+        idx = np.flatnonzero(m)
+        if len(idx) == self.num_worlds:
+            return self.step(a)
         b, n = self._action_shape[:2]
-        target = self.target
-        alive0 = self.alive.copy()
+        obs = np.empty((b, n, self.config.obs_dim), dtype=np.float32)
+        rest = np.flatnonzero(~m)  # inactive worlds: their current observations
+        rel_t = self.pos[rest].transpose(2, 1, 0) - self.target[rest].T[:, None, :]
+        obs[rest] = self._observe(rel_t.transpose(2, 1, 0), self.vel[rest], self.alive[rest])
+        rewards = np.zeros((b, n))
+        flags = np.zeros((7, b, n), dtype=bool)
+        contacts = np.zeros((b, n, n), dtype=bool)
+        code = self.outcome.copy()
+        if len(idx):
+            sub = a[idx]
+            if not np.isfinite(sub).all():
+                self.check_actions(np.where(m[:, None, None], a, 0))  # names the world in the batch
+            state = (self.pos[idx], self.vel[idx], self.alive[idx], self.target[idx], self.steps[idx])
+            adv = self._advance_one(sub, *state) if len(idx) == 1 else self._advance(sub, *state)
+            r = adv.result
+            # New arrays rather than writes into the old ones, as the unmasked step does.
+            pos, vel, alive, steps = self.pos.copy(), self.vel.copy(), self.alive.copy(), self.steps.copy()
+            pos[idx], vel[idx], alive[idx], steps[idx] = adv.pos, adv.vel, adv.alive, adv.steps
+            self.pos, self.vel, self.alive, self.steps = pos, vel, alive, steps
+            code[idx] = r.outcome
+            self.outcome = code.copy()
+            self._needs_reset = self._needs_reset.copy()
+            self._needs_reset[idx] = adv.ended
+            obs[idx] = r.obs
+            rewards[idx] = r.rewards
+            ev = r.events
+            flags[:, idx] = (
+                r.terminated,
+                r.truncated,
+                r.acted,
+                ev.crashed,
+                ev.hit_target,
+                ev.intercepted,
+                ev.defender_hit,
+            )
+            contacts[idx] = ev.contacts
+        return StepResult(
+            obs=obs,
+            rewards=rewards,
+            terminated=flags[0],
+            truncated=flags[1],
+            acted=flags[2],
+            events=Events(contacts, flags[3], flags[4], flags[5], flags[6]),
+            outcome=code,
+        )
+
+    def _advance(
+        self,
+        a: NDArray[Any],
+        pos: NDArray[np.float64],
+        vel: NDArray[np.float64],
+        alive: NDArray[np.bool_],
+        target: NDArray[np.float64],
+        steps: NDArray[np.int64],
+    ) -> _Advance:
+        """One step of the running worlds whose state is given (``b`` of them), on batched kernels.
+
+        ``a`` is ``(b, N, 2)``, numeric and finite (clipped here). The state arrays are left unchanged.
+        """
+        c = self.config
+        b, n = alive.shape
+        alive0 = alive.copy()
         all_alive = bool(alive0.all())
         alive_t = alive0.T
         frozen = None if all_alive else ~alive_t
@@ -308,9 +410,9 @@ class BatchedODG:
         # World-minor working copies: (2, N, B), the target as entity N.
         entities = np.empty((2, n + 1, b))
         pos_t = entities[:, :n]
-        pos_t[...] = self.pos.transpose(2, 1, 0)
+        pos_t[...] = pos.transpose(2, 1, 0)
         entities[:, n] = target.T
-        vel_t = np.ascontiguousarray(self.vel.transpose(2, 1, 0))
+        vel_t = np.ascontiguousarray(vel.transpose(2, 1, 0))
 
         # Forces at the positions before the step (frozen agents' forces are never used).
         force = np.empty((2, n, b))
@@ -337,8 +439,8 @@ class BatchedODG:
             np.copyto(vel1, 0.0, where=crashed.T)
         else:
             alive1 = alive0.copy()
-        steps = self.steps + 1
-        code = rules.outcome_codes(any_hit, attackers_left, steps, c.max_cycles)
+        steps1 = steps + 1
+        code = rules.outcome_codes(any_hit, attackers_left, steps1, c.max_cycles)
         rel1 = pos1 - target.T[:, None, :]
         pos1 = np.ascontiguousarray(pos1.transpose(2, 1, 0))
         vel1 = np.ascontiguousarray(vel1.transpose(2, 1, 0))
@@ -350,9 +452,7 @@ class BatchedODG:
         truncated = (code == rules.TIMEOUT)[:, None] & alive0
         truncated &= ~terminated
 
-        self.pos, self.vel, self.alive, self.steps, self.outcome = pos1, vel1, alive1, steps, code.copy()
-        self._needs_reset = ended
-        return StepResult(
+        result = StepResult(
             obs=self._observe(rel1.transpose(2, 1, 0), vel1, alive1),
             rewards=rew,
             terminated=terminated,
@@ -361,16 +461,28 @@ class BatchedODG:
             events=events,
             outcome=code,
         )
+        return _Advance(result, pos1, vel1, alive1, steps1, ended)
 
-    def _step_one(self, a: NDArray[Any]) -> StepResult:
-        """:meth:`step` for a single world on Python floats (bitwise the same; ~3x faster at B = 1)."""
+    def _advance_one(
+        self,
+        a: NDArray[Any],
+        pos: NDArray[np.float64],
+        vel: NDArray[np.float64],
+        alive: NDArray[np.bool_],
+        target: NDArray[np.float64],
+        steps: NDArray[np.int64],
+    ) -> _Advance:
+        """:meth:`_advance` for a single world on Python floats (bitwise the same; ~3x faster at b = 1).
+
+        ``a`` is ``(1, N, 2)`` and numeric; non-finite actions raise here.
+        """
         c = self.config
         n = c.n_agents
         flat = a.ravel().tolist()
         if not all(map(math.isfinite, flat)):
             self.check_actions(a)  # raises the precise error
-        alive0 = self.alive[0].tolist()
-        target = self.target[0].tolist()
+        alive0 = alive[0].tolist()
+        target_xy = target[0].tolist()
         mf = self._max_force_pairs
         force = [
             [min(max(flat[k], -1.0), 1.0) * mf[k], min(max(flat[k + 1], -1.0), 1.0) * mf[k]]
@@ -378,10 +490,10 @@ class BatchedODG:
         ]
         pos1, vel1 = physics.world_step(
             self._contacts,
-            self.pos[0].tolist(),
-            self.vel[0].tolist(),
+            pos[0].tolist(),
+            vel[0].tolist(),
             alive0,
-            target,
+            target_xy,
             force,
             c.contact_force,
             c.contact_margin,
@@ -390,17 +502,17 @@ class BatchedODG:
             self._max_speed_list,
             c.dt,
         )
-        w = rules.judge_world(self._rules, pos1, target, alive0, c)
+        w = rules.judge_world(self._rules, pos1, target_xy, alive0, c)
         alive1 = [al and not cr for al, cr in zip(alive0, w.crashed, strict=True)] if c.freeze else alive0
         for i in range(n):
             if w.crashed[i] and c.freeze:
                 vel1[i] = [0.0, 0.0]
-        steps = int(self.steps[0]) + 1
+        steps1 = int(steps[0]) + 1
         if w.any_hit:
             code = rules.ATTACKERS_WIN
         elif not w.attackers_left:
             code = rules.DEFENDERS_WIN
-        elif steps >= c.max_cycles:
+        elif steps1 >= c.max_cycles:
             code = rules.TIMEOUT
         else:
             code = RUNNING
@@ -410,7 +522,7 @@ class BatchedODG:
             al and not te and code == rules.TIMEOUT for al, te in zip(alive0, terminated, strict=True)
         ]
 
-        tx, ty = target
+        tx, ty = target_xy
         rel = [(x - tx, y - ty) for x, y in pos1]
         sx, sy = self._sentinel_list
         seen = [r if al else (sx, sy) for r, al in zip(rel, alive1, strict=True)]
@@ -429,22 +541,18 @@ class BatchedODG:
         flags = np.array(
             [w.crashed, w.hit_target, w.intercepted, w.defender_hit, terminated, truncated, alive0, alive1]
         )[:, None, :]
-        code_arr = np.array([code], dtype=np.int8)
-        self.pos = np.array([pos1])
-        self.vel = np.array([vel1])
-        self.alive = flags[7]
-        self.steps = np.array([steps], dtype=np.int64)
-        self.outcome = code_arr.copy()
-        self._needs_reset = np.array([code != RUNNING])
-        return StepResult(
+        result = StepResult(
             obs=np.array(obs, dtype=np.float32).reshape(1, n, c.obs_dim),
             rewards=np.array([w.rewards]),
             terminated=flags[4],
             truncated=flags[5],
             acted=flags[6],
             events=Events(contacts, flags[0], flags[1], flags[2], flags[3]),
-            outcome=code_arr,
+            outcome=np.array([code], dtype=np.int8),
         )
+        steps_arr = np.array([steps1], dtype=np.int64)
+        ended = np.array([code != RUNNING])
+        return _Advance(result, np.array([pos1]), np.array([vel1]), flags[7], steps_arr, ended)
 
     # ------------------------------------------------------------------ views
     def observe(self) -> NDArray[np.float32]:

@@ -1,9 +1,14 @@
 """The batched core on hand-built situations whose outcome follows from the paper's equations."""
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from odg_env import BatchedODG, ODGConfig
+from odg_env.core import StepResult
 from odg_env.rules import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING, TIMEOUT
 
 
@@ -266,3 +271,100 @@ def test_bad_batched_actions():
         sim.step(np.full((2, 6, 2), "x"))
     with pytest.raises(ValueError, match="num_worlds"):
         BatchedODG(ODGConfig(), 0)
+
+
+def _fields(out: StepResult) -> list[NDArray[Any]]:
+    """Every array of a step result, the events' included."""
+    return [out.obs, out.rewards, out.terminated, out.truncated, out.acted, *out.events, out.outcome]
+
+
+def _generator_states(sim: BatchedODG) -> list[Mapping[str, Any]]:
+    return [rng.bit_generator.state for rng in sim.rngs]
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        ODGConfig(max_cycles=6),
+        ODGConfig(n_defenders=5, n_attackers=4, crash_mode="continue", alive_flags=True),
+    ],
+)
+def test_step_with_active_mask_leaves_inactive_worlds_untouched(config: ODGConfig) -> None:
+    b, n = 5, config.n_agents
+    sim = BatchedODG(config, b)
+    sim.reset(seed=3)
+    solo = [BatchedODG(config, 1) for _ in range(b)]  # world k alone, stepped only when k is active
+    for k, one in enumerate(solo):
+        one.reset(seed=3 + k)
+    rng = np.random.default_rng(0)
+    patterns = [[True] * b, [False] * b, [True, False, False, False, False], [False, True, True, False, True]]
+    seen_finished_inactive = False
+    for t in range(40):
+        active = np.array(patterns[t % 4] if t < 8 else rng.random(b) < 0.6)
+        active &= ~sim.done  # finished worlds may be inactive; they are reset a few steps later
+        if t % 3 == 0 and sim.done.any():
+            finished = [bool(one.done[0]) for one in solo]
+            assert finished == sim.done.tolist()
+            obs_reset = sim.reset(mask=sim.done)
+            for one in solo:
+                if one.done[0]:
+                    one.reset()
+            np.testing.assert_array_equal(obs_reset, np.concatenate([one.observe() for one in solo]))
+        seen_finished_inactive |= bool(sim.done.any())
+        actions = rng.uniform(-1, 1, (b, n, 2))
+        actions[~active] = np.nan  # inactive worlds' actions are ignored
+        before = (sim.pos.copy(), sim.vel.copy(), sim.alive.copy(), sim.steps.copy(), sim.outcome.copy())
+        obs_before, done_before, gens_before = sim.observe(), sim.done, _generator_states(sim)
+        out = sim.step(actions, active=active)
+        assert _generator_states(sim) == gens_before
+        for k in range(b):
+            if active[k]:
+                ref = solo[k].step(actions[k : k + 1])
+                for got, want in zip(_fields(out), _fields(ref), strict=True):
+                    np.testing.assert_array_equal(got[k : k + 1], want)
+                for name in ("pos", "vel", "alive", "steps", "outcome"):
+                    np.testing.assert_array_equal(getattr(sim, name)[k], getattr(solo[k], name)[0])
+                assert sim.done[k] == solo[k].done[0]
+            else:
+                for got, was in zip(
+                    (sim.pos, sim.vel, sim.alive, sim.steps, sim.outcome), before, strict=True
+                ):
+                    np.testing.assert_array_equal(got[k], was[k])
+                np.testing.assert_array_equal(out.obs[k], obs_before[k])
+                assert out.outcome[k] == before[4][k] and sim.done[k] == done_before[k]
+                assert (out.rewards[k] == 0.0).all()
+                for flags in (out.terminated, out.truncated, out.acted, *out.events):
+                    assert not flags[k].any()
+    assert seen_finished_inactive
+
+
+def test_step_with_all_true_mask_equals_the_plain_step() -> None:
+    a, b = BatchedODG(ODGConfig(), 3), BatchedODG(ODGConfig(), 3)
+    a.reset(seed=5)
+    b.reset(seed=5)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        actions = rng.uniform(-1, 1, (3, 6, 2))
+        for x, y in zip(
+            _fields(a.step(actions)), _fields(b.step(actions, active=np.ones(3, bool))), strict=True
+        ):
+            np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.pos, b.pos)
+
+
+def test_bad_active_masks() -> None:
+    sim = BatchedODG(ODGConfig(max_cycles=1), 3)
+    sim.reset(seed=0)
+    zeros = np.zeros((3, 6, 2))
+    for bad in (np.ones(2, bool), np.ones((3, 1), bool), np.array([1, 0, 1]), [1.0, 0.0, 1.0]):
+        with pytest.raises(ValueError, match="active"):
+            sim.step(zeros, active=bad)
+    nan = zeros.copy()
+    nan[2, 0, 1] = np.nan
+    with pytest.raises(ValueError, match="defender_0 in world 2"):
+        sim.step(nan, active=np.array([False, True, True]))
+    sim.step(zeros, active=np.array([True, True, False]))  # max_cycles=1: worlds 0 and 1 end
+    with pytest.raises(RuntimeError, match=r"\[1\]"):
+        sim.step(zeros, active=np.array([False, True, True]))
+    sim.step(zeros, active=np.array([False, False, True]))  # finished worlds may stay inactive
+    assert sim.done.all()
