@@ -58,7 +58,9 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
     Autoreset: ``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP`` (Gymnasium's default). The step
     on which sub-env ``k`` terminates or truncates returns its last observation; on the next ``step`` it
     is reset (by mask, with its own generator) and that step returns its first observation, reward 0,
-    ``terminated = truncated = False``, and ignores its action.
+    ``terminated = truncated = False``, and ignores its action: the simulator does not advance it
+    (``BatchedODG.step(..., active=...)``). The opponent policy is still called on the whole batch that
+    step, so it sees the reset sub-envs' first observations; their opponent actions are ignored too.
 
     Seeding: ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``reset(seed=[s_0, ...])`` with
     ``s_k``), exactly as a scalar env seeded with ``s + k``; ``reset()`` and the autoresets continue each
@@ -155,12 +157,11 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         if not self._started:
             raise RuntimeError("call reset() before step()")
         mine = self._check_actions(actions)
-        resetting = self._prev_done.copy()
-        idx = np.flatnonzero(resetting)
-        if len(idx):
-            # NEXT_STEP autoreset: reset the finished sub-envs now. The simulator steps every world, so
-            # remember their generators, let them take a throwaway step, then redo the same reset.
-            saved = [self.sim.rngs[k].bit_generator.state for k in idx]
+        resetting = self._prev_done
+        any_resetting = bool(resetting.any())
+        if any_resetting:
+            # NEXT_STEP autoreset: the sub-envs that finished last step start afresh (each with its own
+            # generator) and sit this step out; the opponent still sees their first observations.
             self._full_obs = self.sim.reset(mask=resetting)
         theirs = check_policy_output(
             self.opponent.act(self._full_obs[:, self._theirs]),
@@ -169,12 +170,9 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         )
         self._actions[:, self._mine] = mine
         self._actions[:, self._theirs] = theirs
-        out = self.sim.step(self._actions)
+        # Inactive (resetting) worlds come back untouched: first observation, reward 0, no flags.
+        out = self.sim.step(self._actions, active=~resetting if any_resetting else None)
         full_obs = out.obs
-        if len(idx):
-            for k, state in zip(idx, saved, strict=True):
-                self.sim.rngs[k].bit_generator.state = state
-            full_obs = self.sim.reset(mask=resetting)
         self._full_obs = full_obs
 
         acted = out.acted[:, self._mine]  # (B, n_team)
@@ -188,16 +186,10 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         code = out.outcome
         terminated = (code != RUNNING) & (code != TIMEOUT)
         truncated = code == TIMEOUT
-        rewards[resetting] = 0.0
-        terminated[resetting] = False
-        truncated[resetting] = False
         self._prev_done = terminated | truncated
 
         crashed = out.events.crashed[:, self._mine].copy()
         hit = out.events.hit_target[:, self._mine].copy()
-        crashed[resetting] = False
-        hit[resetting] = False
-        agent_rewards = np.where(resetting[:, None], 0.0, agent_rewards)
         info = self._info(crashed, hit, agent_rewards)
         if self.render_mode == "human":
             self.render()
