@@ -70,18 +70,26 @@ def run_one(config: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def pack_run(d: Path, digits: int = 4) -> None:
+#: Fields of the packed log (the cumulative ``env_steps`` and ``updates`` are in ``summary.json``).
+PACKED_FIELDS = ("episode", "reward", "defender_reward", "attacker_reward", "outcome", "length", "crashes",
+                 "intercepts", "stored")  # fmt: skip
+
+
+def pack_run(d: Path, digits: int = 3) -> None:
     """Small committable copies of a finished run: ``policy.npz`` (actors only) and ``log.jsonl.gz``.
 
-    The log's floats are rounded to ``digits`` decimals; ``checkpoint.pt`` and ``log.jsonl`` stay (the
-    results directory's ``.gitignore`` keeps them out of version control).
+    The packed log keeps :data:`PACKED_FIELDS`, floats rounded to ``digits`` decimals; ``checkpoint.pt``
+    and ``log.jsonl`` stay (the results directory's ``.gitignore`` keeps them out of version control).
     """
     if not (d / "checkpoint.pt").exists() or not (d / "log.jsonl").exists():
         return
     export_policy(d)
     lines = []
     for rec in read_log(d / "log.jsonl"):
-        lines.append(json.dumps({k: round(v, digits) if isinstance(v, float) else v for k, v in rec.items()}))
+        small = {k: rec[k] for k in PACKED_FIELDS if k in rec}
+        lines.append(
+            json.dumps({k: round(v, digits) if isinstance(v, float) else v for k, v in small.items()})
+        )
     data = gzip.compress(("\n".join(lines) + "\n").encode("utf-8"), mtime=0)
     tmp = d / ".log.jsonl.gz.tmp"
     tmp.write_bytes(data)
@@ -240,6 +248,62 @@ def _paired_lines(out: str | os.PathLike[str]) -> list[str]:
     return L if any_row else []
 
 
+def _config_diff(a: Path, b: Path) -> dict[str, Any]:
+    ca = json.loads((a / "config.json").read_text(encoding="utf-8"))
+    cb = json.loads((b / "config.json").read_text(encoding="utf-8"))
+    return {k: ca[k] for k in ca if k not in ("out_dir",) and ca.get(k) != cb.get(k)}
+
+
+def _ablation_lines(out: str | os.PathLike[str]) -> list[str]:
+    """A table per ``<out>/ablation_*`` directory: its runs against the main runs, paired by seed."""
+    L: list[str] = []
+    main = collect(out)
+    for abl in sorted(Path(out).glob("ablation_*")):
+        if not (abl / "runs").is_dir():
+            continue
+        res = collect(abl)
+        rows = []
+        for sc in [s for s in SCENARIO_ORDER if s in res]:
+            for alg, evs in res[sc].items():
+                base = {e["train_seed"]: e for e in main.get(sc, {}).get(alg, [])}
+                pairs = [(e, base[e["train_seed"]]) for e in evs if e["train_seed"] in base]
+                if not pairs:
+                    continue
+                seed0 = pairs[0][0]["train_seed"]
+                diff = _config_diff(
+                    abl / "runs" / sc / alg / f"seed{seed0}", Path(out) / "runs" / sc / alg / f"seed{seed0}"
+                )
+                cells = []
+                for key, digits, scale in (
+                    ("episodes", 0, 1.0),
+                    ("average_reward", 2, 1.0),
+                    ("completion_rate", 1, 100.0),
+                ):
+                    m, lo, hi = bootstrap_ci([scale * float(e[key]) for e, _ in pairs])
+                    dm, dlo, dhi = bootstrap_ci([scale * (float(e[key]) - float(b[key])) for e, b in pairs])
+                    d = _fmt(dm, dlo, dhi, digits)
+                    clear = dlo == dlo and (dlo > 0 or dhi < 0)
+                    cells.append(f"{_fmt(m, lo, hi, digits)} ({'**' + d + '**' if clear else d})")
+                rows.append(
+                    f"| {sc} | {LABELS.get(alg, alg)} with {diff} | {len(pairs)} | "
+                    + " | ".join(cells)
+                    + " |"
+                )
+        if rows:
+            L += [
+                f"### `{abl.name}`",
+                "",
+                "Each cell: the ablation's mean [95% CI] over seeds, and in parentheses its paired difference to "
+                "the main run of the same algorithm and seed (**bold**: the interval excludes 0).",
+                "",
+                "| scenario | runs | seeds | episodes | average reward | completion rate (%) |",
+                "|---|---|---|---|---|---|",
+                *rows,
+                "",
+            ]
+    return L
+
+
 def write_report(
     out: str | os.PathLike[str],
     path: str | os.PathLike[str] = "REPRODUCTION.md",
@@ -325,6 +389,7 @@ def write_report(
         "",
         *_paired_lines(out),
         "",
+        *(["## Ablations", "", *_ablation_lines(out)] if _ablation_lines(out) else []),
         "## Where we agree with the paper and where not (computed from the table)",
         "",
         *_agreement(table),
