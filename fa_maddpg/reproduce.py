@@ -284,10 +284,9 @@ def _ablation_lines(out: str | os.PathLike[str]) -> list[str]:
                     d = _fmt(dm, dlo, dhi, digits)
                     clear = dlo == dlo and (dlo > 0 or dhi < 0)
                     cells.append(f"{_fmt(m, lo, hi, digits)} ({'**' + d + '**' if clear else d})")
+                changed = ", ".join(f"`{k}={v}`" for k, v in diff.items())
                 rows.append(
-                    f"| {sc} | {LABELS.get(alg, alg)} with {diff} | {len(pairs)} | "
-                    + " | ".join(cells)
-                    + " |"
+                    f"| {sc} | {LABELS.get(alg, alg)}, {changed} | {len(pairs)} | " + " | ".join(cells) + " |"
                 )
         if rows:
             L += [
