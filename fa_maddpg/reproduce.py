@@ -339,8 +339,8 @@ def write_report(
         "`continue`), then the execution evaluation of Section 4.2.2 (50,000 steps, `freeze` mode, "
         "deterministic actions, random initial positions, evaluation seed `10000 + seed`, the same for "
         "every algorithm). Numbers are the mean over seeds with a 95% percentile-bootstrap confidence "
-        "interval over seeds in brackets (with 3 seeds the interval is crude: it cannot be wider than "
-        "the range of the seeds). *Average reward* is the mean over execution episodes of the mean over all "
+        "interval over seeds in brackets (with a handful of seeds the interval is crude: it never reaches "
+        "beyond the range of the seeds). *Average reward* is the mean over execution episodes of the mean over all "
         "agents of each agent's summed reward while alive.",
         "",
         "## Table 3: execution episodes and average reward",
