@@ -133,7 +133,7 @@ def checkpoint_policy(config: ODGConfig, team: str) -> ActorPolicy:
     Loads the run named by the environment variable ``FA_MADDPG_CHECKPOINT``, for example::
 
         FA_MADDPG_CHECKPOINT=results/runs/3v3/fa_maddpg/seed0 \\
-            odg-env leaderboard --team defender fa_maddpg.policy:checkpoint_policy
+            odg-env leaderboard --team defender --submit fa=fa_maddpg.policy:checkpoint_policy
 
     Raises:
         ValueError: if the variable is unset or the game's team sizes differ from the run's.
