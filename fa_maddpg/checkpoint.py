@@ -25,7 +25,7 @@ import torch
 
 CHECKPOINT = "checkpoint.pt"
 BUFFER = "buffer.npz"
-FORMAT = 1
+FORMAT = 2
 
 
 def _tmp_path(path: Path) -> Path:

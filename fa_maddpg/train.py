@@ -75,27 +75,14 @@ def make_learner(config: TrainConfig, torch_seed: int) -> tuple[MADDPG, torch.Ge
     return learner, gen
 
 
-def _sim_state(sim: BatchedODG) -> dict[str, torch.Tensor]:
-    return {
-        "pos": torch.from_numpy(sim.pos.copy()),
-        "vel": torch.from_numpy(sim.vel.copy()),
-        "alive": torch.from_numpy(sim.alive.copy()),
-        "target": torch.from_numpy(sim.target.copy()),
-        "steps": torch.from_numpy(sim.steps.copy()),
-        "outcome": torch.from_numpy(sim.outcome.copy()),
-        "needs_reset": torch.from_numpy(sim.done),
-    }
+def _sim_state(sim: BatchedODG) -> dict[str, Any]:
+    state = sim.get_state()
+    rngs = state.pop("rngs")
+    return {**{k: torch.from_numpy(v) for k, v in state.items()}, "rngs": rngs}
 
 
-def _restore_sim(sim: BatchedODG, state: dict[str, torch.Tensor]) -> None:
-    # BatchedODG has no public state setter; a resumed run restores exactly what _sim_state saved.
-    sim.pos = state["pos"].numpy().copy()
-    sim.vel = state["vel"].numpy().copy()
-    sim.alive = state["alive"].numpy().copy()
-    sim.target = state["target"].numpy().copy()
-    sim.steps = state["steps"].numpy().copy()
-    sim.outcome = state["outcome"].numpy().copy()
-    sim._needs_reset = state["needs_reset"].numpy().copy()
+def _restore_sim(sim: BatchedODG, state: dict[str, Any]) -> None:
+    sim.set_state({k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in state.items()})
 
 
 def _rewrite_log(path: Path, keep: int) -> None:
@@ -159,8 +146,6 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
         learner.load_state_dict(state["learner"])
         gen.set_state(state["torch_rng"])
         rng.bit_generator.state = state["rng"]
-        for r, s in zip(sim.rngs, state["env_rngs"], strict=True):
-            r.bit_generator.state = s
         _restore_sim(sim, state["sim"])
         buffer.load_state_dict(ckpt.load_buffer(buf_path))
         episode, env_steps, updates = state["episode"], state["env_steps"], state["updates"]
@@ -201,7 +186,6 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
             "next_update_at": next_update_at,
             "torch_rng": gen.get_state(),
             "rng": rng.bit_generator.state,
-            "env_rngs": [r.bit_generator.state for r in sim.rngs],
             "sim": _sim_state(sim),
             "accum": {
                 "ep_ret": torch.from_numpy(ep_ret.copy()),

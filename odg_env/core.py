@@ -223,6 +223,69 @@ class BatchedODG:
     def outcome_names(self) -> list[str]:
         return [OUTCOMES[c] for c in self.outcome]
 
+    # ------------------------------------------------------------------ state save / restore
+    def get_state(self) -> dict[str, Any]:
+        """A copy of the whole simulator state, for checkpoints.
+
+        Returns:
+            ``{"pos", "vel", "alive", "target", "steps", "outcome", "done"}`` as numpy arrays, and
+            ``"rngs"``: each world's ``bit_generator.state`` (plain dicts of ints and strings). Nothing in it
+            needs unpickling: store the arrays as tensors or ``.npz`` and the generator states as JSON.
+        """
+        return {
+            "pos": self.pos.copy(),
+            "vel": self.vel.copy(),
+            "alive": self.alive.copy(),
+            "target": self.target.copy(),
+            "steps": self.steps.copy(),
+            "outcome": self.outcome.copy(),
+            "done": self._needs_reset.copy(),
+            "rngs": [r.bit_generator.state for r in self.rngs],
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`get_state` returned (arrays may be anything ``np.asarray`` accepts).
+
+        Raises:
+            ValueError: if a key is missing or an array has the wrong shape, or values are not finite.
+        """
+        b, n = self.num_worlds, self.n_agents
+        spec: dict[str, tuple[tuple[int, ...], type]] = {
+            "pos": ((b, n, 2), np.float64),
+            "vel": ((b, n, 2), np.float64),
+            "alive": ((b, n), np.bool_),
+            "target": ((b, 2), np.float64),
+            "steps": ((b,), np.int64),
+            "outcome": ((b,), np.int8),
+            "done": ((b,), np.bool_),
+        }
+        missing = sorted(set(spec) - set(state)) + ([] if "rngs" in state else ["rngs"])
+        if missing:
+            raise ValueError(f"simulator state lacks {missing}")
+        arrays = {}
+        for key, (shape, dtype) in spec.items():
+            a: NDArray[Any] = np.array(state[key], dtype=dtype, copy=True)
+            if a.shape != shape:
+                raise ValueError(f"simulator state {key!r} has shape {a.shape}, expected {shape}")
+            if a.dtype.kind == "f" and not np.isfinite(a).all():
+                raise ValueError(f"simulator state {key!r} is not finite")
+            arrays[key] = a
+        if len(state["rngs"]) != b:
+            raise ValueError(f"simulator state has {len(state['rngs'])} generator states for {b} worlds")
+        rngs = []
+        for k, rs in enumerate(state["rngs"]):
+            name = rs.get("bit_generator") if isinstance(rs, dict) else None
+            bitgen = getattr(np.random, str(name), None)
+            if not isinstance(bitgen, type) or not issubclass(bitgen, np.random.BitGenerator):
+                raise ValueError(f"generator state {k} names no numpy bit generator: {name!r}")
+            g = bitgen()
+            g.state = rs
+            rngs.append(np.random.Generator(g))
+        self.pos, self.vel, self.alive = arrays["pos"], arrays["vel"], arrays["alive"]
+        self.target, self.steps, self.outcome = arrays["target"], arrays["steps"], arrays["outcome"]
+        self._needs_reset = arrays["done"]
+        self.rngs = rngs
+
     # ------------------------------------------------------------------ reset
     def reset(
         self,

@@ -368,3 +368,40 @@ def test_bad_active_masks() -> None:
         sim.step(zeros, active=np.array([False, True, True]))
     sim.step(zeros, active=np.array([False, False, True]))  # finished worlds may stay inactive
     assert sim.done.all()
+
+
+@pytest.mark.parametrize("num_worlds", [1, 5])
+def test_get_and_set_state_continue_identically(num_worlds):
+    cfg = ODGConfig(n_defenders=3, n_attackers=4)
+    a = BatchedODG(cfg, num_worlds)
+    a.reset(seed=9)
+    rng = np.random.default_rng(1)
+    for _ in range(13):
+        a.step(rng.uniform(-1, 1, (num_worlds, 7, 2)))
+        a.reset(mask=a.done)
+    snapshot = a.get_state()
+    assert not np.shares_memory(snapshot["pos"], a.pos) and not np.shares_memory(snapshot["alive"], a.alive)
+    b = BatchedODG(cfg, num_worlds)
+    b.set_state(snapshot)
+    for _ in range(60):
+        acts = rng.uniform(-1, 1, (num_worlds, 7, 2))
+        ra, rb = a.step(acts), b.step(acts)
+        np.testing.assert_array_equal(ra.obs, rb.obs)
+        np.testing.assert_array_equal(ra.rewards, rb.rewards)
+        a.reset(mask=a.done)  # resets draw from each world's restored generator
+        b.reset(mask=b.done)
+    np.testing.assert_array_equal(a.state(), b.state())
+
+
+def test_set_state_refuses_bad_states():
+    sim = BatchedODG(ODGConfig(), 2)
+    sim.reset(seed=0)
+    good = sim.get_state()
+    with pytest.raises(ValueError, match="lacks"):
+        sim.set_state({k: v for k, v in good.items() if k != "vel"})
+    with pytest.raises(ValueError, match="'pos' has shape"):
+        sim.set_state({**good, "pos": np.zeros((3, 6, 2))})
+    with pytest.raises(ValueError, match="not finite"):
+        sim.set_state({**good, "vel": np.full((2, 6, 2), np.nan)})
+    with pytest.raises(ValueError, match="generator"):
+        sim.set_state({**good, "rngs": [{"bit_generator": "Nope"}] * 2})
