@@ -151,7 +151,6 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import gymnasium
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
@@ -159,6 +158,7 @@ from pettingzoo import ParallelEnv
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
+from odg_env.rendering import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING
 from odg_env.world import WorldView
 
@@ -207,7 +207,9 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
         self.action_spaces = {a: _copy_box(act_space) for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (c.state_dim,), np.float32)
         self._actions = np.zeros((1, c.n_agents, 2))
-        self._renderer: Any = None
+        self._renderer = LazyRenderer(
+            self.config, render_mode, self.metadata["render_fps"], "when making the env"
+        )
 
     def observation_space(self, agent: AgentID) -> spaces.Space[Any]:
         return self.observation_spaces[agent]
@@ -319,22 +321,10 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
         return WorldView.from_sim(self.sim, 0)
 
     def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gymnasium.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                "Pass render_mode='rgb_array' or 'human' when making the env."
-            )
-            return None
-        if self._renderer is None:
-            from odg_env.rendering import Renderer
-
-            self._renderer = Renderer(self.config, self.render_mode, fps=self.metadata["render_fps"])
-        return self._renderer.render(self.world)
+        return self._renderer.frame(self.world)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
 
 
 def _copy_box(box: spaces.Box) -> spaces.Box:

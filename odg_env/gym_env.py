@@ -30,6 +30,7 @@ from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
 from odg_env.policies import POLICY_NAMES, make_policy, team_sizes
 from odg_env.policy import Policy, Team, check_policy_output, check_team
+from odg_env.rendering import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
 
@@ -185,7 +186,9 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._obs = np.zeros((self.n_team, obs_dim), dtype=np.float32)
         self._full_obs = np.zeros((1, self.config.n_agents, obs_dim), dtype=np.float32)
         self._actions = np.zeros((1, self.config.n_agents, 2))
-        self._renderer: Any = None
+        self._renderer = LazyRenderer(
+            self.config, render_mode, self.metadata["render_fps"], "to gymnasium.make"
+        )
 
     # ------------------------------------------------------------------ API
     def reset(
@@ -264,20 +267,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         return WorldView.from_sim(self.sim, 0)
 
     def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gymnasium.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                'Pass render_mode="rgb_array" or "human" to gymnasium.make.'
-            )
-            return None
-        if self._renderer is None:
-            from odg_env.rendering import Renderer
-
-            self._renderer = Renderer(self.config, self.render_mode, fps=self.metadata["render_fps"])
-        frame: NDArray[np.uint8] | None = self._renderer.render(self.world)
-        return frame
+        return self._renderer.frame(self.world)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
@@ -247,3 +248,40 @@ class Renderer:
             self._window = None
             self._clock = None
         self._surface = None
+
+
+class LazyRenderer:
+    """The render plumbing the env classes share: a :class:`Renderer` made on first use.
+
+    Without a render mode, :meth:`frame` warns (Gymnasium's convention) and returns None.
+
+    Args:
+        config: The game.
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        fps: Frame rate of the ``"human"`` window.
+        hint: Where the user should have passed ``render_mode`` (for the warning).
+    """
+
+    def __init__(self, config: ODGConfig, render_mode: str | None, fps: float, hint: str) -> None:
+        self.config = config
+        self.render_mode = render_mode
+        self.fps = fps
+        self.hint = hint
+        self._renderer: Renderer | None = None
+
+    def frame(self, world: WorldView) -> NDArray[np.uint8] | None:
+        """Draw ``world``: an RGB array in ``"rgb_array"`` mode, None otherwise."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                f'Pass render_mode="rgb_array" or "human" {self.hint}.'
+            )
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, self.render_mode, fps=self.fps)
+        return self._renderer.render(world)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

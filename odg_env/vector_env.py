@@ -23,7 +23,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -42,6 +41,7 @@ from odg_env.gym_env import (
 )
 from odg_env.policies import team_sizes
 from odg_env.policy import Policy, Team, check_policy_output, check_team
+from odg_env.rendering import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
 
@@ -119,7 +119,9 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         self._actions = np.zeros((b, self.config.n_agents, 2))
         self._prev_done = np.zeros(b, dtype=bool)
         self._started = False
-        self._renderer: Any = None
+        self._renderer = LazyRenderer(
+            self.config, render_mode, self.metadata["render_fps"], "to gymnasium.make_vec"
+        )
 
     # ------------------------------------------------------------------ API
     def reset(
@@ -237,22 +239,11 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         return WorldView.from_sim(self.sim, index)
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
-        if self.render_mode is None:
-            gymnasium.logger.warn(
-                "You are calling render method without specifying any render mode. "
-                'Pass render_mode="rgb_array" or "human" to gymnasium.make_vec.'
-            )
+        if self.render_mode != "rgb_array":  # "human" shows sub-env 0; None warns
+            self._renderer.frame(self.world(0))
             return None
-        if self._renderer is None:
-            from odg_env.rendering import Renderer
-
-            self._renderer = Renderer(self.config, self.render_mode, fps=self.metadata["render_fps"])
-        if self.render_mode == "human":
-            self._renderer.render(self.world(0))
-            return None
-        return tuple(self._renderer.render(self.world(k)) for k in range(self.num_envs))
+        frames = [self._renderer.frame(self.world(k)) for k in range(self.num_envs)]
+        return tuple(f for f in frames if f is not None)
 
     def close_extras(self, **kwargs: Any) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
