@@ -24,12 +24,10 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 from odg_env.config import ODGConfig
-from odg_env.env import make_config, parallel_env
+from odg_env.env import AgentID, ParallelStep, make_config, parallel_env
 from odg_env.evaluation import resolve_policy
 from odg_env.fixed_roster import FixedRosterParallelEnv, fixed_roster
 from odg_env.policy import Policy, Team, check_policy_output, check_team
-
-AgentID = str
 
 
 def opponent_of(team: Team) -> Team:
@@ -87,15 +85,7 @@ class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[
         self.agents = self.possible_agents[:]
         return {a: obs[a] for a in self.agents}, {a: infos[a] for a in self.agents}
 
-    def step(
-        self, actions: dict[AgentID, Any]
-    ) -> tuple[
-        dict[AgentID, NDArray[np.float32]],
-        dict[AgentID, float],
-        dict[AgentID, bool],
-        dict[AgentID, bool],
-        dict[AgentID, dict[str, Any]],
-    ]:
+    def step(self, actions: dict[AgentID, Any]) -> ParallelStep:
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         unknown = [a for a in actions if a not in self.agents]

@@ -163,6 +163,14 @@ from odg_env.rules import OUTCOMES, RUNNING
 from odg_env.world import WorldView
 
 AgentID = str
+#: What ``ParallelEnv.step`` returns: observations, rewards, terminations, truncations, infos.
+ParallelStep = tuple[
+    dict[AgentID, NDArray[np.float32]],
+    dict[AgentID, float],
+    dict[AgentID, bool],
+    dict[AgentID, bool],
+    dict[AgentID, dict[str, Any]],
+]
 
 
 def make_config(config: ODGConfig | None = None, **kwargs: Any) -> ODGConfig:
@@ -228,15 +236,7 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
             self.render()
         return {a: obs[self._index[a]] for a in self.agents}, infos
 
-    def step(
-        self, actions: dict[AgentID, Any]
-    ) -> tuple[
-        dict[AgentID, NDArray[np.float32]],
-        dict[AgentID, float],
-        dict[AgentID, bool],
-        dict[AgentID, bool],
-        dict[AgentID, dict[str, Any]],
-    ]:
+    def step(self, actions: dict[AgentID, Any]) -> ParallelStep:
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         live = self.agents

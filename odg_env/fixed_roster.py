@@ -54,9 +54,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from odg_env.env import ODGParallelEnv
+from odg_env.env import AgentID, ODGParallelEnv, ParallelStep
 
-AgentID = str
 DownObservation = Literal["zeros", "last"]
 DOWN_OBSERVATIONS: tuple[str, ...] = ("zeros", "last")
 
@@ -99,15 +98,7 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
             info["down"] = False
         return obs, infos
 
-    def step(
-        self, actions: dict[AgentID, Any]
-    ) -> tuple[
-        dict[AgentID, NDArray[np.float32]],
-        dict[AgentID, float],
-        dict[AgentID, bool],
-        dict[AgentID, bool],
-        dict[AgentID, dict[str, Any]],
-    ]:
+    def step(self, actions: dict[AgentID, Any]) -> ParallelStep:
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         if not isinstance(actions, dict):

@@ -181,7 +181,9 @@ def test_supersuit_vec_env_reports_truncation_at_max_cycles(crash_mode: str) -> 
 def test_supersuit_vec_env_with_crashes_then_truncation() -> None:
     """Two agents crash into each other early; the episode still ends by truncation at max_cycles."""
     max_cycles = 40
-    vec = sb3_vec_env(max_cycles, num_envs=1)
+    # The vec env resets unseeded; a target out of reach makes a target hit impossible, so the chase
+    # below ends in a crash and the episode by truncation whatever the spawn.
+    vec = sb3_vec_env(max_cycles, num_envs=1, target_position=(50.0, 50.0))
     obs = vec.reset()
     n = 6
     # Observation layout: for defender_0 (slot 0) attacker_0 is its 3rd other agent, and for
@@ -192,10 +194,11 @@ def test_supersuit_vec_env_with_crashes_then_truncation() -> None:
         for slot in (0, 3):
             actions[slot] = np.clip(20.0 * (obs[slot, 8:10] - obs[slot, 0:2]), -1, 1)
         obs, rew, dones, infos = vec.step(actions)
-        if infos[0]["down"] and not infos[0]["crashed"]:
-            down_seen = True
-            assert rew[0] == 0.0 and rew[3] == 0.0
-            np.testing.assert_array_equal(obs[[0, 3]], 0.0)
+        for slot in range(n):
+            if infos[slot]["down"] and not infos[slot]["crashed"]:
+                down_seen = True
+                assert rew[slot] == 0.0
+                np.testing.assert_array_equal(obs[slot], 0.0)
         assert dones.all() == (t == max_cycles)
         assert not dones.any() or t == max_cycles
     assert down_seen
