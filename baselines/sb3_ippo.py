@@ -25,7 +25,6 @@ import dataclasses
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from baselines.team_env import make_team_vec_env, team_rows
 from odg_env.config import PRESETS, ODGConfig
 from odg_env.env import make_config
-from odg_env.evaluation import evaluate, write_json_atomic
+from odg_env.evaluation import evaluate
+from odg_env.io import atomic_path, write_json_atomic
 from odg_env.policy import Policy, Team, check_team
 
 #: ``format`` of the JSON record saved beside every model.
@@ -166,15 +166,8 @@ class SB3TeamPolicy:
         out = Path(path)
         if out.suffix != ".zip":
             out = out.with_name(out.name + ".zip")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".zip")
-        os.close(fd)
-        try:
+        with atomic_path(out, suffix=".zip") as tmp:
             self.model.save(tmp)
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         record = {
             **self.record,
             **(extra or {}),

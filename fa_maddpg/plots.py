@@ -26,6 +26,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
+from odg_env.io import atomic_path
+
 LABELS = {"fa_maddpg": "FA-MADDPG", "maddpg": "MADDPG", "masked": "masked MADDPG"}
 COLORS = {"fa_maddpg": "tab:blue", "maddpg": "tab:red", "masked": "tab:green"}
 SCENARIO_ORDER = ("3v3", "3v4", "3v5", "4v3")
@@ -87,13 +89,12 @@ def _algorithms(runs: dict[tuple[str, str], list[Path]]) -> list[str]:
 
 
 def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> None:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp.png")
     fig.tight_layout()
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, p)
+    try:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def plot_training_curves(

@@ -34,6 +34,8 @@ from fa_maddpg.evaluate import EVAL, evaluate_run
 from fa_maddpg.plots import LABELS, SCENARIO_ORDER, plot_all, read_log
 from fa_maddpg.policy import export_policy
 from fa_maddpg.train import train
+from odg_env import evaluation
+from odg_env.io import atomic_path
 
 #: Table 3 of the paper: scenario -> algorithm -> (execution episodes, average reward).
 PAPER_TABLE3: dict[str, dict[str, tuple[int, float]]] = {
@@ -91,9 +93,8 @@ def pack_run(d: Path, digits: int = 3) -> None:
             json.dumps({k: round(v, digits) if isinstance(v, float) else v for k, v in small.items()})
         )
     data = gzip.compress(("\n".join(lines) + "\n").encode("utf-8"), mtime=0)
-    tmp = d / ".log.jsonl.gz.tmp"
-    tmp.write_bytes(data)
-    os.replace(tmp, d / "log.jsonl.gz")
+    with atomic_path(d / "log.jsonl.gz") as tmp:
+        tmp.write_bytes(data)
 
 
 def pack_results(out: str | os.PathLike[str]) -> int:
@@ -107,16 +108,17 @@ def pack_results(out: str | os.PathLike[str]) -> int:
 def bootstrap_ci(
     values: Sequence[float], reps: int = 10_000, level: float = 0.95, seed: int = 0
 ) -> tuple[float, float, float]:
-    """Mean and percentile-bootstrap confidence interval of the mean (over seeds)."""
-    x = np.asarray([v for v in values if v == v], dtype=np.float64)
-    if len(x) == 0:
+    """Mean and percentile-bootstrap confidence interval of the mean (over seeds), NaNs dropped.
+
+    The interval is :func:`odg_env.evaluation.bootstrap_ci`'s; with fewer than two values it is NaN.
+    """
+    x = [float(v) for v in values if v == v]
+    if not x:
         return math.nan, math.nan, math.nan
     if len(x) == 1:
-        return float(x[0]), math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, len(x), size=(reps, len(x)))].mean(axis=1)
-    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
-    return float(x.mean()), float(lo), float(hi)
+        return x[0], math.nan, math.nan
+    lo, hi = evaluation.bootstrap_ci(x, reps=reps, confidence=level, seed=seed)
+    return float(np.mean(x)), lo, hi
 
 
 def collect(out: str | os.PathLike[str]) -> dict[str, dict[str, list[dict[str, Any]]]]:

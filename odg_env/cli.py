@@ -158,7 +158,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def evaluate_command(args: argparse.Namespace) -> int:
     """The ``evaluate`` and ``leaderboard`` subcommands."""
-    from odg_env.evaluation import evaluate, format_leaderboard, leaderboard, write_json_atomic
+    from odg_env.evaluation import evaluate, format_leaderboard, leaderboard
+    from odg_env.io import write_json_atomic
 
     # Like ``python -m``: "module:attr" policies are importable from the current directory.
     if os.getcwd() not in sys.path:

@@ -16,7 +16,6 @@ has one frame for the reset and one per step; the last frame is held for a secon
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +24,7 @@ from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.env import make_config, parallel_env
+from odg_env.io import atomic_path
 from odg_env.policies import POLICY_NAMES, make_policy
 from odg_env.policy import Policy, Team, check_policy_output
 
@@ -104,12 +104,6 @@ def _frame(renderer: Any, env: Any) -> NDArray[np.uint8]:
     return np.asarray(frame, dtype=np.uint8)
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def save_episode_gif(
     path: str | os.PathLike[str],
     *,
@@ -157,14 +151,6 @@ def save_episode_gif(
         **config_kwargs,
     )
     frames += [frames[-1]] * round(hold_s * fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".gif", prefix=f".{out.name}.", dir=out.parent)
-    os.close(fd)
-    try:
+    with atomic_path(out, suffix=".gif") as tmp:
         iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return out

@@ -14,8 +14,8 @@ from odg_env.evaluation import (
     format_leaderboard,
     leaderboard,
     resolve_policy,
-    write_json_atomic,
 )
+from odg_env.io import write_json_atomic
 from odg_env.policies import make_policy
 
 
