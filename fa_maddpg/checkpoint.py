@@ -25,7 +25,7 @@ from odg_env.io import atomic_path, write_json_atomic, write_text_atomic
 
 CHECKPOINT = "checkpoint.pt"
 BUFFER = "buffer.npz"
-FORMAT = 2
+FORMAT = 1
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:

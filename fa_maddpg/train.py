@@ -81,7 +81,11 @@ def _sim_state(sim: BatchedODG) -> dict[str, Any]:
     return {**{k: torch.from_numpy(v) for k, v in state.items()}, "rngs": rngs}
 
 
-def _restore_sim(sim: BatchedODG, state: dict[str, Any]) -> None:
+def _restore_sim(sim: BatchedODG, checkpoint: dict[str, Any]) -> None:
+    state = dict(checkpoint["sim"])
+    if "rngs" not in state:  # written before BatchedODG.get_state: generators beside, "needs_reset"
+        state["rngs"] = checkpoint["env_rngs"]
+        state["done"] = state.pop("needs_reset")
     sim.set_state({k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in state.items()})
 
 
@@ -146,7 +150,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
         learner.load_state_dict(state["learner"])
         gen.set_state(state["torch_rng"])
         rng.bit_generator.state = state["rng"]
-        _restore_sim(sim, state["sim"])
+        _restore_sim(sim, state)
         buffer.load_state_dict(ckpt.load_buffer(buf_path))
         episode, env_steps, updates = state["episode"], state["env_steps"], state["updates"]
         next_update_at = state["next_update_at"]
