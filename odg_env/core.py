@@ -137,6 +137,25 @@ class _Advance(NamedTuple):
     ended: NDArray[np.bool_]  # worlds whose episode ended this step
 
 
+def _one_world_obs_columns(order: NDArray[np.intp], alive_flags: bool) -> NDArray[np.intp]:
+    """``(1, N, obs_dim)`` indices into the one-world observation source row.
+
+    The source row is ``rel (2N) | vel (2N) | rel or sentinel (2N) | alive bits (N)``; agent ``i``
+    observes its own ``rel`` and ``vel``, then the ``rel or sentinel`` of the agents in ``order[i]``,
+    then (with ``alive_flags``) their alive bits: the layout of :func:`odg_env.observations.observe`.
+    """
+    n = order.shape[0]
+    rows = []
+    for i, others in enumerate(order.tolist()):
+        row = [2 * i, 2 * i + 1, 2 * n + 2 * i, 2 * n + 2 * i + 1]
+        for j in others:
+            row += [4 * n + 2 * j, 4 * n + 2 * j + 1]
+        if alive_flags:
+            row += [6 * n + j for j in others]
+        rows.append(row)
+    return np.array([rows], dtype=np.intp)
+
+
 def _as_rngs(seed: int | Sequence[int | None] | None, count: int) -> list[np.random.Generator]:
     if seed is None or isinstance(seed, int | np.integer):
         if seed is not None and isinstance(seed, bool):
@@ -193,11 +212,16 @@ class BatchedODG:
         self._force_col = lay.max_force[:, None]
         self._force_scale = lay.inv_mass[:, None] * config.dt
         self._max_speed = lay.max_speed[:, None]
+        # Constants of the one-world step, as Python values.
+        self._n = n
+        self._freeze = config.freeze
+        self._vel_scale = 1.0 - config.damping
+        self._no_flags = [False] * n
         self._max_force_pairs = np.repeat(lay.max_force, 2).tolist()
         self._force_scale_list = self._force_scale[:, 0].tolist()
         self._max_speed_list = lay.max_speed.tolist()
-        self._order_list = lay.obs_order.tolist()
-        self._sentinel_list = tuple(lay.sentinel.tolist())
+        self._sentinel_list = lay.sentinel.tolist()
+        self._obs_take = _one_world_obs_columns(lay.obs_order, config.alive_flags)
         self._contacts = physics.ContactPlan.build(
             lay.soft_pairs, lay.radius_sum, lay.target_soft, lay.hit_radius
         )
@@ -370,13 +394,15 @@ class BatchedODG:
         """
         if active is not None:
             return self._step_masked(actions, active)
-        if self._needs_reset.any():
+        one = self.num_worlds == 1
+        # (ndarray.any costs more than the whole check at B = 1.)
+        if self._needs_reset[0] if one else self._needs_reset.any():
             worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
             raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
         a = np.asarray(actions)
         if a.shape != self._action_shape or a.dtype.kind not in "fiu":
             self.check_actions(a)  # raises the precise error
-        if self.num_worlds == 1:
+        if one:
             adv = self._advance_one(a, self.pos, self.vel, self.alive, self.target, self.steps)
         else:
             if not np.isfinite(a).all():
@@ -537,39 +563,46 @@ class BatchedODG:
     ) -> _Advance:
         """:meth:`_advance` for a single world on Python floats (bitwise the same; ~3x faster at b = 1).
 
-        ``a`` is ``(1, N, 2)`` and numeric; non-finite actions raise here.
+        ``a`` is ``(1, N, 2)`` and numeric; non-finite actions raise here. Each state array is turned
+        into a flat Python list once and each result array is built by one ``np.array`` call, since at
+        b = 1 the fixed cost of numpy calls, not the arithmetic, is what takes the time.
         """
         c = self.config
-        n = c.n_agents
+        n = self._n
         flat = a.ravel().tolist()
         if not all(map(math.isfinite, flat)):
             self.check_actions(a)  # raises the precise error
         alive0 = alive[0].tolist()
         target_xy = target[0].tolist()
-        mf = self._max_force_pairs
+        # clip(a, -1, 1) * max_force (the batched kernel's maximum, then minimum).
         force = [
-            [min(max(flat[k], -1.0), 1.0) * mf[k], min(max(flat[k + 1], -1.0), 1.0) * mf[k]]
-            for k in range(0, 2 * n, 2)
+            (-1.0 if f < -1.0 else 1.0 if f > 1.0 else f) * m
+            for f, m in zip(flat, self._max_force_pairs, strict=True)
         ]
         pos1, vel1 = physics.world_step(
             self._contacts,
-            pos[0].tolist(),
-            vel[0].tolist(),
+            pos[0].ravel().tolist(),
+            vel[0].ravel().tolist(),
             alive0,
             target_xy,
             force,
             c.contact_force,
             c.contact_margin,
-            1.0 - c.damping,
+            self._vel_scale,
             self._force_scale_list,
             self._max_speed_list,
             c.dt,
         )
         w = rules.judge_world(self._rules, pos1, target_xy, alive0, c)
-        alive1 = [al and not cr for al, cr in zip(alive0, w.crashed, strict=True)] if c.freeze else alive0
-        for i in range(n):
-            if w.crashed[i] and c.freeze:
-                vel1[i] = [0.0, 0.0]
+        crashed = w.crashed
+        any_crash = self._freeze and any(crashed)
+        if any_crash:
+            alive1 = [al and not cr for al, cr in zip(alive0, crashed, strict=True)]
+            for i, cr in enumerate(crashed):
+                if cr:
+                    vel1[2 * i] = vel1[2 * i + 1] = 0.0
+        else:
+            alive1 = alive0
         steps1 = int(steps[0]) + 1
         if w.any_hit:
             code = rules.ATTACKERS_WIN
@@ -579,33 +612,52 @@ class BatchedODG:
             code = rules.TIMEOUT
         else:
             code = RUNNING
-        won = code in (rules.ATTACKERS_WIN, rules.DEFENDERS_WIN)
-        terminated = [al and (cr or won) for al, cr in zip(alive0, w.crashed, strict=True)]
-        truncated = [
-            al and not te and code == rules.TIMEOUT for al, te in zip(alive0, terminated, strict=True)
-        ]
+        # terminated = alive0 & (crashed | won); truncated = alive0 & ~terminated & timeout.
+        no_flags = self._no_flags
+        if code == rules.ATTACKERS_WIN or code == rules.DEFENDERS_WIN:
+            terminated = alive0
+        elif any_crash:
+            terminated = [al and cr for al, cr in zip(alive0, crashed, strict=True)]
+        else:
+            terminated = no_flags
+        if code == rules.TIMEOUT:
+            truncated = [al and not te for al, te in zip(alive0, terminated, strict=True)]
+        else:
+            truncated = no_flags
 
-        tx, ty = target_xy
-        rel = [(x - tx, y - ty) for x, y in pos1]
-        sx, sy = self._sentinel_list
-        seen = [r if al else (sx, sy) for r, al in zip(rel, alive1, strict=True)]
-        obs: list[float] = []
-        for i, others in enumerate(self._order_list):
-            obs += rel[i]
-            obs += vel1[i]
-            for j in others:
-                obs += seen[j]
-            if c.alive_flags:
-                obs += [float(alive1[j]) for j in others]
+        # Observations: one float32 source row, rel | vel | rel or sentinel (| alive bits), and one
+        # precomputed gather (the same values the batched ObservationPlan picks).
+        rel = [v - t for v, t in zip(pos1, target_xy * n, strict=True)]
+        if all(alive1):
+            seen = rel
+        else:
+            seen = []
+            for i, al in enumerate(alive1):
+                seen += rel[2 * i : 2 * i + 2] if al else self._sentinel_list
+        source = rel + vel1 + seen
+        if c.alive_flags:
+            source += [float(al) for al in alive1]
+        obs = np.array(source, dtype=np.float32)[self._obs_take]
+
         contacts = np.zeros((1, n, n), dtype=bool)
         for i, j in w.contacts:
             contacts[0, i, j] = True
-        # One allocation for the per-agent flags; every returned array is a separate row of it.
+        # One allocation for the per-agent flags and one for the new state; every returned array is
+        # a separate row of them.
         flags = np.array(
-            [w.crashed, w.hit_target, w.intercepted, w.defender_hit, terminated, truncated, alive0, alive1]
-        )[:, None, :]
+            crashed
+            + w.hit_target
+            + w.intercepted
+            + w.defender_hit
+            + terminated
+            + truncated
+            + alive0
+            + alive1,
+            dtype=bool,
+        ).reshape(8, 1, n)
+        state = np.array(pos1 + vel1).reshape(2, 1, n, 2)
         result = StepResult(
-            obs=np.array(obs, dtype=np.float32).reshape(1, n, c.obs_dim),
+            obs=obs,
             rewards=np.array([w.rewards]),
             terminated=flags[4],
             truncated=flags[5],
@@ -615,7 +667,7 @@ class BatchedODG:
         )
         steps_arr = np.array([steps1], dtype=np.int64)
         ended = np.array([code != RUNNING])
-        return _Advance(result, np.array([pos1]), np.array([vel1]), flags[7], steps_arr, ended)
+        return _Advance(result, state[0], state[1], flags[7], steps_arr, ended)
 
     # ------------------------------------------------------------------ views
     def observe(self) -> NDArray[np.float32]:

@@ -248,45 +248,57 @@ _LOGE2 = 0.693147180559945309417232121458176568  # NPY_LOGE2
 
 def world_step(
     plan: ContactPlan,
-    pos: list[list[float]],
-    vel: list[list[float]],
+    pos: list[float],
+    vel: list[float],
     alive: list[bool],
     target: list[float],
-    force: list[list[float]],
+    force: list[float],
     stiffness: float,
     margin: float,
     vel_scale: float,
     force_scale: list[float],
     max_speed: list[float],
     dt: float,
-) -> tuple[list[list[float]], list[list[float]]]:
+) -> tuple[list[float], list[float]]:
     """:func:`plan_forces` then :func:`integrate_into` for one world, on Python floats.
 
     The same IEEE operations in the same order as the array kernels, so the result is bitwise equal;
     for one world it avoids the fixed cost of ~40 numpy calls (the PettingZoo env steps one world).
+    Coordinates are flat lists ``[x0, y0, x1, y1, ...]`` (what ``array.ravel().tolist()`` gives), so
+    that the caller converts each state array once.
 
     Args:
-        pos, vel: ``N`` ``[x, y]`` lists; alive: ``N`` flags; target: ``[x, y]``.
-        force: ``N`` ``[fx, fy]`` action forces (``clip(a) * max_force``), overwritten.
+        pos, vel: ``2 N`` floats; alive: ``N`` flags; target: ``[x, y]``.
+        force: ``2 N`` action forces (``clip(a) * max_force``), overwritten.
         force_scale, max_speed: per-agent ``inv_mass * dt`` and ``max_speed``.
 
     Returns:
-        New ``(pos, vel)`` lists.
+        New flat ``(pos, vel)`` lists.
     """
-    n = len(pos)
+    n = len(alive)
     p = plan.n_pairs
     if plan.pair_list:
-        ent = [*pos, target]
         every_alive = all(alive)
+        tx, ty = target
         fx: list[float] = []
         fy: list[float] = []
         sqrt, inf, log1p, exp = math.sqrt, math.inf, math.log1p, math.exp
         for q, (i, j, d_min) in enumerate(plan.pair_list):
-            dx = ent[i][0] - ent[j][0]
-            dy = ent[i][1] - ent[j][1]
+            if q < p:
+                dx = pos[2 * i] - pos[2 * j]
+                dy = pos[2 * i + 1] - pos[2 * j + 1]
+            else:  # agent-target pair: the target is entity N
+                dx = pos[2 * i] - tx
+                dy = pos[2 * i + 1] - ty
             d = sqrt(dx * dx + dy * dy)
             # np.logaddexp(0.0, v) bit for bit: numpy's npy_logaddexp with libm's exp and log1p.
             v = (d_min - d) / margin
+            if v <= UNDERFLOW:
+                # Most pairs are far apart: logaddexp is exactly 0, so is the scale (d > 0 here), and
+                # dx * 0.0 keeps the sign of zero the full formula gives.
+                fx.append(dx * 0.0)
+                fy.append(dy * 0.0)
+                continue
             if v < 0.0:
                 s = 0.0 + log1p(exp(v))
             elif v > 0.0:
@@ -303,31 +315,34 @@ def world_step(
             sx = fx[:p] + [-f for f in fx[:p]] + [0.0]
             sy = fy[:p] + [-f for f in fy[:p]] + [0.0]
             for i, row in enumerate(plan.partner_list):
-                tx = sx[row[0]]
-                ty = sy[row[0]]
+                ax = sx[row[0]]
+                ay = sy[row[0]]
                 for k in row[1:]:
-                    tx += sx[k]
-                    ty += sy[k]
-                force[i][0] += tx
-                force[i][1] += ty
+                    ax += sx[k]
+                    ay += sy[k]
+                force[2 * i] += ax
+                force[2 * i + 1] += ay
         for q, i in enumerate(plan.target_list, start=p):
-            force[i][0] += fx[q]
-            force[i][1] += fy[q]
-    new_pos = []
-    new_vel = []
+            force[2 * i] += fx[q]
+            force[2 * i + 1] += fy[q]
+    new_pos: list[float] = []
+    new_vel: list[float] = []
+    sqrt = math.sqrt
     for i in range(n):
+        x = 2 * i
         if not alive[i]:
-            new_pos.append(pos[i])
-            new_vel.append(vel[i])
+            new_pos += pos[x : x + 2]
+            new_vel += vel[x : x + 2]
             continue
         fs = force_scale[i]
-        wx = vel[i][0] * vel_scale + force[i][0] * fs
-        wy = vel[i][1] * vel_scale + force[i][1] * fs
-        speed = math.sqrt(wx * wx + wy * wy)
+        wx = vel[x] * vel_scale + force[x] * fs
+        wy = vel[x + 1] * vel_scale + force[x + 1] * fs
+        speed = sqrt(wx * wx + wy * wy)
         r = max_speed[i] / (speed if speed > 0.0 else math.inf)
-        r = min(r, 1.0)
+        if r > 1.0:  # min(r, 1.0)
+            r = 1.0
         wx *= r
         wy *= r
-        new_pos.append([wx * dt + pos[i][0], wy * dt + pos[i][1]])
-        new_vel.append([wx, wy])
+        new_pos += (wx * dt + pos[x], wy * dt + pos[x + 1])
+        new_vel += (wx, wy)
     return new_pos, new_vel

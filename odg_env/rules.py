@@ -360,13 +360,16 @@ class WorldRules(NamedTuple):
 
 def judge_world(
     plan: RulePlan,
-    pos: list[list[float]],
+    pos: list[float],
     target: list[float],
     alive0: list[bool],
     config: ODGConfig,
 ) -> WorldRules:
-    """:func:`judge` for one world on Python floats, bitwise equal (same operations, same order)."""
-    n = len(pos)
+    """:func:`judge` for one world on Python floats, bitwise equal (same operations, same order).
+
+    ``pos`` is flat, ``[x0, y0, x1, y1, ...]`` (as :func:`odg_env.physics.world_step` returns it).
+    """
+    n = len(alive0)
     nd = plan.n_defenders
     na = n - nd
     sqrt, inf = math.sqrt, math.inf
@@ -380,18 +383,20 @@ def judge_world(
     to_def = [inf] * na
     sum_att: list[float] = []
     rows: list[list[float]] = []
+    att_xy = pos[2 * nd :]
+    att_alive = alive0[nd:]
     for i in range(nd):
-        xi, yi = pos[i]
+        xi = pos[2 * i]
+        yi = pos[2 * i + 1]
         live_i = alive0[i]
         rs_i = rs[i]
         row_total = 0.0
         row: list[float] = []
         for a in range(na):
-            j = nd + a
-            dx = xi - pos[j][0]
-            dy = yi - pos[j][1]
+            dx = xi - att_xy[2 * a]
+            dy = yi - att_xy[2 * a + 1]
             d = sqrt(dx * dx + dy * dy)
-            live_j = alive0[j]
+            live_j = att_alive[a]
             if live_i and d < to_def[a]:
                 to_def[a] = d
             term = d if live_j else 0.0
@@ -400,6 +405,7 @@ def judge_world(
             else:
                 row.append(term)
             if d < rs_i[a] and live_i and live_j:
+                j = nd + a
                 contacts.append((i, j))
                 contacts.append((j, i))
                 defender_hit[i] = intercepted[j] = True
@@ -420,51 +426,55 @@ def judge_world(
         for u in range(m):
             for v in range(m):
                 i, j = lo + u, lo + v
-                dx = pos[i][0] - pos[j][0]
-                dy = pos[i][1] - pos[j][1]
+                dx = pos[2 * i] - pos[2 * j]
+                dy = pos[2 * i + 1] - pos[2 * j + 1]
                 if sqrt(dx * dx + dy * dy) < rl[u][v] and alive0[i] and alive0[j]:
                     contacts.append((i, j))
                     if plan.freeze:
                         crashed[i] = True
     hit_target = [False] * n
     target_dist = []
-    for a in range(n - nd):
-        j = nd + a
-        rx = pos[j][0] - target[0]
-        ry = pos[j][1] - target[1]
+    tx, ty = target
+    hit_radius = plan.hit_radius_list
+    any_hit = False
+    for a in range(na):
+        rx = att_xy[2 * a] - tx
+        ry = att_xy[2 * a + 1] - ty
         td = sqrt(rx * rx + ry * ry)
         target_dist.append(td)
-        hit_target[j] = td < plan.hit_radius_list[a] and alive0[j]
-    any_hit = any(hit_target)
+        if td < hit_radius[a] and att_alive[a]:
+            hit_target[nd + a] = any_hit = True
 
     c = config
     rewards = [0.0] * n
+    hit_reward, penalty = c.target_hit_reward, c.intercept_penalty
+    nearest = inf
     for a in range(na):
         j = nd + a
-        r = -target_dist[a]
+        td = target_dist[a]
+        r = -td
         r += to_def[a] if to_def[a] != inf else 0.0
-        r += c.target_hit_reward * float(hit_target[j])
-        r -= c.intercept_penalty * float(intercepted[j])
+        r += hit_reward * float(hit_target[j])
+        r -= penalty * float(intercepted[j])
         rewards[j] = r
-    nearest = min((target_dist[a] if alive0[nd + a] else inf) for a in range(n - nd))
+        if att_alive[a] and td < nearest:
+            nearest = td
     if nearest == inf:
         nearest = 0.0
     base = nearest - c.defender_target_penalty * float(any_hit)
-    r_def = []
-    for i in range(nd):
-        r = base - sum_att[i]
-        r -= c.defender_collision_penalty * float(defender_hit[i])
-        r_def.append(r)
+    collision = c.defender_collision_penalty
+    r_def = [base - sum_att[i] - collision * float(defender_hit[i]) for i in range(nd)]
     if c.shared_defender_reward:
         kept = [r if alive0[i] else 0.0 for i, r in enumerate(r_def)]
         total = _float_row_sum(kept) if short else _float_row_sum([*kept] + [None] * na)
         mean = total / max(sum(alive0[:nd]), 1)
         r_def = [mean] * nd
     rewards[:nd] = r_def
-    for i in range(n):
-        if not alive0[i]:
-            rewards[i] = 0.0
-    attackers_left = any(alive0[j] and not crashed[j] for j in range(nd, n))
+    if not all(alive0):
+        for i in range(n):
+            if not alive0[i]:
+                rewards[i] = 0.0
+    attackers_left = any(alive and not crashed[j] for j, alive in enumerate(att_alive, start=nd))
     return WorldRules(
         contacts, crashed, hit_target, intercepted, defender_hit, rewards, any_hit, attackers_left
     )
