@@ -645,16 +645,12 @@ class BatchedODG:
         # One allocation for the per-agent flags and one for the new state; every returned array is
         # a separate row of them.
         flags = np.array(
-            crashed
-            + w.hit_target
-            + w.intercepted
-            + w.defender_hit
-            + terminated
-            + truncated
-            + alive0
-            + alive1,
+            [
+                *crashed, *w.hit_target, *w.intercepted, *w.defender_hit,
+                *terminated, *truncated, *alive0, *alive1,
+            ],
             dtype=bool,
-        ).reshape(8, 1, n)
+        ).reshape(8, 1, n)  # fmt: skip
         state = np.array(pos1 + vel1).reshape(2, 1, n, 2)
         result = StepResult(
             obs=obs,

@@ -240,7 +240,7 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
         if not self.agents:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         live = self.agents
-        self._actions.fill(0.0)
+        index = self._index
         try:
             # Fast path for well-formed input; anything unusual goes through _fill_actions, which
             # raises the precise error.
@@ -249,12 +249,19 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
             arr = np.asarray([actions[a] for a in live], dtype=np.float64)
             if arr.shape != (len(live), 2) or not np.isfinite(arr).all():
                 raise ValueError
-            self._actions[0, [self._index[a] for a in live]] = arr
+            if live == self.possible_agents:  # everyone alive, in global order: arr is the batch
+                batch = arr.reshape(self._actions.shape)
+            else:  # frozen agents' actions are zeros (the simulator ignores them)
+                batch = self._actions
+                batch.fill(0.0)
+                batch[0, [index[a] for a in live]] = arr
         except (KeyError, TypeError, ValueError):
+            self._actions.fill(0.0)
             self._fill_actions(actions)
-        out = self.sim.step(self._actions)
+            batch = self._actions
+        out = self.sim.step(batch)
         names = self.possible_agents
-        obs = out.obs[0]
+        obs = list(out.obs[0])  # one row view per agent
         rew = out.rewards[0].tolist()
         term = out.terminated[0].tolist()
         trunc = out.truncated[0].tolist()
@@ -262,29 +269,34 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
         hit = out.events.hit_target[0].tolist()
         touched: dict[int, list[str]] = {}
         contacts = out.events.contacts[0]
-        if contacts.any():
+        if np.count_nonzero(contacts):  # (cheaper than ndarray.any for a few elements)
             for i, j in zip(*np.nonzero(contacts), strict=True):
                 touched.setdefault(int(i), []).append(names[int(j)])
         code = int(out.outcome[0])
         step = int(self.sim.steps[0])
+        outcome = OUTCOMES[code] if code != RUNNING else None
+        team = self._team
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
         for a in live:
-            i = self._index[a]
+            i = index[a]
             observations[a] = obs[i]
             rewards[a] = rew[i]
             terminations[a] = term[i]
             truncations[a] = trunc[i]
             info: dict[str, Any] = {
-                "team": self._team[a],
+                "team": team[a],
                 "step": step,
                 "crashed": crashed[i],
                 "hit_target": hit[i],
                 "collided_with": touched.get(i, []),
             }
-            if code != RUNNING:
-                info["outcome"] = OUTCOMES[code]
+            if outcome is not None:
+                info["outcome"] = outcome
             infos[a] = info
-        self.agents = [a for a in live if not (term[self._index[a]] or trunc[self._index[a]])]
+        if True in term or True in trunc:
+            self.agents = [a for a in live if not (term[index[a]] or trunc[index[a]])]
+        else:
+            self.agents = live[:]
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos

@@ -87,10 +87,13 @@ class ContactPlan:
     n_pairs: int
     partner: IntArray
     target_agents: IntArray
-    # The same tables as Python lists, for world_step.
-    pair_list: list[tuple[int, int, float]] = field(default_factory=list)
+    # The same tables as Python lists, for world_step: per pair (x offset of first, x offset of second,
+    # alive index of first, of second, dist_min) into the flat [x0, y0, .., target x, y] list and
+    # [alive.., True] (the target never freezes); per agent its partner row; per target pair
+    # (x offset of the agent, pair index).
+    pair_list: list[tuple[int, int, int, int, float]] = field(default_factory=list)
     partner_list: list[list[int]] = field(default_factory=list)
-    target_list: list[int] = field(default_factory=list)
+    target_list: list[tuple[int, int]] = field(default_factory=list)
 
     @classmethod
     def build(
@@ -124,9 +127,14 @@ class ContactPlan:
             n_pairs=p,
             partner=partner,
             target_agents=target_agents,
-            pair_list=list(zip(all_first.tolist(), all_second.tolist(), dist_min.tolist(), strict=True)),
+            pair_list=[
+                (2 * i, 2 * j, i if k < p else n, j, d)
+                for k, (i, j, d) in enumerate(
+                    zip(all_first.tolist(), all_second.tolist(), dist_min.tolist(), strict=True)
+                )
+            ],
             partner_list=partner.tolist(),
-            target_list=target_agents.tolist(),
+            target_list=[(2 * i, p + k) for k, i in enumerate(target_agents.tolist())],
         )
 
 
@@ -275,21 +283,17 @@ def world_step(
     Returns:
         New flat ``(pos, vel)`` lists.
     """
-    n = len(alive)
     p = plan.n_pairs
     if plan.pair_list:
         every_alive = all(alive)
-        tx, ty = target
+        ent = pos + target
+        live = [*alive, True]
         fx: list[float] = []
         fy: list[float] = []
         sqrt, inf, log1p, exp = math.sqrt, math.inf, math.log1p, math.exp
-        for q, (i, j, d_min) in enumerate(plan.pair_list):
-            if q < p:
-                dx = pos[2 * i] - pos[2 * j]
-                dy = pos[2 * i + 1] - pos[2 * j + 1]
-            else:  # agent-target pair: the target is entity N
-                dx = pos[2 * i] - tx
-                dy = pos[2 * i + 1] - ty
+        for xi, xj, i, j, d_min in plan.pair_list:
+            dx = ent[xi] - ent[xj]
+            dy = ent[xi + 1] - ent[xj + 1]
             d = sqrt(dx * dx + dy * dy)
             # np.logaddexp(0.0, v) bit for bit: numpy's npy_logaddexp with libm's exp and log1p.
             v = (d_min - d) / margin
@@ -307,42 +311,45 @@ def world_step(
                 s = _LOGE2
             s = s * margin * stiffness
             s /= d if d > 0.0 else inf
-            if q < p and not every_alive and not (alive[i] and alive[j]):
+            if not every_alive and not (live[i] and live[j]):
                 s *= 0.0
             fx.append(dx * s)
             fy.append(dy * s)
         if p:
             sx = fx[:p] + [-f for f in fx[:p]] + [0.0]
             sy = fy[:p] + [-f for f in fy[:p]] + [0.0]
-            for i, row in enumerate(plan.partner_list):
+            x = 0
+            for row in plan.partner_list:
                 ax = sx[row[0]]
                 ay = sy[row[0]]
                 for k in row[1:]:
                     ax += sx[k]
                     ay += sy[k]
-                force[2 * i] += ax
-                force[2 * i + 1] += ay
-        for q, i in enumerate(plan.target_list, start=p):
-            force[2 * i] += fx[q]
-            force[2 * i + 1] += fy[q]
+                force[x] += ax
+                force[x + 1] += ay
+                x += 2
+        for x, q in plan.target_list:
+            force[x] += fx[q]
+            force[x + 1] += fy[q]
     new_pos: list[float] = []
     new_vel: list[float] = []
     sqrt = math.sqrt
-    for i in range(n):
-        x = 2 * i
-        if not alive[i]:
+    x = 0
+    for al, fs, top in zip(alive, force_scale, max_speed, strict=True):
+        if not al:
             new_pos += pos[x : x + 2]
             new_vel += vel[x : x + 2]
+            x += 2
             continue
-        fs = force_scale[i]
         wx = vel[x] * vel_scale + force[x] * fs
         wy = vel[x + 1] * vel_scale + force[x + 1] * fs
         speed = sqrt(wx * wx + wy * wy)
-        r = max_speed[i] / (speed if speed > 0.0 else math.inf)
+        r = top / (speed if speed > 0.0 else math.inf)
         if r > 1.0:  # min(r, 1.0)
             r = 1.0
         wx *= r
         wy *= r
         new_pos += (wx * dt + pos[x], wy * dt + pos[x + 1])
         new_vel += (wx, wy)
+        x += 2
     return new_pos, new_vel

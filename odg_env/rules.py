@@ -390,29 +390,31 @@ def judge_world(
         yi = pos[2 * i + 1]
         live_i = alive0[i]
         rs_i = rs[i]
-        row_total = 0.0
         row: list[float] = []
-        for a in range(na):
-            dx = xi - att_xy[2 * a]
-            dy = yi - att_xy[2 * a + 1]
+        x = 0
+        for a, live_j in enumerate(att_alive):
+            dx = xi - att_xy[x]
+            dy = yi - att_xy[x + 1]
+            x += 2
             d = sqrt(dx * dx + dy * dy)
-            live_j = att_alive[a]
-            if live_i and d < to_def[a]:
-                to_def[a] = d
-            term = d if live_j else 0.0
-            if short:
-                row_total = term if a == 0 else row_total + term
-            else:
-                row.append(term)
-            if d < rs_i[a] and live_i and live_j:
-                j = nd + a
-                contacts.append((i, j))
-                contacts.append((j, i))
-                defender_hit[i] = intercepted[j] = True
-                if crash_da:
-                    crashed[i] = crashed[j] = True
+            row.append(d if live_j else 0.0)
+            if live_i:
+                if d < to_def[a]:
+                    to_def[a] = d
+                if live_j and d < rs_i[a]:
+                    j = nd + a
+                    contacts.append((i, j))
+                    contacts.append((j, i))
+                    defender_hit[i] = intercepted[j] = True
+                    if crash_da:
+                        crashed[i] = crashed[j] = True
         if short:
-            sum_att.append(row_total)
+            # Sequential, as numpy sums short rows; starting from 0.0 changes nothing since every
+            # term is +0.0 or positive.
+            total = 0.0
+            for term in row:
+                total += term
+            sum_att.append(total)
         else:
             rows.append(row)
     if not short:
@@ -466,7 +468,12 @@ def judge_world(
     r_def = [base - sum_att[i] - collision * float(defender_hit[i]) for i in range(nd)]
     if c.shared_defender_reward:
         kept = [r if alive0[i] else 0.0 for i, r in enumerate(r_def)]
-        total = _float_row_sum(kept) if short else _float_row_sum([*kept] + [None] * na)
+        if short:  # sequential, as _float_row_sum sums short rows
+            total = kept[0]
+            for r in kept[1:]:
+                total += r
+        else:
+            total = _float_row_sum([*kept] + [None] * na)
         mean = total / max(sum(alive0[:nd]), 1)
         r_def = [mean] * nd
     rewards[:nd] = r_def
@@ -474,7 +481,10 @@ def judge_world(
         for i in range(n):
             if not alive0[i]:
                 rewards[i] = 0.0
-    attackers_left = any(alive and not crashed[j] for j, alive in enumerate(att_alive, start=nd))
+    if True in crashed:
+        attackers_left = any(alive and not crashed[j] for j, alive in enumerate(att_alive, start=nd))
+    else:
+        attackers_left = True in att_alive
     return WorldRules(
         contacts, crashed, hit_target, intercepted, defender_hit, rewards, any_hit, attackers_left
     )
