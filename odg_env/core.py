@@ -137,21 +137,25 @@ class _Advance(NamedTuple):
     ended: NDArray[np.bool_]  # worlds whose episode ended this step
 
 
-def _one_world_obs_columns(order: NDArray[np.intp], alive_flags: bool) -> NDArray[np.intp]:
-    """``(1, N, obs_dim)`` indices into the one-world observation source row.
+def _one_world_obs_columns(
+    order: list[list[int]], alive_flags: bool, alive: tuple[bool, ...]
+) -> NDArray[np.intp]:
+    """``(1, N, obs_dim)`` indices into the one-world observation source row, for one alive pattern.
 
-    The source row is ``rel (2N) | vel (2N) | rel or sentinel (2N) | alive bits (N)``; agent ``i``
-    observes its own ``rel`` and ``vel``, then the ``rel or sentinel`` of the agents in ``order[i]``,
-    then (with ``alive_flags``) their alive bits: the layout of :func:`odg_env.observations.observe`.
+    The source row is ``rel (2N) | vel (2N) | sentinel (2) | 0.0 | 1.0``; agent ``i`` observes its own
+    ``rel`` and ``vel``, then for each agent ``j`` in ``order[i]`` its ``rel`` (the sentinel if ``j``
+    is frozen), then (with ``alive_flags``) their alive bits: the layout of
+    :func:`odg_env.observations.observe`.
     """
-    n = order.shape[0]
+    n = len(order)
+    sentinel, zero, one = 4 * n, 4 * n + 2, 4 * n + 3
     rows = []
-    for i, others in enumerate(order.tolist()):
+    for i, others in enumerate(order):
         row = [2 * i, 2 * i + 1, 2 * n + 2 * i, 2 * n + 2 * i + 1]
         for j in others:
-            row += [4 * n + 2 * j, 4 * n + 2 * j + 1]
+            row += [2 * j, 2 * j + 1] if alive[j] else [sentinel, sentinel + 1]
         if alive_flags:
-            row += [6 * n + j for j in others]
+            row += [one if alive[j] else zero for j in others]
         rows.append(row)
     return np.array([rows], dtype=np.intp)
 
@@ -220,8 +224,10 @@ class BatchedODG:
         self._max_force_pairs = np.repeat(lay.max_force, 2).tolist()
         self._force_scale_list = self._force_scale[:, 0].tolist()
         self._max_speed_list = lay.max_speed.tolist()
-        self._sentinel_list = lay.sentinel.tolist()
-        self._obs_take = _one_world_obs_columns(lay.obs_order, config.alive_flags)
+        self._order_list = lay.obs_order.tolist()
+        self._obs_tail = [*lay.sentinel.tolist(), 0.0, 1.0]
+        # Observation gathers by alive pattern, built on first use (few patterns occur in practice).
+        self._obs_take: dict[tuple[bool, ...], NDArray[np.intp]] = {}
         self._contacts = physics.ContactPlan.build(
             lay.soft_pairs, lay.radius_sum, lay.target_soft, lay.hit_radius
         )
@@ -625,19 +631,17 @@ class BatchedODG:
         else:
             truncated = no_flags
 
-        # Observations: one float32 source row, rel | vel | rel or sentinel (| alive bits), and one
-        # precomputed gather (the same values the batched ObservationPlan picks).
+        # Observations: one float32 source row (rel | vel | sentinel | 0 | 1) and one precomputed
+        # gather for the alive pattern (the same values the batched ObservationPlan picks).
         rel = [v - t for v, t in zip(pos1, target_xy * n, strict=True)]
-        if all(alive1):
-            seen = rel
-        else:
-            seen = []
-            for i, al in enumerate(alive1):
-                seen += rel[2 * i : 2 * i + 2] if al else self._sentinel_list
-        source = rel + vel1 + seen
-        if c.alive_flags:
-            source += [float(al) for al in alive1]
-        obs = np.array(source, dtype=np.float32)[self._obs_take]
+        pattern = tuple(alive1)
+        take = self._obs_take.get(pattern)
+        if take is None:
+            if len(self._obs_take) >= 1024:  # bound the cache for large teams
+                self._obs_take.clear()
+            take = _one_world_obs_columns(self._order_list, c.alive_flags, pattern)
+            self._obs_take[pattern] = take
+        obs = np.array(rel + vel1 + self._obs_tail, dtype=np.float32)[take]
 
         contacts = np.zeros((1, n, n), dtype=bool)
         for i, j in w.contacts:

@@ -149,6 +149,7 @@ shared defender reward, equal radii and masses. Defaults from MPE (`simple_tag`)
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -247,7 +248,8 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
             if not isinstance(actions, dict) or len(actions) != len(live):
                 raise ValueError
             arr = np.asarray([actions[a] for a in live], dtype=np.float64)
-            if arr.shape != (len(live), 2) or not np.isfinite(arr).all():
+            # (math.isfinite over a list is cheaper than np.isfinite(...).all() for a dozen values.)
+            if arr.shape != (len(live), 2) or not all(map(math.isfinite, arr.ravel().tolist())):
                 raise ValueError
             if live == self.possible_agents:  # everyone alive, in global order: arr is the batch
                 batch = arr.reshape(self._actions.shape)
