@@ -655,19 +655,21 @@ class BatchedODG:
             ],
             dtype=bool,
         ).reshape(8, 1, n)  # fmt: skip
-        state = np.array(pos1 + vel1).reshape(2, 1, n, 2)
+        # (Unpacking iterates the rows in C, cheaper than indexing them one by one.)
+        crashed_a, hit_a, intercepted_a, defender_hit_a, term_a, trunc_a, acted_a, alive_a = flags
+        new_pos, new_vel = np.array(pos1 + vel1).reshape(2, 1, n, 2)
         result = StepResult(
             obs=obs,
             rewards=np.array([w.rewards]),
-            terminated=flags[4],
-            truncated=flags[5],
-            acted=flags[6],
-            events=Events(contacts, flags[0], flags[1], flags[2], flags[3]),
+            terminated=term_a,
+            truncated=trunc_a,
+            acted=acted_a,
+            events=Events(contacts, crashed_a, hit_a, intercepted_a, defender_hit_a),
             outcome=np.array([code], dtype=np.int8),
         )
         steps_arr = np.array([steps1], dtype=np.int64)
         ended = np.array([code != RUNNING])
-        return _Advance(result, state[0], state[1], flags[7], steps_arr, ended)
+        return _Advance(result, new_pos, new_vel, alive_a, steps_arr, ended)
 
     # ------------------------------------------------------------------ views
     def observe(self) -> NDArray[np.float32]:
