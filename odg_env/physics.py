@@ -88,8 +88,8 @@ class ContactPlan:
     partner: IntArray
     target_agents: IntArray
     # The same tables as Python lists, for world_step: per pair (x offset of first, x offset of second,
-    # alive index of first, of second, dist_min) into the flat [x0, y0, .., target x, y] list and
-    # [alive.., True] (the target never freezes); per agent its partner row; per target pair
+    # agent index of first, of second, dist_min), offsets into the flat [x0, y0, .., target x, y]
+    # list and the agent twice for a target pair; per agent its partner row; per target pair
     # (x offset of the agent, pair index).
     pair_list: list[tuple[int, int, int, int, float]] = field(default_factory=list)
     partner_list: list[list[int]] = field(default_factory=list)
@@ -128,7 +128,7 @@ class ContactPlan:
             partner=partner,
             target_agents=target_agents,
             pair_list=[
-                (2 * i, 2 * j, i if k < p else n, j, d)
+                (2 * i, 2 * j, i, j if k < p else i, d)
                 for k, (i, j, d) in enumerate(
                     zip(all_first.tolist(), all_second.tolist(), dist_min.tolist(), strict=True)
                 )
@@ -287,13 +287,18 @@ def world_step(
     if plan.pair_list:
         every_alive = all(alive)
         ent = pos + target
-        live = [*alive, True]
         fx: list[float] = []
         fy: list[float] = []
         sqrt, inf, log1p, exp = math.sqrt, math.inf, math.log1p, math.exp
         for xi, xj, i, j, d_min in plan.pair_list:
             dx = ent[xi] - ent[xj]
             dy = ent[xi + 1] - ent[xj + 1]
+            if not every_alive and not (alive[i] and alive[j]):
+                # A pair with a frozen agent pushes with the finite scale times 0.0, i.e. +0.0 (and a
+                # frozen agent's own target force is never used).
+                fx.append(dx * 0.0)
+                fy.append(dy * 0.0)
+                continue
             d = sqrt(dx * dx + dy * dy)
             # np.logaddexp(0.0, v) bit for bit: numpy's npy_logaddexp with libm's exp and log1p.
             v = (d_min - d) / margin
@@ -311,8 +316,6 @@ def world_step(
                 s = _LOGE2
             s = s * margin * stiffness
             s /= d if d > 0.0 else inf
-            if not every_alive and not (live[i] and live[j]):
-                s *= 0.0
             fx.append(dx * s)
             fy.append(dy * s)
         if p:
