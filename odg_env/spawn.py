@@ -10,6 +10,7 @@ whole block fails draws further blocks from its own world's generator.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -40,6 +41,8 @@ def spawn(
         ``(W, N, 2)`` agent positions and ``(W, 2)`` target positions.
     """
     w, n = len(rngs), len(radii)
+    if w == 1:
+        return _spawn_one(rngs[0], radii, target_radius, target_position, random_target, canvas)
     n_entities = n + (1 if random_target else 0)
     # One draw per world of (entities, candidates, 2) centres, exactly rng.uniform(-canvas, canvas)
     # (which is low + (high - low) * next_double), the affine map applied to all worlds at once.
@@ -73,6 +76,51 @@ def spawn(
                 rngs[int(world)], placed[:, : k + 1, world].T, all_radii[: k + 1], radii[k], canvas
             )
     return placed[:, 1:].transpose(2, 1, 0), placed[:, 0].T
+
+
+def _spawn_one(
+    rng: np.random.Generator,
+    radii: NDArray[np.float64],
+    target_radius: float,
+    target_position: tuple[float, float],
+    random_target: bool,
+    canvas: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`spawn` for one world on Python floats: the same draws and IEEE operations, bit for bit.
+
+    A reset of a single env (the PettingZoo path) would otherwise pay for dozens of small numpy calls.
+    """
+    n = len(radii)
+    n_entities = n + (1 if random_target else 0)
+    width = canvas - (-canvas)
+    # The same block as the batched path: (entities, candidates, 2) doubles, then the affine map.
+    u = rng.random((n_entities, CANDIDATES, 2)).ravel().tolist()
+    draws = [x * width + -canvas for x in u]
+    r = radii.tolist()
+    all_r = [float(target_radius), *r]
+    if random_target:
+        xs, ys = [draws[0]], [draws[1]]
+        first = 1
+    else:
+        xs, ys = [float(target_position[0])], [float(target_position[1])]
+        first = 0
+    for k in range(n):
+        base = (first + k) * CANDIDATES * 2
+        need = [all_r[j] + r[k] for j in range(k + 1)]
+        for c in range(CANDIDATES):
+            cx, cy = draws[base + 2 * c], draws[base + 2 * c + 1]
+            if all(
+                math.sqrt((cx - xs[j]) * (cx - xs[j]) + (cy - ys[j]) * (cy - ys[j])) >= need[j]
+                for j in range(k + 1)
+            ):
+                break
+        else:
+            prev = np.array([xs, ys]).T
+            cx, cy = _place_one(rng, prev, np.asarray(all_r[: k + 1]), r[k], canvas).tolist()
+        xs.append(cx)
+        ys.append(cy)
+    pos = np.array([xs[1:], ys[1:]]).T[None]
+    return pos, np.array([[xs[0], ys[0]]])
 
 
 def _place_one(

@@ -405,3 +405,23 @@ def test_set_state_refuses_bad_states():
         sim.set_state({**good, "vel": np.full((2, 6, 2), np.nan)})
     with pytest.raises(ValueError, match="generator"):
         sim.set_state({**good, "rngs": [{"bit_generator": "Nope"}] * 2})
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        ODGConfig(),
+        ODGConfig(n_defenders=10, n_attackers=10, random_target=True),
+        ODGConfig(n_defenders=50, n_attackers=50),  # crowded: exercises the extra draws
+    ],
+)
+def test_one_world_spawn_equals_the_batched_spawn(cfg):
+    from odg_env.spawn import spawn
+
+    radii = BatchedODG(cfg, 1).layout.radius
+    args = (radii, cfg.target_radius, cfg.target_position, cfg.random_target, cfg.canvas)
+    for seed in range(40):
+        one = spawn([np.random.default_rng(seed)], *args)
+        two = spawn([np.random.default_rng(seed), np.random.default_rng(seed + 1)], *args)
+        np.testing.assert_array_equal(one[0][0], two[0][0])
+        np.testing.assert_array_equal(one[1][0], two[1][0])
