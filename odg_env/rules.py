@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -129,12 +129,18 @@ def row_sum(terms: list[FloatArray | None]) -> FloatArray:
     128. Reproducing that order on whole arrays keeps the world-minor kernels bitwise equal to
     ``x.sum(axis=-1)`` over rows laid out like ``terms``.
     """
+    return np.asarray(_pairwise_sum(terms, np.zeros(())))
+
+
+def _pairwise_sum(terms: Sequence[Any], zero: Any) -> Any:
+    """numpy's pairwise summation order over arrays or Python floats; ``zero`` stands for an all-``None`` block."""
     n = len(terms)
     if n < 8:
-        total: FloatArray | None = None
+        total = None
         for t in terms:
-            total = t if total is None else (total if t is None else total + t)
-        return np.zeros(()) if total is None else np.asarray(total)
+            if t is not None:
+                total = t if total is None else total + t
+        return zero if total is None else total
     if n <= 128:
         acc = list(terms[:8])
         i = 8
@@ -147,13 +153,13 @@ def row_sum(terms: list[FloatArray | None]) -> FloatArray:
         )
         for t in terms[i:]:
             res = _add(res, t)
-        return np.zeros(()) if res is None else np.asarray(res)
+        return zero if res is None else res
     half = n // 2
     half -= half % 8
-    return np.asarray(row_sum(terms[:half]) + row_sum(terms[half:]))
+    return _pairwise_sum(terms[:half], zero) + _pairwise_sum(terms[half:], zero)
 
 
-def _add(a: FloatArray | None, b: FloatArray | None) -> FloatArray | None:
+def _add(a: Any, b: Any) -> Any:
     if a is None:
         return b
     if b is None:
@@ -311,38 +317,7 @@ def outcome_codes(
 # ---------------------------------------------------------------------------------------- one world
 def _float_row_sum(terms: Sequence[float | None]) -> float:
     """:func:`row_sum` on Python floats."""
-    n = len(terms)
-    if n < 8:
-        total: float | None = None
-        for t in terms:
-            if t is not None:
-                total = t if total is None else total + t
-        return 0.0 if total is None else total
-    if n <= 128:
-        acc = list(terms[:8])
-        i = 8
-        while i < n - n % 8:
-            for j in range(8):
-                acc[j] = _add_f(acc[j], terms[i + j])
-            i += 8
-        res = _add_f(
-            _add_f(_add_f(acc[0], acc[1]), _add_f(acc[2], acc[3])),
-            _add_f(_add_f(acc[4], acc[5]), _add_f(acc[6], acc[7])),
-        )
-        for t in terms[i:]:
-            res = _add_f(res, t)
-        return 0.0 if res is None else res
-    half = n // 2
-    half -= half % 8
-    return _float_row_sum(terms[:half]) + _float_row_sum(terms[half:])
-
-
-def _add_f(a: float | None, b: float | None) -> float | None:
-    if a is None:
-        return b
-    if b is None:
-        return a
-    return a + b
+    return float(_pairwise_sum(terms, 0.0))
 
 
 class WorldRules(NamedTuple):
