@@ -1,0 +1,101 @@
+"""Array backends of the simulator: one kernel source, numpy or torch underneath.
+
+The kernels of :mod:`odg_env.sim.kernels` and :mod:`odg_env.sim.observations` are written against the
+`Python array API standard <https://data-apis.org/array-api/>`_ and receive their namespace ``xp`` from
+a :class:`Backend`. numpy (>= 2) implements the standard in its own namespace and is used as it is;
+torch is reached through ``array_api_compat.torch``, the small pure-Python adapter of the
+``array-api-compat`` project, so the same source runs on a CPU or a CUDA device.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+BackendName = Literal["numpy", "torch"]
+BACKENDS: tuple[str, ...] = ("numpy", "torch")
+DTYPES: tuple[str, ...] = ("float32", "float64")
+
+#: Any array of a backend (numpy ``ndarray`` or ``torch.Tensor``).
+Array = Any
+
+
+@dataclass(frozen=True)
+class Backend:
+    """An array namespace, a device and the float dtype of the simulator's state.
+
+    Attributes:
+        name: ``"numpy"`` or ``"torch"``.
+        xp: The array-API namespace the kernels call.
+        device: Where the arrays live (``"cpu"`` for numpy; a ``torch.device`` for torch).
+        float_dtype: The dtype of positions, velocities and rewards.
+    """
+
+    name: str
+    xp: Any
+    device: Any
+    float_dtype: Any
+
+    @property
+    def is_numpy(self) -> bool:
+        return self.name == "numpy"
+
+    def asarray(self, values: Any, dtype: Any = None) -> Array:
+        """``values`` as an array of this backend on its device (``float_dtype`` unless ``dtype``)."""
+        return self.xp.asarray(values, dtype=self.float_dtype if dtype is None else dtype, device=self.device)
+
+    def to_numpy(self, a: Array) -> np.ndarray:
+        """A host numpy copy-or-view of ``a`` (a device-to-host copy for a CUDA tensor)."""
+        if self.is_numpy:
+            return np.asarray(a)
+        return a.detach().cpu().numpy()  # type: ignore[no-any-return]
+
+
+def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None = None) -> Backend:
+    """Resolve a backend name, device and dtype, refusing bad values with a clear error.
+
+    Args:
+        backend: ``"numpy"`` (the default; CPU, float64 only) or ``"torch"`` (needs the ``train``
+            extra).
+        device: ``None`` or ``"cpu"`` for numpy; for torch any ``torch.device`` spec (``"cpu"``,
+            ``"cuda"``, ``"cuda:1"``), ``None`` meaning ``"cpu"``.
+        dtype: ``"float64"`` or ``"float32"``; ``None`` is float64 on the CPU and float32 on a GPU.
+
+    Raises:
+        ValueError: an unknown backend or dtype, a device numpy cannot use, a CUDA device without CUDA.
+        TypeError: a backend or dtype that is not a string.
+        ModuleNotFoundError: ``backend="torch"`` without torch installed (names the extra).
+    """
+    if not isinstance(backend, str):
+        raise TypeError(f"backend must be a string, got {backend!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if dtype is not None:
+        if not isinstance(dtype, str):
+            raise TypeError(f"dtype must be 'float32', 'float64' or None, got {dtype!r}")
+        if dtype not in DTYPES:
+            raise ValueError(f"dtype must be one of {DTYPES}, got {dtype!r}")
+    if backend == "numpy":
+        if device not in (None, "cpu"):
+            raise ValueError(f"the numpy backend runs on the CPU only, got device={device!r}")
+        if dtype not in (None, "float64"):
+            raise ValueError(f"the numpy backend computes in float64, got dtype={dtype!r}")
+        return Backend("numpy", np, "cpu", np.float64)
+    try:
+        import torch
+        from array_api_compat import torch as xp_torch
+    except ModuleNotFoundError as err:  # pragma: no cover - depends on the install
+        raise ModuleNotFoundError(
+            'backend="torch" needs torch and array-api-compat: pip install "odg-env[train]"'
+        ) from err
+    try:
+        dev = torch.device("cpu" if device is None else device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device must name a torch device, got {device!r}") from err
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device={device!r} asks for CUDA, but torch.cuda.is_available() is False")
+    if dtype is None:
+        dtype = "float64" if dev.type == "cpu" else "float32"
+    return Backend("torch", xp_torch, dev, getattr(torch, dtype))

@@ -1,0 +1,485 @@
+"""The batched simulator: ``B`` independent offensive-defensive games advanced by one call.
+
+:class:`BatchedODG` is a thin stateful shell over the pure kernels of :mod:`odg_env.sim.kernels`: it
+holds the current :class:`~odg_env.sim.state.State`, one random stream per world
+(:class:`~odg_env.sim.spawn.WorldStreams`), resets worlds by mask and saves and restores everything.
+Every API of the package (PettingZoo, Gymnasium, the vector env) and every trainer drives this class.
+
+The arrays live on a backend: numpy (the default) or torch on a CPU or CUDA device
+(``backend="torch", device="cuda"``), from one kernel source. Observations, rewards and flags come back
+as arrays of that backend on that device.
+
+Example:
+    >>> import numpy as np
+    >>> from odg_env import BatchedODG, ODGConfig
+    >>> sim = BatchedODG(ODGConfig(n_defenders=3, n_attackers=3), num_worlds=4)
+    >>> obs = sim.reset(seed=0)
+    >>> obs.shape
+    (4, 6, 14)
+    >>> out = sim.step(np.zeros((4, 6, 2)))
+    >>> out.rewards.shape, out.terminated.shape
+    ((4, 6), (4, 6))
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from odg_env.config import ODGConfig
+from odg_env.sim import kernels
+from odg_env.sim.backend import Array, Backend, make_backend
+from odg_env.sim.observations import global_state, observe
+from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
+from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
+
+
+def estimate_memory(config: ODGConfig, num_worlds: int, dtype_bytes: int = 8) -> int:
+    """Bytes a :class:`BatchedODG` of ``num_worlds`` worlds needs at its peak (state plus one step).
+
+    Per world: the state (a few ``(N, 2)`` arrays, held twice during a step), a step's peak (pairwise
+    offsets and the terms built from them, about ten ``(N, N)``-sized arrays at once, and the
+    observations) and the world's random stream. An upper bound: partner tables make the pairwise
+    terms smaller than ``N x N`` in most games.
+    """
+    n = config.n_agents
+    f = dtype_bytes
+    state = n * (4 * f + 1) + 2 * f + 8 + 1  # pos, vel, alive, target, steps, outcome
+    step = 3 * n * n * 2 * f + 8 * n * n * f + 4 * n * n + 3 * n * config.obs_dim * 4
+    return int(num_worlds) * (2 * state + step + STREAM_BYTES)
+
+
+def available_memory(backend: Backend) -> int | None:
+    """Bytes free for the simulator on ``backend``'s device, ``None`` where the system does not say."""
+    if not backend.is_numpy and backend.device.type == "cuda":
+        import torch
+
+        free, _ = torch.cuda.mem_get_info(backend.device)
+        return int(free)
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _gib(n: int) -> str:
+    return f"{n / 2**30:.2f} GiB" if n >= 2**28 else f"{n / 2**20:.1f} MiB"
+
+
+class BatchedODG:
+    """``num_worlds`` independent games with the same config, advanced together.
+
+    State (read it, do not write it; every array has a leading world axis and lives on the backend):
+        ``pos``, ``vel``: ``(B, N, 2)``; ``alive``: ``(B, N)``; ``target``: ``(B, 2)``;
+        ``steps``: ``(B,)`` steps taken this episode; ``outcome``: ``(B,)`` codes, non-zero once a world
+        has ended; all of it as one :class:`~odg_env.sim.state.State` in :attr:`current_state`.
+        ``team``: ``(B, N)`` host numpy (0 defender, 1 attacker), a broadcast view.
+
+    Every world has its own random stream, seeded by :meth:`reset` with ``seed + k`` (or ``seed[k]``
+    when a sequence is given), so world ``k`` behaves exactly like a single-world simulator seeded with
+    ``seed + k``, on either backend.
+
+    Args:
+        config: The game.
+        num_worlds: ``B``.
+        backend: ``"numpy"`` (default) or ``"torch"``.
+        device: For torch, ``"cpu"`` (default) or a CUDA device such as ``"cuda"``.
+        dtype: ``"float64"`` or ``"float32"`` (torch only); default float64 on the CPU, float32 on a GPU.
+
+    Raises:
+        ValueError: a bad ``num_worlds``, backend, device or dtype, or a batch whose memory estimate
+            exceeds the memory available (the message gives both).
+    """
+
+    def __init__(
+        self,
+        config: ODGConfig,
+        num_worlds: int = 1,
+        *,
+        backend: str = "numpy",
+        device: Any = None,
+        dtype: str | None = None,
+    ) -> None:
+        if not isinstance(config, ODGConfig):
+            raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
+        if isinstance(num_worlds, bool) or not isinstance(num_worlds, int | np.integer):
+            raise TypeError(f"num_worlds must be an int, got {num_worlds!r}")
+        if num_worlds < 1:
+            raise ValueError(f"num_worlds must be a positive int, got {num_worlds!r}")
+        self.backend = make_backend(backend, device, dtype)
+        need = estimate_memory(config, int(num_worlds), 8 if self.backend.float_dtype in (np.float64,) else 4)
+        free = available_memory(self.backend)
+        if free is not None and need > free:
+            raise ValueError(
+                f"num_worlds={int(num_worlds)} of a {config.n_defenders}v{config.n_attackers} game needs "
+                f"about {_gib(need)} ({need // int(num_worlds)} bytes a world), more than the "
+                f"{_gib(free)} available"
+            )
+        self.config = config
+        self.num_worlds = int(num_worlds)
+        self.params = Params.build(config, self.backend)
+        self.streams = WorldStreams(self.num_worlds)
+        b, n = self.num_worlds, config.n_agents
+        be, xp = self.backend, self.backend.xp
+        self._state = State(
+            pos=xp.zeros((b, n, 2), dtype=be.float_dtype, device=be.device),
+            vel=xp.zeros((b, n, 2), dtype=be.float_dtype, device=be.device),
+            alive=xp.ones((b, n), dtype=xp.bool, device=be.device),
+            target=be.asarray(np.tile(np.asarray(config.target_position), (b, 1))),
+            steps=xp.zeros((b,), dtype=xp.int64, device=be.device),
+            outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
+        )
+        self._needs_reset = np.ones(b, dtype=bool)  # host: which worlds must be reset before a step
+        self._radius = self.params.radius
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def current_state(self) -> State:
+        """The state of every world, as one immutable :class:`~odg_env.sim.state.State`."""
+        return self._state
+
+    @property
+    def pos(self) -> Array:
+        return self._state.pos
+
+    @property
+    def vel(self) -> Array:
+        return self._state.vel
+
+    @property
+    def alive(self) -> Array:
+        return self._state.alive
+
+    @property
+    def target(self) -> Array:
+        return self._state.target
+
+    @property
+    def steps(self) -> Array:
+        return self._state.steps
+
+    @property
+    def outcome(self) -> Array:
+        return self._state.outcome
+
+    @property
+    def n_agents(self) -> int:
+        return self.config.n_agents
+
+    @property
+    def team(self) -> NDArray[np.int8]:
+        return np.broadcast_to(self.params.team, (self.num_worlds, self.n_agents))
+
+    @property
+    def radius(self) -> NDArray[np.float64]:
+        """``(N,)`` agent radii (host numpy)."""
+        return self._radius
+
+    @property
+    def done(self) -> NDArray[np.bool_]:
+        """``(B,)`` host bools: worlds whose episode has ended (or that were never reset)."""
+        return self._needs_reset.copy()
+
+    def outcome_names(self) -> list[str]:
+        return [OUTCOMES[c] for c in self.backend.to_numpy(self.outcome).tolist()]
+
+    # ------------------------------------------------------------------ state save / restore
+    def get_state(self) -> dict[str, Any]:
+        """A host copy of the whole simulator state, for checkpoints.
+
+        Returns:
+            ``{"pos", "vel", "alive", "target", "steps", "outcome", "done"}`` as numpy arrays, and
+            ``"rngs"``: each world's stream as a ``numpy.random.PCG64().state`` dict (ints and strings).
+            Nothing in it needs unpickling: store the arrays as tensors or ``.npz`` and the generator
+            states as JSON.
+        """
+        be, s = self.backend, self._state
+        return {
+            "pos": be.to_numpy(s.pos).astype(np.float64),
+            "vel": be.to_numpy(s.vel).astype(np.float64),
+            "alive": be.to_numpy(s.alive).copy(),
+            "target": be.to_numpy(s.target).astype(np.float64),
+            "steps": be.to_numpy(s.steps).copy(),
+            "outcome": be.to_numpy(s.outcome).copy(),
+            "done": self._needs_reset.copy(),
+            "rngs": [self.streams.state(k) for k in range(self.num_worlds)],
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`get_state` returned (arrays may be anything ``np.asarray`` accepts).
+
+        Raises:
+            ValueError: a missing key, an array of the wrong shape or type, non-finite values, alive
+                flags or outcome codes that cannot be, or a generator state that is not PCG64's.
+        """
+        if not isinstance(state, dict):
+            raise TypeError(f"simulator state must be a dict, got {type(state).__name__}")
+        b, n = self.num_worlds, self.n_agents
+        spec: dict[str, tuple[tuple[int, ...], str]] = {
+            "pos": ((b, n, 2), "f"),
+            "vel": ((b, n, 2), "f"),
+            "alive": ((b, n), "b"),
+            "target": ((b, 2), "f"),
+            "steps": ((b,), "i"),
+            "outcome": ((b,), "i"),
+            "done": ((b,), "b"),
+        }
+        missing = sorted(set(spec) - set(state)) + ([] if "rngs" in state else ["rngs"])
+        if missing:
+            raise ValueError(f"simulator state lacks {missing}")
+        arrays: dict[str, NDArray[Any]] = {}
+        for key, (shape, kind) in spec.items():
+            a = np.asarray(state[key])
+            if a.shape != shape:
+                raise ValueError(f"simulator state {key!r} has shape {a.shape}, expected {shape}")
+            ok = {"f": "fiu", "i": "iu", "b": "b"}[kind]
+            if a.dtype.kind not in ok:
+                raise ValueError(f"simulator state {key!r} has dtype {a.dtype}, expected kind {ok!r}")
+            if kind == "f" and not np.isfinite(a).all():
+                raise ValueError(f"simulator state {key!r} is not finite")
+            arrays[key] = a
+        if (arrays["steps"] < 0).any():
+            raise ValueError("simulator state 'steps' has negative step counts")
+        if not np.isin(arrays["outcome"], np.arange(len(OUTCOMES))).all():
+            raise ValueError(f"simulator state 'outcome' holds codes outside 0..{len(OUTCOMES) - 1}")
+        rngs = state["rngs"]
+        if not isinstance(rngs, list | tuple) or len(rngs) != b:
+            count = len(rngs) if isinstance(rngs, list | tuple) else type(rngs).__name__
+            raise ValueError(f"simulator state has {count} generator states for {b} worlds")
+        streams = WorldStreams(b)
+        for k, rs in enumerate(rngs):
+            streams.set_state(k, rs)
+        be, xp = self.backend, self.backend.xp
+        self._state = State(
+            pos=be.asarray(arrays["pos"]),
+            vel=be.asarray(arrays["vel"]),
+            alive=be.asarray(arrays["alive"], dtype=xp.bool),
+            target=be.asarray(arrays["target"]),
+            steps=be.asarray(arrays["steps"], dtype=xp.int64),
+            outcome=be.asarray(arrays["outcome"], dtype=xp.int8),
+        )
+        self._needs_reset = arrays["done"].astype(bool)
+        self.streams = streams
+
+    # ------------------------------------------------------------------ reset
+    def _selected(self, mask: ArrayLike | None, what: str) -> NDArray[np.intp]:
+        if mask is None:
+            return np.arange(self.num_worlds)
+        m = self.backend.to_numpy(mask) if not isinstance(mask, np.ndarray) and hasattr(mask, "device") else mask
+        m = np.asarray(m)
+        if m.shape != (self.num_worlds,) or m.dtype != bool:
+            raise ValueError(f"{what} must be a bool array of shape ({self.num_worlds},), got {m.dtype} {m.shape}")
+        return np.flatnonzero(m)
+
+    def reset(
+        self,
+        seed: int | Sequence[int | None] | None = None,
+        mask: ArrayLike | None = None,
+        generators: Sequence[np.random.Generator] | None = None,
+    ) -> Array:
+        """Start new episodes in the worlds selected by ``mask`` (all by default).
+
+        Args:
+            seed: ``None`` keeps each selected world's stream (fresh entropy on the first reset); an
+                int seeds selected world ``k`` (in batch order) with ``seed + k``; a sequence gives one
+                seed (or ``None``) per selected world.
+            mask: ``(B,)`` bool selecting the worlds to reset.
+            generators: Draw this reset's spawns from these generators, one per selected world,
+                instead of the worlds' own streams (the Gymnasium envs pass their ``np_random``).
+
+        Returns:
+            ``(B, N, obs_dim)`` observations of all worlds.
+        """
+        idx = self._selected(mask, "mask")
+        worlds = idx.tolist()
+        if seed is not None:
+            self.streams.seed(worlds, _seeds(seed, len(worlds)))
+        sources: Sequence[RandomSource]
+        if generators is not None:
+            if len(generators) != len(worlds):
+                raise ValueError(f"got {len(generators)} generators for {len(worlds)} worlds to reset")
+            sources = generators
+        else:
+            self.streams.ensure_seeded(worlds)
+            sources = [self.streams.world(k) for k in worlds]
+        if worlds:
+            c = self.config
+            pos, target = spawn(
+                sources, self._radius, c.target_radius, c.target_position, c.random_target, c.canvas
+            )
+            self._state = self._put(idx, pos, target)
+            self._needs_reset[idx] = False
+        return self.observe()
+
+    def _put(self, idx: NDArray[np.intp], pos: NDArray[np.float64], target: NDArray[np.float64]) -> State:
+        """The state with worlds ``idx`` at a fresh start at ``pos`` and ``target``."""
+        be, xp, s = self.backend, self.backend.xp, self._state
+        if len(idx) == self.num_worlds:
+            b, n = self.num_worlds, self.n_agents
+            return State(
+                pos=be.asarray(pos),
+                vel=xp.zeros((b, n, 2), dtype=be.float_dtype, device=be.device),
+                alive=xp.ones((b, n), dtype=xp.bool, device=be.device),
+                target=be.asarray(target),
+                steps=xp.zeros((b,), dtype=xp.int64, device=be.device),
+                outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
+            )
+        rows = be.asarray(idx, dtype=xp.int64)
+
+        def put(a: Array, values: Any) -> Array:
+            out = xp.asarray(a, copy=True)
+            out[rows] = values
+            return out
+
+        return State(
+            pos=put(s.pos, be.asarray(pos)),
+            vel=put(s.vel, 0.0),
+            alive=put(s.alive, True),
+            target=put(s.target, be.asarray(target)),
+            steps=put(s.steps, 0),
+            outcome=put(s.outcome, RUNNING),
+        )
+
+    # ------------------------------------------------------------------ step
+    def check_actions(self, actions: ArrayLike, active: NDArray[np.bool_] | None = None) -> Array:
+        """Validate ``(B, N, 2)`` actions: right shape, real numbers, finite (in the worlds ``active``).
+
+        Returns:
+            The actions as an array of the backend's float dtype (not yet clipped).
+
+        Raises:
+            ValueError: a wrong shape, or a NaN or infinite action (naming the agent and world).
+            TypeError: actions that are not real numbers (strings, bools, complex, objects).
+        """
+        be, xp = self.backend, self.backend.xp
+        shape = (self.num_worlds, self.n_agents, 2)
+        on_device = not be.is_numpy and hasattr(actions, "device") and not isinstance(actions, np.ndarray)
+        if on_device:
+            a = actions
+            kind = "f" if a.dtype.is_floating_point else ("b" if a.dtype == xp.bool else ("c" if a.dtype.is_complex else "i"))
+        else:
+            a = np.asarray(actions)
+            kind = a.dtype.kind
+        if tuple(a.shape) != shape:
+            raise ValueError(f"actions must have shape {shape}, got {tuple(a.shape)}")
+        if kind not in "fiu":
+            raise TypeError(f"actions must be real numbers, got dtype {a.dtype}")
+        a = be.asarray(a)
+        finite = xp.isfinite(a)
+        if active is not None:
+            finite = finite | ~be.asarray(active, dtype=xp.bool)[:, None, None]
+        if not bool(xp.all(finite)):
+            bad = np.argwhere(~be.to_numpy(xp.all(finite, axis=2)))
+            world, agent = (int(v) for v in bad[0])
+            value = be.to_numpy(a[world, agent]).tolist()
+            name = self.config.agent_names[agent]
+            raise ValueError(f"action of {name} in world {world} is not finite: {value}")
+        return a
+
+    def step(self, actions: ArrayLike, active: ArrayLike | None = None) -> StepResult:
+        """Advance every world (or the worlds selected by ``active``) by one step.
+
+        Args:
+            actions: ``(B, N, 2)`` forces in ``[-1, 1]`` (values outside are clipped; frozen agents'
+                actions and inactive worlds' actions are ignored, the latter need not be finite).
+            active: ``(B,)`` bool selecting the worlds to advance; ``None`` (the default) advances all.
+                An inactive world is not touched at all (its state, ``steps``, ``outcome`` and stream
+                stay as they are, a finished world stays finished); its row of the result is its
+                current observation, the current ``outcome``, reward 0 and all-false ``terminated``,
+                ``truncated``, ``acted`` and ``events``. Only the active worlds must be running.
+
+        Raises:
+            RuntimeError: if a world to advance has ended and was not reset.
+            ValueError: bad actions (see :meth:`check_actions`) or an ``active`` that is not ``(B,)`` bool.
+        """
+        if active is None:
+            if self._needs_reset.any():
+                worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
+                raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
+            a = self.check_actions(actions)
+            self._state, result = kernels.step(self.params, self._state, a)
+        else:
+            idx = self._selected(active, "active")
+            m = np.zeros(self.num_worlds, dtype=bool)
+            m[idx] = True
+            blocked = self._needs_reset & m
+            if blocked.any():
+                worlds = np.flatnonzero(blocked)[:8].tolist()
+                raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
+            a = self.check_actions(actions, active=m)
+            self._state, result = self._step_masked(a, m)
+        self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
+        return result
+
+    def _step_masked(self, a: Array, m: NDArray[np.bool_]) -> tuple[State, StepResult]:
+        """:meth:`step` of the worlds ``m``: every world is computed, the inactive ones are kept as they were."""
+        be, xp, old = self.backend, self.backend.xp, self._state
+        on = be.asarray(m, dtype=xp.bool)
+        on2, on3 = on[:, None], on[:, None, None]
+        new, r = kernels.step(self.params, old, xp.where(on3, a, 0.0))
+        state = State(
+            pos=xp.where(on3, new.pos, old.pos),
+            vel=xp.where(on3, new.vel, old.vel),
+            alive=xp.where(on2, new.alive, old.alive),
+            target=old.target,
+            steps=xp.where(on, new.steps, old.steps),
+            outcome=xp.where(on, new.outcome, old.outcome),
+        )
+        ev = r.events
+        result = StepResult(
+            obs=observe(self.params, state),
+            rewards=xp.where(on2, r.rewards, 0.0),
+            terminated=r.terminated & on2,
+            truncated=r.truncated & on2,
+            acted=r.acted & on2,
+            events=Events(
+                contacts=ev.contacts & on3,
+                crashed=ev.crashed & on2,
+                hit_target=ev.hit_target & on2,
+                intercepted=ev.intercepted & on2,
+                defender_hit=ev.defender_hit & on2,
+            ),
+            outcome=state.outcome,
+        )
+        return state, result
+
+    # ------------------------------------------------------------------ views
+    def observe(self) -> Array:
+        """``(B, N, obs_dim)`` float32 observations of the current state."""
+        return observe(self.params, self._state)
+
+    def state(self) -> Array:
+        """``(B, state_dim)`` float32 global states (see :func:`odg_env.sim.observations.global_state`)."""
+        return global_state(self.params, self._state)
+
+
+def _seeds(seed: int | Sequence[int | None], count: int) -> list[int | None]:
+    """Per-world seeds: ``seed + k`` for an int, or one entry (int or ``None``) per world."""
+    if isinstance(seed, bool):
+        raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
+    if isinstance(seed, int | np.integer):
+        if int(seed) < 0:
+            raise ValueError(f"seed must be non-negative, got {seed!r}")
+        return [int(seed) + k for k in range(count)]
+    if not isinstance(seed, Sequence | np.ndarray):
+        raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
+    seeds = list(seed)
+    if len(seeds) != count:
+        raise ValueError(f"got {len(seeds)} seeds for {count} worlds")
+    out: list[int | None] = []
+    for s in seeds:
+        if s is not None and (isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0):
+            raise ValueError(f"seeds must be non-negative ints or None, got {s!r}")
+        out.append(None if s is None else int(s))
+    return out

@@ -1,0 +1,154 @@
+"""Overlap-free initial placement, drawn on the host, and one random stream per world.
+
+Every world has its own PCG64 stream (:class:`WorldStreams`), so world ``k`` of a batch seeded with
+``s`` spawns exactly like a single env seeded with ``s + k`` whatever else is in the batch and whatever
+the backend: the spawns are drawn here with numpy and then moved to the simulator's device.
+
+Entities are placed in a fixed order, the target first (when it is random), then the agents in the
+global agent order; each draws a block of candidate centres uniform in the canvas and takes the first
+that overlaps nothing placed before it (centre distance ``>=`` the sum of radii). The rare entity whose
+whole block fails draws further blocks from its own world's stream.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: Candidate centres drawn per entity in one block.
+CANDIDATES = 8
+#: Blocks an entity may draw before the placement is declared impossible.
+MAX_BLOCKS = 10_000
+
+
+class RandomSource(Protocol):
+    """What :func:`spawn` draws from (a :class:`numpy.random.Generator` is one)."""
+
+    def random(self, size: Any = None, out: NDArray[np.float64] | None = None) -> Any: ...
+
+    def uniform(self, low: float, high: float, size: Any) -> Any: ...
+
+
+class WorldStreams:
+    """One random stream per world: a :class:`numpy.random.Generator` (PCG64), made on the world's first reset.
+
+    World ``k`` seeded with ``seed`` draws exactly as ``numpy.random.default_rng(seed)``. A stream costs
+    about 1 KiB (:data:`STREAM_BYTES`); worlds never reset cost nothing.
+    """
+
+    def __init__(self, num_worlds: int) -> None:
+        self.num_worlds = num_worlds
+        self._generators: list[np.random.Generator | None] = [None] * num_worlds
+
+    def seed(self, worlds: Sequence[int], seeds: Sequence[int | None]) -> None:
+        """Seed each of ``worlds`` like ``default_rng(seed)`` (``None``: fresh OS entropy)."""
+        for k, s in zip(worlds, seeds, strict=True):
+            self._generators[k] = np.random.default_rng(s)
+
+    def ensure_seeded(self, worlds: Sequence[int]) -> None:
+        """Seed from fresh entropy the worlds of ``worlds`` that were never seeded."""
+        for k in worlds:
+            if self._generators[k] is None:
+                self._generators[k] = np.random.default_rng()
+
+    def world(self, k: int) -> np.random.Generator:
+        """World ``k``'s generator (seeded from fresh entropy if it never was)."""
+        g = self._generators[k]
+        if g is None:
+            g = self._generators[k] = np.random.default_rng()
+        return g
+
+    def state(self, k: int) -> dict[str, Any]:
+        """World ``k``'s stream as ``numpy.random.PCG64().state`` (a JSON-friendly dict)."""
+        return dict(self.world(k).bit_generator.state)
+
+    def set_state(self, k: int, state: dict[str, Any]) -> None:
+        """Load a ``PCG64().state`` dict into world ``k``.
+
+        Raises:
+            ValueError: if ``state`` is not the state of a PCG64 bit generator.
+        """
+        if not isinstance(state, dict) or state.get("bit_generator") != "PCG64":
+            name = state.get("bit_generator") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"generator state of world {k} must be a PCG64 state, got {name!r}")
+        bit_generator = np.random.PCG64()
+        try:
+            bit_generator.state = state
+        except (TypeError, ValueError, KeyError) as err:
+            raise ValueError(f"generator state of world {k} is not a valid PCG64 state: {err}") from err
+        self._generators[k] = np.random.Generator(bit_generator)
+
+
+#: Bytes of one world's stream (a PCG64 generator and its Python objects), for memory estimates.
+STREAM_BYTES = 1024
+
+
+def spawn(
+    rngs: Sequence[RandomSource],
+    radii: NDArray[np.float64],
+    target_radius: float,
+    target_position: tuple[float, float],
+    random_target: bool,
+    canvas: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Place the target and ``N`` agents for ``W = len(rngs)`` worlds, each from its own stream.
+
+    Args:
+        rngs: One random source per world to spawn.
+        radii: ``(N,)`` agent radii.
+        target_radius, target_position, random_target, canvas: see :class:`odg_env.ODGConfig`.
+
+    Returns:
+        ``(W, N, 2)`` agent positions and ``(W, 2)`` target positions.
+    """
+    w, n = len(rngs), len(radii)
+    n_entities = n + (1 if random_target else 0)
+    # One draw per world of (entities, candidates, 2) centres, exactly rng.uniform(-canvas, canvas)
+    # (which is low + (high - low) * next_double), the affine map applied to all worlds at once.
+    draws = np.empty((w, n_entities, CANDIDATES, 2))
+    for k, rng in enumerate(rngs):
+        rng.random(out=draws[k])
+    draws *= canvas - (-canvas)
+    draws += -canvas
+    all_radii = np.concatenate([[target_radius], radii])
+    placed = np.empty((w, n + 1, 2))  # the target is entity 0
+    first = 0
+    if random_target:
+        placed[:, 0] = draws[:, 0, 0]
+        first = 1
+    else:
+        placed[:, 0] = target_position
+    worlds = np.arange(w)
+    for k in range(n):
+        cand = draws[:, first + k]  # (W, C, 2)
+        gap = cand[:, :, None, :] - placed[:, None, : k + 1, :]  # (W, C, k + 1, 2)
+        dist = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
+        ok = (dist >= all_radii[: k + 1] + radii[k]).all(axis=2)  # (W, C)
+        placed[:, k + 1] = cand[worlds, ok.argmax(axis=1)]
+        for world in np.flatnonzero(~ok.any(axis=1)).tolist():
+            placed[world, k + 1] = _place_one(
+                rngs[world], placed[world, : k + 1], all_radii[: k + 1], radii[k], canvas
+            )
+    return placed[:, 1:], placed[:, 0]
+
+
+def _place_one(
+    rng: RandomSource,
+    prev: NDArray[np.float64],
+    prev_radii: NDArray[np.float64],
+    radius: float,
+    canvas: float,
+) -> NDArray[np.float64]:
+    for _ in range(MAX_BLOCKS):
+        cand = np.asarray(rng.uniform(-canvas, canvas, size=(CANDIDATES, 2)))
+        gap = cand[:, None, :] - prev[None, :, :]
+        ok = (np.sqrt((gap**2).sum(-1)) >= prev_radii[None] + radius).all(axis=1)
+        if ok.any():
+            return cand[ok.argmax()]
+    raise RuntimeError(
+        f"could not place an agent of radius {radius} without overlap after "
+        f"{MAX_BLOCKS * CANDIDATES} tries; the canvas is too crowded"
+    )

@@ -1,0 +1,248 @@
+"""The simulator's data: the :class:`State` of ``B`` worlds, the config's derived :class:`Params`, and
+what one step returns (:class:`StepResult`, :class:`Events`).
+
+Every array has a leading world axis ``B`` and, per agent, the global agent order (defenders, then
+attackers). The arrays belong to one backend (:mod:`odg_env.sim.backend`): numpy arrays, or torch
+tensors on one device.
+
+Room for what comes next, by design:
+
+* per-agent constants: :class:`Params` holds radius, mass, force and speed limits and the team of each
+  agent, not of each team, so agents of several types are a change of :meth:`Params.build` only;
+* reinforcements: ``State.alive`` is the one mask of agents in play that every kernel reads; a maximum
+  roster with agents joining mid-episode adds a ``present`` mask beside it and ANDs the two where the
+  kernels read ``alive``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from odg_env.config import ODGConfig
+from odg_env.sim.backend import Array, Backend
+
+#: Outcome codes of a world, ``OUTCOMES[code]`` is its name.
+RUNNING, ATTACKERS_WIN, DEFENDERS_WIN, TIMEOUT = 0, 1, 2, 3
+OUTCOMES: tuple[str, ...] = ("running", "attackers_win", "defenders_win", "timeout")
+
+DEFENDER, ATTACKER = 0, 1
+
+
+@dataclass(frozen=True)
+class State:
+    """The state of ``B`` worlds (immutable: a step returns a new one).
+
+    Attributes:
+        pos: ``(B, N, 2)`` absolute positions.
+        vel: ``(B, N, 2)`` velocities.
+        alive: ``(B, N)`` bool, false for frozen (crashed) agents.
+        target: ``(B, 2)`` target positions.
+        steps: ``(B,)`` int64, steps taken this episode.
+        outcome: ``(B,)`` int8 outcome codes (:data:`OUTCOMES`), ``RUNNING`` while a world runs.
+    """
+
+    pos: Array
+    vel: Array
+    alive: Array
+    target: Array
+    steps: Array
+    outcome: Array
+
+
+class Events(NamedTuple):
+    """What happened in one step, per world.
+
+    Attributes:
+        contacts: ``(B, N, N)`` symmetric; pairs of agents alive at the start of the step that touch
+            after it and either crash together or score a collision reward (defender-attacker pairs).
+        crashed: ``(B, N)`` agents that crashed this step (always false in ``"continue"`` mode).
+        hit_target: ``(B, N)`` attackers that touch the target after the step.
+        intercepted: ``(B, N)`` attackers touching at least one defender.
+        defender_hit: ``(B, N)`` defenders touching at least one attacker.
+    """
+
+    contacts: Array
+    crashed: Array
+    hit_target: Array
+    intercepted: Array
+    defender_hit: Array
+
+
+class StepResult(NamedTuple):
+    """Everything one step returns, as arrays of the simulator's backend.
+
+    Attributes:
+        obs: ``(B, N, obs_dim)`` float32 observations after the step.
+        rewards: ``(B, N)`` rewards; 0 for agents frozen before the step.
+        terminated: ``(B, N)`` agents that crashed or whose world ended by a win this step.
+        truncated: ``(B, N)`` agents whose world hit ``max_cycles`` this step without a win.
+        acted: ``(B, N)`` agents alive at the start of the step (those the step concerned).
+        events: contacts, crashes and target hits of this step.
+        outcome: ``(B,)`` int8 outcome codes (:data:`OUTCOMES`); ``RUNNING`` while running.
+    """
+
+    obs: Array
+    rewards: Array
+    terminated: Array
+    truncated: Array
+    acted: Array
+    events: Events
+    outcome: Array
+
+
+def observation_order(n_defenders: int, n_attackers: int) -> np.ndarray:
+    """``(N, N - 1)`` global indices of the other agents in agent ``i``'s observation.
+
+    Teammates in index order (skipping ``i``), then opponents in index order.
+    """
+    defenders = list(range(n_defenders))
+    attackers = list(range(n_defenders, n_defenders + n_attackers))
+    rows = []
+    for i in defenders + attackers:
+        mates, foes = (defenders, attackers) if i < n_defenders else (attackers, defenders)
+        rows.append([j for j in mates if j != i] + foes)
+    return np.asarray(rows, dtype=np.int64).reshape(n_defenders + n_attackers, -1)
+
+
+def partner_table(allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(N, K)`` partner indices and validity of each row of an ``(N, M)`` bool relation.
+
+    Row ``i`` lists, in ascending order, the ``j`` with ``allowed[i, j]``, padded to the longest row
+    (``K >= 1``) with ``i`` itself, marked invalid.
+    """
+    n = allowed.shape[0]
+    rows = [np.flatnonzero(allowed[i]).tolist() for i in range(n)]
+    width = max(1, max((len(r) for r in rows), default=0))
+    index = np.array([r + [i] * (width - len(r)) for i, r in enumerate(rows)], dtype=np.int64)
+    valid = np.array([[True] * len(r) + [False] * (width - len(r)) for r in rows], dtype=bool)
+    return index.reshape(n, width), valid.reshape(n, width)
+
+
+@dataclass(frozen=True)
+class Params:
+    """The config's derived constants, as arrays of one backend, built once by :meth:`build`.
+
+    Scalars (``dt``, ``damping``, the reward magnitudes, ``crash_mode``, ...) are read from
+    :attr:`config` itself, so every field of the game is stored in one place.
+
+    Pairwise rules run over *partner tables* rather than all ``N x N`` pairs: row ``i`` of a table
+    lists the bodies agent ``i`` can interact with in one way (padded, with a validity mask), so the
+    work is proportional to the pairs that matter. Entity ``N`` is the target.
+
+    Attributes:
+        config: The game.
+        backend: Namespace, device and float dtype of every array here and of the state.
+        team: ``(N,)`` 0 for defenders, 1 for attackers (host numpy, for the adapters).
+        radius: ``(N,)`` agent radii (host numpy, for spawning and rendering).
+        is_attacker: ``(N,)`` bool.
+        inv_mass_dt: ``(N, 1)`` ``dt / mass``.
+        max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
+        max_speed: ``(N,)`` speed limit.
+        hit_radius: ``(N,)`` radius plus target radius (an attacker's hitting distance).
+        push: ``(N * K,)`` the soft-contact partners of each agent (other agents of a pair kind that
+            does not crash; the target for the agents that bounce off it), row after row.
+        push_valid: ``(N, K)`` which entries of ``push`` are real partners.
+        push_dist: ``(N, K)`` touching distance of each partner (sum of radii).
+        touch: ``(N * M,)`` the agents each agent can touch in a contact that scores or crashes
+            (opponents, and teammates of a crashing pair kind).
+        touch_valid: ``(N, M)`` real entries of ``touch``.
+        touch_dist: ``(N, M)`` touching distances.
+        touch_opponent: ``(N, M)`` entries that are opponents (their contacts score).
+        touch_crash: ``(N, M)`` entries whose contact crashes both agents (in ``"freeze"`` mode).
+        touch_row: ``(N * M,)`` the agent of each entry of ``touch`` (to lay contacts out as ``N x N``).
+        obs_order: ``(N * (N - 1),)`` int64, the rows of :func:`observation_order` laid end to end.
+        obs_columns: ``(N * (N + 1),)`` int64, for each agent the rows of ``rel | vel | seen`` (``3 N``
+            rows of 2) its observation is made of: its own ``rel`` and ``vel``, then ``seen`` of the
+            others in :func:`observation_order`.
+        sentinel: ``(2,)`` float32 observation of a frozen agent's relative position.
+    """
+
+    config: ODGConfig
+    backend: Backend
+    team: np.ndarray
+    radius: np.ndarray
+    is_attacker: Array
+    inv_mass_dt: Array
+    max_force: Array
+    max_speed: Array
+    hit_radius: Array
+    push: Array
+    push_valid: Array
+    push_dist: Array
+    touch: Array
+    touch_valid: Array
+    touch_dist: Array
+    touch_opponent: Array
+    touch_crash: Array
+    touch_row: Array
+    obs_order: Array
+    obs_columns: Array
+    sentinel: Array
+
+    @classmethod
+    def build(cls, config: ODGConfig, backend: Backend) -> Params:
+        """Derive every constant of ``config`` on ``backend``."""
+        c = config
+        nd, na = c.n_defenders, c.n_attackers
+        n = nd + na
+        team = np.array([DEFENDER] * nd + [ATTACKER] * na, dtype=np.int8)
+        is_att = team == ATTACKER
+
+        def per_agent(pair: Any) -> np.ndarray:
+            d, a = pair
+            return np.where(is_att, float(a), float(d))
+
+        radius = per_agent(c.agent_radius)
+        same = team[:, None] == team[None, :]
+        off_diag = ~np.eye(n, dtype=bool)
+        opponents = ~same
+        crash = np.zeros((n, n), dtype=bool)
+        if "defender-attacker" in c.crash_pairs:
+            crash |= opponents
+        if "defender-defender" in c.crash_pairs:
+            crash |= same & ~is_att[:, None]
+        if "attacker-attacker" in c.crash_pairs:
+            crash |= same & is_att[:, None]
+        crash &= off_diag
+        # Crashing pairs never push each other: in "freeze" mode they crash, in "continue" mode they
+        # pass through each other (the agents "run normally" after the collision), so the two modes
+        # share one physics and differ only in the freezing.
+        soft = off_diag & ~crash
+        # Soft partners: agents, then the target (entity n) for the agents that bounce off it.
+        bounce = ~is_att & c.target_collides
+        push_rel = np.concatenate([soft, bounce[:, None]], axis=1)
+        push, push_valid = partner_table(push_rel)
+        ext_radius = np.concatenate([radius, [c.target_radius]])
+        push_dist = radius[:, None] + ext_radius[push]
+        touch, touch_valid = partner_table(opponents | crash)
+        order = observation_order(nd, na)
+        own = np.arange(n)[:, None]
+        columns = np.concatenate([own, n + own, 2 * n + order], axis=1)
+        b = backend
+        xp = b.xp
+        return cls(
+            config=c,
+            backend=b,
+            team=team,
+            radius=radius,
+            is_attacker=b.asarray(is_att, dtype=xp.bool),
+            inv_mass_dt=b.asarray((c.dt / per_agent(c.mass))[:, None]),
+            max_force=b.asarray(per_agent(c.max_force)[:, None]),
+            max_speed=b.asarray(per_agent(c.max_speed)),
+            hit_radius=b.asarray(radius + c.target_radius),
+            push=b.asarray(push.reshape(-1), dtype=xp.int64),
+            push_valid=b.asarray(push_valid, dtype=xp.bool),
+            push_dist=b.asarray(push_dist),
+            touch=b.asarray(touch.reshape(-1), dtype=xp.int64),
+            touch_valid=b.asarray(touch_valid, dtype=xp.bool),
+            touch_dist=b.asarray(radius[:, None] + radius[touch]),
+            touch_opponent=b.asarray(touch_valid & np.take_along_axis(opponents, touch, 1), dtype=xp.bool),
+            touch_crash=b.asarray(touch_valid & np.take_along_axis(crash, touch, 1), dtype=xp.bool),
+            touch_row=b.asarray(np.repeat(np.arange(n), touch.shape[1]), dtype=xp.int64),
+            obs_order=b.asarray(order.reshape(-1), dtype=xp.int64),
+            obs_columns=b.asarray(columns.reshape(-1), dtype=xp.int64),
+            sentinel=b.asarray(np.asarray(c.sentinel), dtype=xp.float32),
+        )
