@@ -12,6 +12,8 @@ position is replaced by the sentinel, ``(-1, -1)`` by default: the paper's froze
 
 from __future__ import annotations
 
+from typing import Any
+
 from odg_env.sim.backend import Array
 from odg_env.sim.state import Params, State
 
@@ -19,20 +21,26 @@ from odg_env.sim.state import Params, State
 def observe(p: Params, s: State) -> Array:
     """``(B, N, obs_dim)`` float32 observations of every agent of every world of ``s``.
 
-    Built by one gather: each world's pieces (relative positions, velocities, relative positions with
-    the sentinel for frozen agents) are stacked into ``(B, 3 N, 2)`` rows, and ``Params.obs_columns``
-    picks every agent's observation out of them.
+    Built by one gather: each world's pieces (relative positions, velocities, and relative positions
+    with the sentinel for frozen agents, ``3 N`` in all) are stacked as ``(B, 3 N, 2)`` rows, and
+    ``Params.obs_columns`` picks every agent's observation out of them.
     """
     xp = p.backend.xp
     b, n = s.alive.shape
-    rel = xp.astype(s.pos - s.target[:, None, :], xp.float32)
-    seen = xp.where(s.alive[..., None], rel, p.sentinel)  # others see frozen agents as the sentinel
-    pieces = xp.concat([rel, xp.astype(s.vel, xp.float32), seen], axis=1)  # (B, 3 N, 2)
+    # The pieces are computed world-last (fast) and transposed once, by the concatenation.
+    rel = xp.astype(_world_last(xp, s.pos - s.target[:, None, :]), xp.float32)  # (2, N, B)
+    seen = xp.where(_world_last(xp, s.alive), rel, p.sentinel)  # others see frozen agents so
+    vel = xp.astype(_world_last(xp, s.vel), xp.float32)
+    pieces = xp.concat([_world_last(xp, a) for a in (rel, vel, seen)], axis=1)  # (B, 3 N, 2)
     obs = xp.reshape(xp.take(pieces, p.obs_columns, axis=1), (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
     flags = xp.reshape(xp.take(s.alive, p.obs_order, axis=1), (b, n, n - 1))
     return xp.concat([obs, xp.astype(flags, xp.float32)], axis=2)
+
+
+def _world_last(xp: Any, a: Array) -> Array:
+    return xp.permute_dims(a, tuple(range(a.ndim - 1, -1, -1)))
 
 
 def global_state(p: Params, s: State) -> Array:

@@ -111,7 +111,8 @@ def partner_table(allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(N, K)`` partner indices and validity of each row of an ``(N, M)`` bool relation.
 
     Row ``i`` lists, in ascending order, the ``j`` with ``allowed[i, j]``, padded to the longest row
-    (``K >= 1``) with ``i`` itself, marked invalid.
+    (``K >= 1``) with ``i`` itself, marked invalid. (:class:`Params` stores the tables transposed,
+    ``(K, N)``, partner axis first, as the agent-major kernels use them.)
     """
     n = allowed.shape[0]
     rows = [np.flatnonzero(allowed[i]).tolist() for i in range(n)]
@@ -130,34 +131,37 @@ class Params:
 
     Pairwise rules run over *partner tables* rather than all ``N x N`` pairs: row ``i`` of a table
     lists the bodies agent ``i`` can interact with in one way (padded, with a validity mask), so the
-    work is proportional to the pairs that matter. Entity ``N`` is the target.
+    work is proportional to the pairs that matter. Entity ``N`` is the target. Per-agent arrays are
+    shaped to broadcast against the kernels' world-last ``(N, B)`` and ``(2, N, B)`` arrays, partner
+    tables against ``(K, N, B)``.
 
     Attributes:
         config: The game.
         backend: Namespace, device and float dtype of every array here and of the state.
         team: ``(N,)`` 0 for defenders, 1 for attackers (host numpy, for the adapters).
         radius: ``(N,)`` agent radii (host numpy, for spawning and rendering).
-        is_attacker: ``(N,)`` bool.
+        is_attacker: ``(N, 1)`` bool.
         inv_mass_dt: ``(N, 1)`` ``dt / mass``.
         max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
-        max_speed: ``(N,)`` speed limit.
-        hit_radius: ``(N,)`` radius plus target radius (an attacker's hitting distance).
-        push: ``(N * K,)`` the soft-contact partners of each agent (other agents of a pair kind that
-            does not crash; the target for the agents that bounce off it), row after row.
-        push_valid: ``(N, K)`` which entries of ``push`` are real partners.
-        push_dist: ``(N, K)`` touching distance of each partner (sum of radii).
-        touch: ``(N * M,)`` the agents each agent can touch in a contact that scores or crashes
-            (opponents, and teammates of a crashing pair kind).
-        touch_valid: ``(N, M)`` real entries of ``touch``.
-        touch_dist: ``(N, M)`` touching distances.
-        touch_opponent: ``(N, M)`` entries that are opponents (their contacts score).
-        touch_crash: ``(N, M)`` entries whose contact crashes both agents (in ``"freeze"`` mode).
-        touch_row: ``(N * M,)`` the agent of each entry of ``touch`` (to lay contacts out as ``N x N``).
+        max_speed: ``(N, 1)`` speed limit.
+        hit_radius: ``(N, 1)`` radius plus target radius (an attacker's hitting distance).
+        push: ``(K * N,)`` the soft-contact partners of each agent (other agents of a pair kind that
+            does not crash; the target, entity ``N``, for the agents that bounce off it): entry
+            ``k * N + i`` is agent ``i``'s ``k``-th partner.
+        push_valid: ``(K, N, 1)`` which entries of ``push`` are real partners.
+        push_dist: ``(K, N, 1)`` touching distance of each partner (sum of radii).
+        touch: ``(M * N,)`` the agents each agent can touch in a contact that scores or crashes
+            (opponents, and teammates of a crashing pair kind), laid out like ``push``.
+        touch_valid: ``(M, N, 1)`` real entries of ``touch``.
+        touch_dist: ``(M, N, 1)`` touching distances.
+        touch_opponent: ``(M, N, 1)`` entries that are opponents (their contacts score).
+        touch_crash: ``(M, N, 1)`` entries whose contact crashes both agents (in ``"freeze"`` mode).
+        touch_row: ``(M * N,)`` the agent of each entry of ``touch`` (to lay contacts out as ``N x N``).
         obs_order: ``(N * (N - 1),)`` int64, the rows of :func:`observation_order` laid end to end.
         obs_columns: ``(N * (N + 1),)`` int64, for each agent the rows of ``rel | vel | seen`` (``3 N``
             rows of 2) its observation is made of: its own ``rel`` and ``vel``, then ``seen`` of the
             others in :func:`observation_order`.
-        sentinel: ``(2,)`` float32 observation of a frozen agent's relative position.
+        sentinel: ``(2, 1, 1)`` float32 observation of a frozen agent's relative position.
     """
 
     config: ODGConfig
@@ -218,6 +222,12 @@ class Params:
         ext_radius = np.concatenate([radius, [c.target_radius]])
         push_dist = radius[:, None] + ext_radius[push]
         touch, touch_valid = partner_table(opponents | crash)
+        touch_opp = touch_valid & np.take_along_axis(opponents, touch, 1)
+        touch_crash = touch_valid & np.take_along_axis(crash, touch, 1)
+
+        def table(t: np.ndarray) -> np.ndarray:  # (N, K) -> (K, N, 1), partner axis first
+            return t.T[:, :, None]
+
         order = observation_order(nd, na)
         own = np.arange(n)[:, None]
         columns = np.concatenate([own, n + own, 2 * n + order], axis=1)
@@ -228,21 +238,21 @@ class Params:
             backend=b,
             team=team,
             radius=radius,
-            is_attacker=b.asarray(is_att, dtype=xp.bool),
+            is_attacker=b.asarray(is_att[:, None], dtype=xp.bool),
             inv_mass_dt=b.asarray((c.dt / per_agent(c.mass))[:, None]),
             max_force=b.asarray(per_agent(c.max_force)[:, None]),
-            max_speed=b.asarray(per_agent(c.max_speed)),
-            hit_radius=b.asarray(radius + c.target_radius),
-            push=b.asarray(push.reshape(-1), dtype=xp.int64),
-            push_valid=b.asarray(push_valid, dtype=xp.bool),
-            push_dist=b.asarray(push_dist),
-            touch=b.asarray(touch.reshape(-1), dtype=xp.int64),
-            touch_valid=b.asarray(touch_valid, dtype=xp.bool),
-            touch_dist=b.asarray(radius[:, None] + radius[touch]),
-            touch_opponent=b.asarray(touch_valid & np.take_along_axis(opponents, touch, 1), dtype=xp.bool),
-            touch_crash=b.asarray(touch_valid & np.take_along_axis(crash, touch, 1), dtype=xp.bool),
-            touch_row=b.asarray(np.repeat(np.arange(n), touch.shape[1]), dtype=xp.int64),
+            max_speed=b.asarray(per_agent(c.max_speed)[:, None]),
+            hit_radius=b.asarray((radius + c.target_radius)[:, None]),
+            push=b.asarray(push.T.reshape(-1), dtype=xp.int64),
+            push_valid=b.asarray(table(push_valid), dtype=xp.bool),
+            push_dist=b.asarray(table(push_dist)),
+            touch=b.asarray(touch.T.reshape(-1), dtype=xp.int64),
+            touch_valid=b.asarray(table(touch_valid), dtype=xp.bool),
+            touch_dist=b.asarray(table(radius[:, None] + radius[touch])),
+            touch_opponent=b.asarray(table(touch_opp), dtype=xp.bool),
+            touch_crash=b.asarray(table(touch_crash), dtype=xp.bool),
+            touch_row=b.asarray(np.tile(np.arange(n), touch.shape[1]), dtype=xp.int64),
             obs_order=b.asarray(order.reshape(-1), dtype=xp.int64),
             obs_columns=b.asarray(columns.reshape(-1), dtype=xp.int64),
-            sentinel=b.asarray(np.asarray(c.sentinel), dtype=xp.float32),
+            sentinel=b.asarray(np.asarray(c.sentinel).reshape(2, 1, 1), dtype=xp.float32),
         )
