@@ -4,7 +4,7 @@
   and the SuperSuit vector env (one slot per learner agent) that SB3 trains on;
 - :mod:`baselines.sb3_ippo`: independent PPO learners with one shared policy per team (IPPO with
   parameter sharing): ``train_team``, SB3 zip save/load, and export as a team policy object
-  (``act(obs)`` of :mod:`odg_env.policy`). ``python -m baselines.sb3_ippo --team attacker``.
+  (``act(obs)`` of :mod:`odg_env.eval.policy`). ``python -m baselines.sb3_ippo --team attacker``.
 
 Needs the ``baselines`` extra: ``pip install "odg-env[baselines]"``.
 """

@@ -4,7 +4,7 @@ The learner team plays the fixed-roster ODG against a fixed opponent policy (:mo
 SuperSuit makes every learner agent one slot of an SB3 ``VecEnv``, so one PPO actor-critic, fed each
 agent's own observation, is trained on the experience of the whole team (independent learners with
 parameter sharing). Crashed agents keep their slot with a zero observation and reward 0 until the episode
-ends for everyone (see :mod:`odg_env.fixed_roster`).
+ends for everyone (see :mod:`odg_env.envs.fixed_roster`).
 
 >>> from baselines.sb3_ippo import train_team, load_team_policy
 >>> policy = train_team("attacker", timesteps=20_000, seed=0, opponent="scripted")  # doctest: +SKIP
@@ -37,10 +37,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from baselines.team_env import make_team_vec_env, team_rows
 from odg_env.config import PRESETS, ODGConfig
-from odg_env.env import make_config
-from odg_env.evaluation import evaluate
+from odg_env.envs.parallel import make_config
+from odg_env.eval.policy import Policy, Team, check_team
+from odg_env.eval.runner import evaluate
 from odg_env.io import atomic_path, write_json_atomic
-from odg_env.policy import Policy, Team, check_team
 
 #: ``format`` of the JSON record saved beside every model.
 RECORD_FORMAT = "odg-sb3-ippo-v1"
@@ -103,7 +103,7 @@ class PPOSettings:
 
 
 class SB3TeamPolicy:
-    """A trained SB3 model as a team policy (the :mod:`odg_env.policy` protocol).
+    """A trained SB3 model as a team policy (the :mod:`odg_env.eval.policy` protocol).
 
     ``act`` feeds every row of ``(B, n_team, obs_dim)`` to the shared model and returns ``(B, n_team, 2)``
     actions in ``[-1, 1]``. ``deterministic=True`` (default) uses the mean action, so the policy has no

@@ -1,8 +1,8 @@
 """One team of the ODG as a PettingZoo ParallelEnv, and the SuperSuit vector env SB3 trains on.
 
-:class:`TeamParallelEnv` wraps the fixed-roster ODG (:mod:`odg_env.fixed_roster`) and keeps only the
+:class:`TeamParallelEnv` wraps the fixed-roster ODG (:mod:`odg_env.envs.fixed_roster`) and keeps only the
 learner team's agents; the opponent team is driven inside the env by a fixed team policy (a name of
-:func:`odg_env.policies.make_policy` or any object with the :mod:`odg_env.policy` ``act`` method). The
+:func:`odg_env.eval.scripted.make_policy` or any object with the :mod:`odg_env.eval.policy` ``act`` method). The
 opponent sees the real observations of its whole team (frozen agents included, as the policy protocol
 says); the learners see what the fixed-roster env gives them (zeros for crashed agents).
 
@@ -24,10 +24,10 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 from odg_env.config import ODGConfig
-from odg_env.env import AgentID, ParallelStep, make_config, parallel_env
-from odg_env.evaluation import resolve_policy
-from odg_env.fixed_roster import FixedRosterParallelEnv, fixed_roster
-from odg_env.policy import Policy, Team, check_policy_output, check_team
+from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
+from odg_env.envs.parallel import AgentID, ParallelStep, make_config, parallel_env
+from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
+from odg_env.eval.runner import resolve_policy
 
 
 def opponent_of(team: Team) -> Team:

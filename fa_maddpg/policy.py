@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from fa_maddpg.checkpoint import CHECKPOINT, atomic_savez, load_checkpoint
 from fa_maddpg.config import TrainConfig
 from odg_env.config import ODGConfig
-from odg_env.policy import check_team
+from odg_env.eval.policy import check_team
 
 
 class ActorPolicy:

@@ -34,7 +34,7 @@ from fa_maddpg.evaluate import EVAL, evaluate_run
 from fa_maddpg.plots import LABELS, SCENARIO_ORDER, plot_all, read_log
 from fa_maddpg.policy import export_policy
 from fa_maddpg.train import train
-from odg_env import evaluation
+from odg_env.eval import stats as evaluation
 from odg_env.io import atomic_path
 
 #: Table 3 of the paper: scenario -> algorithm -> (execution episodes, average reward).

@@ -6,19 +6,28 @@ The main entry points:
 - :class:`BatchedODG`: the batched numpy core that advances ``B`` worlds per call;
 - :class:`ODGConfig`: every parameter of the game, validated.
 
-The full documentation of the game is the docstring of :mod:`odg_env.env`.
+The package is layered: :mod:`odg_env.envs` (the PettingZoo and Gymnasium shells), :mod:`odg_env.eval`
+(policies, statistics, leaderboard) and :mod:`odg_env.render` (pictures and GIFs) around the simulator.
+The full documentation of the game is the module docstring of :mod:`odg_env.envs.parallel`
+(``python -m pydoc odg_env.envs.parallel``), also carried by ``help(odg_env.env)``.
 """
 
-# ``registration`` registers odg_env/ODG-Defense-v0 and odg_env/ODG-Attack-v0 with Gymnasium.
-from odg_env import odg_v0, registration
+from odg_env import odg_v0
 from odg_env.config import PAIR_KINDS, PRESETS, ODGConfig
 from odg_env.core import BatchedODG, StepResult
-from odg_env.env import ODGParallelEnv, env, parallel_env, raw_env
-from odg_env.fixed_roster import FixedRosterParallelEnv, fixed_roster
-from odg_env.gym_env import ODGTeamEnv
-from odg_env.policies import HeadForTargetAttackers, InterceptDefenders, RandomPolicy, ZeroPolicy, make_policy
+from odg_env.envs import registration as _registration  # noqa: F401  (registers the Gymnasium ids)
+from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
+from odg_env.envs.parallel import ODGParallelEnv, env, parallel_env, raw_env
+from odg_env.envs.team import ODGTeamEnv
+from odg_env.envs.team_vector import ODGTeamVectorEnv
+from odg_env.eval.scripted import (
+    HeadForTargetAttackers,
+    InterceptDefenders,
+    RandomPolicy,
+    ZeroPolicy,
+    make_policy,
+)
 from odg_env.rules import OUTCOMES
-from odg_env.vector_env import ODGTeamVectorEnv
 from odg_env.world import WorldView
 
 __version__ = "0.1.0"
@@ -46,5 +55,4 @@ __all__ = [
     "odg_v0",
     "parallel_env",
     "raw_env",
-    "registration",
 ]

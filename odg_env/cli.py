@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from odg_env.config import PRESETS
-from odg_env.env import parallel_env
+from odg_env.envs.parallel import parallel_env
 from odg_env.rules import OUTCOMES
 
 
@@ -158,7 +158,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def evaluate_command(args: argparse.Namespace) -> int:
     """The ``evaluate`` and ``leaderboard`` subcommands."""
-    from odg_env.evaluation import evaluate, format_leaderboard, leaderboard
+    from odg_env.eval.leaderboard import format_leaderboard, leaderboard
+    from odg_env.eval.runner import evaluate
     from odg_env.io import write_json_atomic
 
     # Like ``python -m``: "module:attr" policies are importable from the current directory.
@@ -194,7 +195,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
 
 def gif(args: argparse.Namespace) -> int:
     """The ``gif`` subcommand: save one episode and print where it went."""
-    from odg_env.gif import save_episode_gif
+    from odg_env.render.gif import save_episode_gif
 
     extra: dict[str, Any] = {"crash_mode": args.crash_mode}
     if args.max_cycles is not None:

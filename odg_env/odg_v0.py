@@ -1,5 +1,5 @@
 """Versioned entry points of the ODG, PettingZoo style: ``from odg_env import odg_v0``."""
 
-from odg_env.env import ODGParallelEnv, env, parallel_env, raw_env
+from odg_env.envs.parallel import ODGParallelEnv, env, parallel_env, raw_env
 
 __all__ = ["ODGParallelEnv", "env", "parallel_env", "raw_env"]

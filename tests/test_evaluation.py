@@ -8,15 +8,11 @@ import numpy as np
 import pytest
 
 from odg_env import BatchedODG, ODGConfig
-from odg_env.evaluation import (
-    bootstrap_ci,
-    evaluate,
-    format_leaderboard,
-    leaderboard,
-    resolve_policy,
-)
+from odg_env.eval.leaderboard import format_leaderboard, leaderboard
+from odg_env.eval.runner import evaluate, resolve_policy
+from odg_env.eval.scripted import make_policy
+from odg_env.eval.stats import bootstrap_ci
 from odg_env.io import write_json_atomic
-from odg_env.policies import make_policy
 
 
 def test_same_seed_same_numbers_and_exact_episode_count():

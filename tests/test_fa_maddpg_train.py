@@ -264,7 +264,7 @@ def test_evaluate_run_writes_eval_json(tmp_path):
 
 
 def test_checkpoint_policy_plays_in_the_shared_evaluation(tmp_path, monkeypatch):
-    from odg_env.evaluation import evaluate as shared_evaluate
+    from odg_env.eval.runner import evaluate as shared_evaluate
 
     cfg = tiny(tmp_path, episodes=4)
     train(cfg)

@@ -9,7 +9,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import odg_env
-from odg_env.fixed_roster import FixedRosterParallelEnv, fixed_roster
+from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
 
 ss = pytest.importorskip("supersuit")
 

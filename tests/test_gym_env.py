@@ -12,8 +12,8 @@ from numpy.typing import NDArray
 
 import odg_env
 from odg_env import ODGConfig, ODGTeamEnv, parallel_env
-from odg_env.policies import HeadForTargetAttackers, InterceptDefenders
-from odg_env.registration import ENV_IDS, register_envs
+from odg_env.envs.registration import ENV_IDS, register_envs
+from odg_env.eval.scripted import HeadForTargetAttackers, InterceptDefenders
 
 IDS = list(ENV_IDS)
 # Our observation spaces are genuinely unbounded; the checker's advice does not apply.
@@ -62,13 +62,13 @@ def same(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> bool:
 def test_ids_are_registered_with_both_entry_points() -> None:
     for env_id, team in ENV_IDS.items():
         spec = gymnasium.spec(env_id)
-        assert spec.entry_point == "odg_env.gym_env:ODGTeamEnv"
-        assert spec.vector_entry_point == "odg_env.vector_env:ODGTeamVectorEnv"
+        assert spec.entry_point == "odg_env.envs.team:ODGTeamEnv"
+        assert spec.vector_entry_point == "odg_env.envs.team_vector:ODGTeamVectorEnv"
         assert spec.max_episode_steps is None  # the env truncates on its own
         assert spec.kwargs == {"team": team}
     register_envs()  # a second registration is a no-op, not a re-registration warning or error
     assert gymnasium.spec(IDS[0]).kwargs == {"team": "defender"}
-    assert odg_env.registration is not None
+    assert odg_env.envs.registration is not None
 
 
 def test_make_passes_game_keywords_through() -> None:

@@ -7,8 +7,8 @@ import pytest
 from numpy.typing import NDArray
 
 from odg_env import BatchedODG, ODGConfig
-from odg_env.observations import observe
-from odg_env.policies import (
+from odg_env.eval.policy import Policy, Team
+from odg_env.eval.scripted import (
     HeadForTargetAttackers,
     InterceptDefenders,
     RandomPolicy,
@@ -16,7 +16,7 @@ from odg_env.policies import (
     ZeroPolicy,
     make_policy,
 )
-from odg_env.policy import Policy, Team
+from odg_env.observations import observe
 from odg_env.rules import ATTACKERS_WIN, DEFENDERS_WIN
 
 CONFIGS = [

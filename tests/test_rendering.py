@@ -15,7 +15,7 @@ from pettingzoo.test import render_test
 
 import odg_env
 from odg_env.config import ODGConfig
-from odg_env.rendering import COLORS, Renderer
+from odg_env.render.renderer import COLORS, Renderer
 from odg_env.world import WorldView
 
 CONFIG = ODGConfig(n_defenders=2, n_attackers=2, max_cycles=30)
@@ -172,7 +172,7 @@ class CountingPolicy:
 
 
 def test_save_episode_gif_writes_one_frame_per_step(tmp_path: Path) -> None:
-    from odg_env.gif import save_episode_gif
+    from odg_env.render.gif import save_episode_gif
 
     defenders, attackers = CountingPolicy(), CountingPolicy()
     out = save_episode_gif(
@@ -195,7 +195,7 @@ def test_save_episode_gif_writes_one_frame_per_step(tmp_path: Path) -> None:
 
 
 def test_record_episode_is_deterministic_and_ends_with_the_outcome() -> None:
-    from odg_env.gif import record_episode
+    from odg_env.render.gif import record_episode
 
     a, outcome = record_episode(preset="3v3", seed=5, size=160)
     b, outcome_b = record_episode(preset="3v3", seed=5, size=160)
@@ -208,7 +208,7 @@ def test_record_episode_is_deterministic_and_ends_with_the_outcome() -> None:
 
 
 def test_gif_bad_arguments(tmp_path: Path) -> None:
-    from odg_env.gif import save_episode_gif
+    from odg_env.render.gif import save_episode_gif
 
     with pytest.raises(ValueError, match="defender_policy"):
         save_episode_gif(tmp_path / "x.gif", defender_policy="smart")

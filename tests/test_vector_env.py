@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.vector.utils import batch_space
 
 from odg_env import ODGTeamEnv, ODGTeamVectorEnv
-from odg_env.registration import ENV_IDS
+from odg_env.envs.registration import ENV_IDS
 
 IDS = list(ENV_IDS)
 

@@ -1,6 +1,6 @@
 """Scripted reference policies: opponents and fixed leaderboard anchors that need no training.
 
-Every policy here implements the team-policy protocol of :mod:`odg_env.policy`: it is built for one
+Every policy here implements the team-policy protocol of :mod:`odg_env.eval.policy`: it is built for one
 :class:`~odg_env.ODGConfig` and one team, and maps a batch of that team's observations
 ``(B, n_team, obs_dim)`` to actions ``(B, n_team, 2)`` in ``[-1, 1]``, fully vectorised over worlds.
 
@@ -10,7 +10,7 @@ Every policy here implements the team-policy protocol of :mod:`odg_env.policy`: 
 | ``"zero"``    | :class:`ZeroPolicy`        | no force: agents coast to a stop                               |
 | ``"scripted"``| attackers: :class:`HeadForTargetAttackers`; defenders: :class:`InterceptDefenders` |  |
 
-The scripted policies read **observations only** (the layout of :mod:`odg_env.env`: own position relative
+The scripted policies read **observations only** (the layout of :mod:`odg_env.envs.parallel`: own position relative
 to the target, own velocity, the others' positions relative to the target, teammates then opponents),
 so they play either side of any config and need no access to the simulator. A frozen agent is detected
 from the alive bits when the config has ``alive_flags``, else from the sentinel (an entry exactly equal
@@ -26,7 +26,7 @@ the force is the one that reaches that velocity in one step under the game's dam
 Example:
     >>> import numpy as np
     >>> from odg_env import BatchedODG, ODGConfig
-    >>> from odg_env.policies import make_policy
+    >>> from odg_env.eval.scripted import make_policy
     >>> config = ODGConfig()
     >>> sim = BatchedODG(config, num_worlds=8)
     >>> obs = sim.reset(seed=0)
@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.policy import Policy, Team, check_team
+from odg_env.eval.policy import Policy, Team, check_team
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

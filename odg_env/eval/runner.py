@@ -1,86 +1,32 @@
-"""Batched evaluation of team policies, and the leaderboard built on it.
+"""Batched evaluation of one defender policy against one attacker policy.
 
 :func:`evaluate` plays exactly ``episodes`` episodes of one game between a defender policy and an attacker
 policy on the batched core (``num_worlds`` episodes at a time) and returns an :class:`EvalResult` with
-outcome rates, returns and lengths, each with a 95% percentile-bootstrap confidence interval (the
-interval rliable computes by default). Everything is seeded: world ``k`` starts from ``seed + k`` and keeps
-its own generator, and the policies get ``reset(seed)``, so the same call gives the same numbers.
+outcome rates, returns and lengths, each with a 95% percentile-bootstrap confidence interval
+(:func:`odg_env.eval.stats.bootstrap_ci`, the interval rliable computes by default). Everything is seeded:
+world ``k`` starts from ``seed + k`` and keeps its own generator, and the policies get ``reset(seed)``, so
+the same call gives the same numbers.
 
 Which episodes count is fixed before they are played (the first ``episodes`` started), so short
-episodes are not over-represented.
-
-:func:`leaderboard` evaluates submitted policies for one team against the fixed anchor opponents
-(``random``, ``zero``, ``scripted``), beside the anchor policies themselves, and ranks them. A policy is
-given as a :class:`~odg_env.policy.Policy` object, as one of the anchor names, or as ``"module:attr"``
-where ``attr`` is a policy object or a factory ``attr(config, team) -> Policy``.
+episodes are not over-represented. The leaderboard built on it is :mod:`odg_env.eval.leaderboard`.
 """
 
 from __future__ import annotations
 
 import importlib
-import platform
-from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
-from odg_env.policies import POLICY_NAMES, make_policy
-from odg_env.policy import Policy, Team, check_policy_output, check_team
+from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
+from odg_env.eval.scripted import POLICY_NAMES, make_policy
+from odg_env.eval.stats import Estimate
 from odg_env.rules import OUTCOMES
 
 PolicySpec = str | Policy
-
-
-def bootstrap_ci(
-    values: NDArray[np.float64] | Sequence[float],
-    *,
-    reps: int = 2000,
-    confidence: float = 0.95,
-    seed: int = 0,
-) -> tuple[float, float]:
-    """Percentile-bootstrap confidence interval of the mean (rliable's default method).
-
-    Args:
-        values: Samples, e.g. one per episode or one per training seed.
-        reps: Bootstrap resamples.
-        confidence: Coverage of the interval.
-        seed: Seed of the resampling generator.
-    """
-    x = np.asarray(values, dtype=np.float64)
-    if x.ndim != 1 or len(x) == 0:
-        raise ValueError(f"values must be a non-empty 1-D sequence, got shape {x.shape}")
-    if not np.isfinite(x).all():
-        raise ValueError("values must be finite")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    if len(x) == 1:
-        return float(x[0]), float(x[0])
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, len(x), size=(reps, len(x)))].mean(axis=1)
-    tail = 100.0 * (1.0 - confidence) / 2.0
-    lo, hi = np.percentile(means, [tail, 100.0 - tail])
-    return float(lo), float(hi)
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A mean with its 95% bootstrap confidence interval."""
-
-    mean: float
-    low: float
-    high: float
-
-    @classmethod
-    def of(cls, values: NDArray[np.float64], seed: int = 0) -> Estimate:
-        lo, hi = bootstrap_ci(values, seed=seed)
-        return cls(float(np.mean(values)), lo, hi)
-
-    def __str__(self) -> str:
-        return f"{self.mean:.3f} [{self.low:.3f}, {self.high:.3f}]"
 
 
 @dataclass
@@ -256,96 +202,3 @@ def evaluate(
         crashes=est(rec["crashes"], 6),
         per_episode=rec,
     )
-
-
-# ---------------------------------------------------------------------------- leaderboard
-ANCHORS: tuple[str, ...] = ("random", "zero", "scripted")
-
-
-def leaderboard(
-    team: Team,
-    submissions: dict[str, PolicySpec] | None = None,
-    config: ODGConfig | None = None,
-    *,
-    episodes: int = 1000,
-    seed: int = 0,
-    opponents: Sequence[str] = ANCHORS,
-    progress: Callable[[str], None] | None = None,
-    **config_kwargs: Any,
-) -> dict[str, Any]:
-    """Rank policies for ``team`` by their score against each anchor opponent.
-
-    The score of a defender policy is the defence rate (episodes the attackers do not win); of an attacker
-    policy, the attackers' win rate. The anchor policies are ranked beside the submissions.
-
-    Returns:
-        A JSON-friendly record: ``{"team", "config", "episodes", "seed", "versions", "rows"}``, rows sorted
-        by mean score, each with per-opponent estimates.
-    """
-    check_team(team)
-    if config is None:
-        config = ODGConfig.from_kwargs(**config_kwargs)
-    elif config_kwargs:
-        config = config.replace(**config_kwargs)
-    entries: dict[str, PolicySpec] = {f"anchor:{a}": a for a in ANCHORS}
-    entries.update(submissions or {})
-    rows: list[dict[str, Any]] = []
-    for name, spec in entries.items():
-        per_opp: dict[str, Any] = {}
-        for opp in opponents:
-            if progress is not None:
-                progress(f"{name} vs {opp}")
-            policy = resolve_policy(spec, config, team, seed=seed)
-            if team == "defender":
-                res = evaluate(policy, opp, config, episodes=episodes, seed=seed)
-            else:
-                res = evaluate(opp, policy, config, episodes=episodes, seed=seed)
-            wins = np.array(res.per_episode["outcome"])
-            score = (wins != "attackers_win") if team == "defender" else (wins == "attackers_win")
-            ret = res.per_episode["defender_return" if team == "defender" else "attacker_return"]
-            per_opp[opp] = {
-                "score": asdict(Estimate.of(score.astype(np.float64), seed=seed)),
-                "return": asdict(Estimate.of(np.asarray(ret, dtype=np.float64), seed=seed)),
-                "outcomes": res.outcomes,
-            }
-        mean_score = float(np.mean([v["score"]["mean"] for v in per_opp.values()]))
-        rows.append({"name": name, "mean_score": mean_score, "opponents": per_opp})
-    rows.sort(key=lambda r: -float(r["mean_score"]))
-    return {
-        "team": team,
-        "config": config.to_dict(),
-        "episodes": episodes,
-        "seed": seed,
-        "versions": _versions(),
-        "rows": rows,
-    }
-
-
-def format_leaderboard(board: dict[str, Any]) -> str:
-    opps = list(board["rows"][0]["opponents"]) if board["rows"] else []
-    score = "defence rate" if board["team"] == "defender" else "attack win rate"
-    head = f"{'rank':<5}{'policy':<28}{'mean':>8}" + "".join(f"{'vs ' + o:>24}" for o in opps)
-    lines = [
-        f"ODG leaderboard: {board['team']}s, score = {score}, {board['episodes']} episodes per match, "
-        f"seed {board['seed']}",
-        head,
-    ]
-    for i, r in enumerate(board["rows"], 1):
-        cells = ""
-        for o in opps:
-            s = r["opponents"][o]["score"]
-            cells += f"{s['mean']:>8.3f} [{s['low']:.2f},{s['high']:.2f}]"
-        lines.append(f"{i:<5}{r['name']:<28}{r['mean_score']:>8.3f}{cells}")
-    return "\n".join(lines)
-
-
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for pkg in ("odg-env", "numpy", "gymnasium", "pettingzoo"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out

@@ -9,8 +9,8 @@ Gymnasium 1.x has no plugin entry points, so the ids exist once ``odg_env`` is i
     envs = gymnasium.make_vec("odg_env/ODG-Attack-v0", num_envs=64, vectorization_mode="vector_entry_point")
 
 or, without the import, ``gymnasium.make("odg_env:odg_env/ODG-Defense-v0")`` (Gymnasium imports the
-module before the ``:``). Both ids have a string ``entry_point`` (:class:`odg_env.gym_env.ODGTeamEnv`)
-and ``vector_entry_point`` (:class:`odg_env.vector_env.ODGTeamVectorEnv`); ``max_episode_steps`` is left
+module before the ``:``). Both ids have a string ``entry_point`` (:class:`odg_env.envs.team.ODGTeamEnv`)
+and ``vector_entry_point`` (:class:`odg_env.envs.team_vector.ODGTeamVectorEnv`); ``max_episode_steps`` is left
 unset because the envs truncate on their own at ``max_cycles`` (a ``TimeLimit`` would duplicate it).
 """
 
@@ -32,8 +32,8 @@ def register_envs() -> None:
             continue
         gymnasium.register(
             id=env_id,
-            entry_point="odg_env.gym_env:ODGTeamEnv",
-            vector_entry_point="odg_env.vector_env:ODGTeamVectorEnv",
+            entry_point="odg_env.envs.team:ODGTeamEnv",
+            vector_entry_point="odg_env.envs.team_vector:ODGTeamVectorEnv",
             kwargs={"team": team},
         )
 

@@ -1,13 +1,13 @@
 """Save one episode of the ODG as an animated GIF.
 
->>> from odg_env.gif import save_episode_gif
+>>> from odg_env.render.gif import save_episode_gif
 >>> save_episode_gif("episode.gif", preset="3v3", seed=0)  # doctest: +SKIP
 PosixPath('episode.gif')
 
 or from the shell: ``odg-env gif --out episode.gif --preset 3v3 --seed 0``.
 
-Each team is driven by a policy: a name for :func:`odg_env.policies.make_policy` (``"scripted"``,
-``"random"``, ``"zero"``) or any object with the team-policy ``act`` method of :mod:`odg_env.policy`.
+Each team is driven by a policy: a name for :func:`odg_env.eval.scripted.make_policy` (``"scripted"``,
+``"random"``, ``"zero"``) or any object with the team-policy ``act`` method of :mod:`odg_env.eval.policy`.
 Policies see every row of their team, frozen agents included (the env ignores those actions). The GIF
 has one frame for the reset and one per step; the last frame is held for a second. It needs the
 ``render`` extra (pygame-ce, imageio, pillow).
@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.env import make_config, parallel_env
+from odg_env.envs.parallel import make_config, parallel_env
+from odg_env.eval.policy import Policy, Team, check_policy_output
+from odg_env.eval.scripted import POLICY_NAMES, make_policy
 from odg_env.io import atomic_path
-from odg_env.policies import POLICY_NAMES, make_policy
-from odg_env.policy import Policy, Team, check_policy_output
 
 PolicyLike = str | Policy
 
@@ -72,7 +72,7 @@ def record_episode(
         reset = getattr(p, "reset", None)
         if callable(reset):
             reset(int(seed) + k)
-    from odg_env.rendering import Renderer
+    from odg_env.render.renderer import Renderer
 
     env = parallel_env(config=cfg)
     renderer = Renderer(cfg, "rgb_array", size=size)

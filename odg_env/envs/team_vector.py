@@ -2,7 +2,7 @@
 
 ``gymnasium.make_vec("odg_env/ODG-Defense-v0", num_envs=B, vectorization_mode="vector_entry_point")``
 returns an :class:`ODGTeamVectorEnv`: ``B`` worlds advanced by one numpy call per step, no subprocesses
-and no copies of a scalar env. Sub-env ``k`` behaves exactly like an :class:`~odg_env.gym_env.ODGTeamEnv`
+and no copies of a scalar env. Sub-env ``k`` behaves exactly like an :class:`~odg_env.envs.team.ODGTeamEnv`
 seeded with ``seed + k`` (given a deterministic opponent such as the scripted default).
 
 Example:
@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
-from odg_env.gym_env import (
+from odg_env.envs.team import (
     RENDER_MODES,
     build_config,
     build_opponent,
@@ -39,9 +39,9 @@ from odg_env.gym_env import (
     opponent_seed,
     team_slice,
 )
-from odg_env.policies import team_sizes
-from odg_env.policy import Policy, Team, check_policy_output, check_team
-from odg_env.rendering import LazyRenderer
+from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
+from odg_env.eval.scripted import team_sizes
+from odg_env.render.renderer import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
 
@@ -49,7 +49,7 @@ _OUTCOME_NAMES = np.asarray(OUTCOMES, dtype=object)
 
 
 class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
-    """``num_envs`` single-team ODG envs (see :class:`~odg_env.gym_env.ODGTeamEnv`) in one batched world.
+    """``num_envs`` single-team ODG envs (see :class:`~odg_env.envs.team.ODGTeamEnv`) in one batched world.
 
     Spaces are the scalar env's batched with :func:`gymnasium.vector.utils.batch_space`: observations
     ``(num_envs, n_team, obs_dim)``, actions ``Box(-1, 1, (num_envs, n_team, 2))``; rewards, terminations

@@ -159,7 +159,7 @@ from pettingzoo import ParallelEnv
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
-from odg_env.rendering import LazyRenderer
+from odg_env.render.renderer import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING
 from odg_env.world import WorldView
 

@@ -2,7 +2,7 @@
 
 Registered on ``import odg_env`` as ``odg_env/ODG-Defense-v0`` (the learner is the defending team) and
 ``odg_env/ODG-Attack-v0`` (the attacking team); see :class:`ODGTeamEnv` for the documentation and
-:mod:`odg_env.vector_env` for the native batched version.
+:mod:`odg_env.envs.team_vector` for the native batched version.
 
 Example:
     >>> import gymnasium
@@ -28,9 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
-from odg_env.policies import POLICY_NAMES, make_policy, team_sizes
-from odg_env.policy import Policy, Team, check_policy_output, check_team
-from odg_env.rendering import LazyRenderer
+from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
+from odg_env.eval.scripted import POLICY_NAMES, make_policy, team_sizes
+from odg_env.render.renderer import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
 
@@ -47,7 +47,7 @@ def build_config(config: ODGConfig | None, kwargs: dict[str, Any]) -> ODGConfig:
 
 
 def build_opponent(opponent: str | Policy, config: ODGConfig, team: Team) -> Policy:
-    """The opponent of ``team``: a policy name of :func:`odg_env.policies.make_policy` or a policy object."""
+    """The opponent of ``team``: a policy name of :func:`odg_env.eval.scripted.make_policy` or a policy object."""
     opp_team: Team = "attacker" if team == "defender" else "defender"
     if isinstance(opponent, str):
         if opponent not in POLICY_NAMES:
@@ -88,11 +88,11 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Description
 
     The crash-tolerant offensive-defensive game of Li et al. (2023) (the full rules are the docstring of
-    :mod:`odg_env.env`) seen by one team. ``team="defender"`` (``odg_env/ODG-Defense-v0``) lets the
+    :mod:`odg_env.envs.parallel`) seen by one team. ``team="defender"`` (``odg_env/ODG-Defense-v0``) lets the
     learner control all ``n_defenders`` defenders against ``opponent`` attackers; ``team="attacker"``
     (``odg_env/ODG-Attack-v0``) the reverse. The opponent is scripted by default
-    (:mod:`odg_env.policies`), or ``"random"``, ``"zero"``, or any object with an ``act`` method of the
-    :mod:`odg_env.policy` protocol (a trained actor, for instance). One world of
+    (:mod:`odg_env.eval.scripted`), or ``"random"``, ``"zero"``, or any object with an ``act`` method of the
+    :mod:`odg_env.eval.policy` protocol (a trained actor, for instance). One world of
     :class:`~odg_env.BatchedODG` runs underneath.
 
     ## Action Space
@@ -105,7 +105,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Observation Space
 
     ``Box(-inf, inf, (n_team, obs_dim), float32)``: row ``i`` is the observation of the team's ``i``-th
-    agent, with the layout of :mod:`odg_env.env` (own position relative to the target, own velocity, the
+    agent, with the layout of :mod:`odg_env.envs.parallel` (own position relative to the target, own velocity, the
     other agents' positions relative to the target, teammates first, the sentinel for frozen agents,
     alive bits with ``alive_flags``); ``obs_dim = 4 + 2 (N - 1)`` (``+ N - 1`` with ``alive_flags``).
     The row of a frozen agent keeps showing the observation of the step it crashed.
@@ -120,7 +120,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Starting State
 
     Target fixed at ``target_position`` (or uniform in the canvas with ``random_target``), every agent
-    uniform in ``[-canvas, canvas]^2`` without overlap, zero velocities (see :mod:`odg_env.env`).
+    uniform in ``[-canvas, canvas]^2`` without overlap, zero velocities (see :mod:`odg_env.envs.parallel`).
 
     ## Episode End
 

@@ -2,7 +2,7 @@
 
 Stable-Baselines3 through SuperSuit's ``pettingzoo_env_to_vec_env_v1`` treats every agent as one slot of a
 vector env and requires ``agents == possible_agents`` after every step. In the ODG (``crash_mode="freeze"``)
-a crashed agent leaves ``agents``. :func:`fixed_roster` wraps a :class:`~odg_env.env.ODGParallelEnv` so
+a crashed agent leaves ``agents``. :func:`fixed_roster` wraps a :class:`~odg_env.envs.parallel.ODGParallelEnv` so
 that:
 
 - ``agents`` always equals ``possible_agents`` from ``reset()`` until the episode ends, and is empty after;
@@ -40,7 +40,7 @@ raises ``RuntimeError`` from the ended game (``tests/test_fixed_roster.py`` demo
 
     import supersuit as ss
     import odg_env
-    from odg_env.fixed_roster import fixed_roster
+    from odg_env.envs.fixed_roster import fixed_roster
 
     vec = ss.pettingzoo_env_to_vec_env_v1(fixed_roster(odg_env.parallel_env(preset="3v3")))
     vec = ss.concat_vec_envs_v1(vec, 4, base_class="stable_baselines3")
@@ -54,7 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from odg_env.env import AgentID, ODGParallelEnv, ParallelStep
+from odg_env.envs.parallel import AgentID, ODGParallelEnv, ParallelStep
 
 DownObservation = Literal["zeros", "last"]
 DOWN_OBSERVATIONS: tuple[str, ...] = ("zeros", "last")
@@ -149,5 +149,5 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
 
 
 def fixed_roster(env: ODGParallelEnv, down_observation: DownObservation = "zeros") -> FixedRosterParallelEnv:
-    """Wrap an ODG parallel env so that crashed agents keep their slot; see :mod:`odg_env.fixed_roster`."""
+    """Wrap an ODG parallel env so that crashed agents keep their slot; see :mod:`odg_env.envs.fixed_roster`."""
     return FixedRosterParallelEnv(env, down_observation=down_observation)
