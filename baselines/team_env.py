@@ -23,9 +23,9 @@ from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
-from odg_env.envs.parallel import AgentID, ParallelStep, make_config, parallel_env
+from odg_env.envs.parallel import AgentID, ParallelStep, parallel_env
 from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
 from odg_env.eval.runner import resolve_policy
 

@@ -273,3 +273,26 @@ class ODGConfig:
         return [f"defender_{i}" for i in range(self.n_defenders)] + [
             f"attacker_{i}" for i in range(self.n_attackers)
         ]
+
+
+def make_config(config: ODGConfig | None = None, **overrides: Any) -> ODGConfig:
+    """The config every env, evaluation and GIF runs: an optional base config plus keyword overrides.
+
+    This is the one merge of a ``config=`` argument with game keyword arguments in the project.
+
+    Args:
+        config: The base config; ``None`` starts from the defaults.
+        **overrides: :class:`ODGConfig` fields (and ``preset``) that replace the base's.
+
+    Returns:
+        ``config`` itself when there is nothing to override, else a new validated config.
+
+    Raises:
+        TypeError: if ``config`` is neither None nor an :class:`ODGConfig`.
+        ValueError: for an unknown field name or a bad value (named in the message).
+    """
+    if config is None:
+        return ODGConfig.from_kwargs(**overrides)
+    if not isinstance(config, ODGConfig):
+        raise TypeError(f"config must be an ODGConfig or None, got {type(config).__name__}")
+    return config.replace(**overrides) if overrides else config

@@ -6,6 +6,8 @@ import pytest
 
 import odg_env
 from odg_env import PRESETS, ODGConfig
+from odg_env.config import make_config
+from odg_env.eval.runner import evaluate
 
 
 @pytest.mark.parametrize(
@@ -125,3 +127,27 @@ def test_layout_sizes():
 def test_to_dict_round_trips():
     c = ODGConfig(n_defenders=2, agent_radius=(0.06, 0.04), crash_mode="continue")
     assert ODGConfig.from_kwargs(**c.to_dict()) == c
+
+
+def test_make_config_is_the_one_merge_of_a_base_and_overrides():
+    base = ODGConfig(n_defenders=4, crash_mode="continue")
+    assert make_config() == ODGConfig()
+    assert make_config(preset="3v5") == ODGConfig(n_defenders=3, n_attackers=5)
+    assert make_config(base) is base  # nothing to override: the base itself
+    merged = make_config(base, max_cycles=40)
+    assert (merged.n_defenders, merged.crash_mode, merged.max_cycles) == (4, "continue", 40)
+    with pytest.raises(ValueError, match="max_cyclez"):
+        make_config(base, max_cyclez=40)
+    with pytest.raises(TypeError, match="dict"):
+        make_config({"n_defenders": 4})  # type: ignore[arg-type]
+
+
+def test_every_shell_merges_config_and_keywords_alike():
+    """The PettingZoo env, both Gymnasium envs and the evaluation all build the same config."""
+    base = ODGConfig(n_attackers=4)
+    want = make_config(base, crash_mode="continue", max_cycles=7)
+    assert odg_env.parallel_env(config=base, crash_mode="continue", max_cycles=7).config == want
+    assert odg_env.ODGTeamEnv(config=base, crash_mode="continue", max_cycles=7).config == want
+    assert odg_env.ODGTeamVectorEnv(2, config=base, crash_mode="continue", max_cycles=7).config == want
+    res = evaluate("zero", "zero", base, episodes=2, num_worlds=2, crash_mode="continue", max_cycles=7)
+    assert res.config == want.to_dict()

@@ -157,7 +157,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
 from odg_env.render.renderer import LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING
@@ -172,15 +172,6 @@ ParallelStep = tuple[
     dict[AgentID, bool],
     dict[AgentID, dict[str, Any]],
 ]
-
-
-def make_config(config: ODGConfig | None = None, **kwargs: Any) -> ODGConfig:
-    """A config from an optional base config plus keyword overrides (validated)."""
-    if config is None:
-        return ODGConfig.from_kwargs(**kwargs)
-    if not isinstance(config, ODGConfig):
-        raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
-    return config.replace(**kwargs) if kwargs else config
 
 
 class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float32]]):

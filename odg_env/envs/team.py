@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
 from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
 from odg_env.eval.scripted import POLICY_NAMES, make_policy, team_sizes
@@ -35,15 +35,6 @@ from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
 
 RENDER_MODES: list[str] = ["human", "rgb_array"]
-
-
-def build_config(config: ODGConfig | None, kwargs: dict[str, Any]) -> ODGConfig:
-    """A validated config from an optional base plus game keyword arguments (unknown names raise)."""
-    if config is None:
-        return ODGConfig.from_kwargs(**kwargs)
-    if not isinstance(config, ODGConfig):
-        raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
-    return config.replace(**kwargs) if kwargs else config
 
 
 def build_opponent(opponent: str | Policy, config: ODGConfig, team: Team) -> Policy:
@@ -173,7 +164,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         **kwargs: Any,
     ) -> None:
         self.team: Team = check_team(team)
-        self.config = build_config(config, kwargs)
+        self.config = make_config(config, **kwargs)
         self.render_mode = check_render_mode(render_mode)
         self.opponent = build_opponent(opponent, self.config, self.team)
         self.n_team, self.n_opponents = team_sizes(self.config, self.team)

@@ -29,11 +29,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
 from odg_env.envs.team import (
     RENDER_MODES,
-    build_config,
     build_opponent,
     check_render_mode,
     opponent_seed,
@@ -102,7 +101,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         self.num_envs = int(num_envs)
         self.team: Team = check_team(team)
-        self.config = build_config(config, kwargs)
+        self.config = make_config(config, **kwargs)
         self.render_mode = check_render_mode(render_mode)
         self.opponent = build_opponent(opponent, self.config, self.team)
         self.n_team, self.n_opponents = team_sizes(self.config, self.team)

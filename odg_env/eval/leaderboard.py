@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.eval.policy import Team, check_team
 from odg_env.eval.runner import PolicySpec, evaluate, resolve_policy
 from odg_env.eval.stats import Estimate
@@ -44,10 +44,7 @@ def leaderboard(
         by mean score, each with per-opponent estimates.
     """
     check_team(team)
-    if config is None:
-        config = ODGConfig.from_kwargs(**config_kwargs)
-    elif config_kwargs:
-        config = config.replace(**config_kwargs)
+    config = make_config(config, **config_kwargs)
     entries: dict[str, PolicySpec] = {f"anchor:{a}": a for a in ANCHORS}
     entries.update(submissions or {})
     rows: list[dict[str, Any]] = []

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
 from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
 from odg_env.eval.scripted import POLICY_NAMES, make_policy
@@ -129,10 +129,7 @@ def evaluate(
         raise ValueError(f"num_worlds must be a positive int, got {num_worlds!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
-    if config is None:
-        config = ODGConfig.from_kwargs(**config_kwargs)
-    elif config_kwargs:
-        config = config.replace(**config_kwargs)
+    config = make_config(config, **config_kwargs)
     b = min(num_worlds, episodes)
     nd, na = config.n_defenders, config.n_attackers
     pol_d = resolve_policy(defenders, config, "defender", seed=seed)

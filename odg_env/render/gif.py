@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from odg_env.config import ODGConfig
-from odg_env.envs.parallel import make_config, parallel_env
+from odg_env.config import ODGConfig, make_config
+from odg_env.envs.parallel import parallel_env
 from odg_env.eval.policy import Policy, Team, check_policy_output
 from odg_env.eval.scripted import POLICY_NAMES, make_policy
 from odg_env.io import atomic_path
