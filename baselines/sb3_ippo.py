@@ -35,9 +35,9 @@ from numpy.typing import NDArray
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
-from baselines.team_env import make_team_vec_env, team_rows
+from baselines.team_env import make_team_vec_env
 from odg_env.config import PRESETS, ODGConfig, make_config
-from odg_env.eval.policy import Policy, Team, check_team
+from odg_env.eval.policy import Policy, Team, check_team, team_rows
 from odg_env.eval.runner import evaluate
 from odg_env.io import atomic_path, write_json_atomic
 

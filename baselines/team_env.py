@@ -1,8 +1,9 @@
 """One team of the ODG as a PettingZoo ParallelEnv, and the SuperSuit vector env SB3 trains on.
 
 :class:`TeamParallelEnv` wraps the fixed-roster ODG (:mod:`odg_env.envs.fixed_roster`) and keeps only the
-learner team's agents; the opponent team is driven inside the env by a fixed team policy (a name of
-:func:`odg_env.eval.scripted.make_policy` or any object with the :mod:`odg_env.eval.policy` ``act`` method). The
+learner team's agents; the opponent team is driven inside the env by a fixed team policy (any spec of
+:func:`odg_env.eval.policy.resolve_policy`: an anchor name, ``"module:attr"`` or a policy object), reseeded
+on ``reset(seed)`` exactly as the Gymnasium envs reseed theirs (``odg_env.envs._common.reseed_opponent``). The
 opponent sees the real observations of its whole team (frozen agents included, as the policy protocol
 says); the learners see what the fixed-roster env gives them (zeros for crashed agents).
 
@@ -24,21 +25,18 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 from odg_env.config import ODGConfig, make_config
+from odg_env.envs._common import reseed_opponent
 from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
 from odg_env.envs.parallel import AgentID, ParallelStep, parallel_env
-from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
-from odg_env.eval.runner import resolve_policy
-
-
-def opponent_of(team: Team) -> Team:
-    """The other team."""
-    return "attacker" if check_team(team) == "defender" else "defender"
-
-
-def team_rows(config: ODGConfig, team: Team) -> slice:
-    """``team``'s rows in the global agent order."""
-    nd = config.n_defenders
-    return slice(0, nd) if check_team(team) == "defender" else slice(nd, config.n_agents)
+from odg_env.eval.policy import (
+    PolicySpec,
+    Team,
+    check_policy_output,
+    check_team,
+    other_team,
+    resolve_policy,
+    team_rows,
+)
 
 
 class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[np.float32]]):
@@ -56,7 +54,7 @@ class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[
         self,
         env: FixedRosterParallelEnv,
         team: Team,
-        opponent: str | Policy = "scripted",
+        opponent: PolicySpec = "scripted",
         seed: int | None = None,
     ) -> None:
         if not isinstance(env, FixedRosterParallelEnv):
@@ -64,8 +62,8 @@ class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[
         super().__init__(env)
         self.team: Team = check_team(team)
         self.config: ODGConfig = env.unwrapped.config
-        opp = opponent_of(self.team)
-        self.opponent = resolve_policy(opponent, self.config, opp, seed=seed)
+        opp = other_team(self.team)
+        self.opponent = resolve_policy(opponent, self.config, opp, seed=seed, who="opponent")
         self._rows = team_rows(self.config, self.team)
         self._opp_rows = team_rows(self.config, opp)
         names = self.config.agent_names
@@ -78,10 +76,7 @@ class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[AgentID, NDArray[np.float32]], dict[AgentID, dict[str, Any]]]:
         obs, infos = self.env.reset(seed=seed, options=options)
-        reset = getattr(self.opponent, "reset", None)
-        if seed is not None and callable(reset):
-            # A stream of its own, derived from (not equal to) the world's seed.
-            reset(int(np.random.SeedSequence([int(seed), 0x0DD]).generate_state(1)[0]))
+        reseed_opponent(self.opponent, seed)  # as the Gymnasium envs do: a stream apart from the world's
         self.agents = self.possible_agents[:]
         return {a: obs[a] for a in self.agents}, {a: infos[a] for a in self.agents}
 
@@ -116,7 +111,7 @@ class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[
 
 def team_parallel_env(
     team: Team,
-    opponent: str | Policy = "scripted",
+    opponent: PolicySpec = "scripted",
     *,
     config: ODGConfig | None = None,
     seed: int | None = None,
@@ -166,7 +161,7 @@ class SeedableVecEnv(VecEnvWrapper):
 
 def make_team_vec_env(
     team: Team,
-    opponent: str | Policy = "scripted",
+    opponent: PolicySpec = "scripted",
     *,
     config: ODGConfig | None = None,
     num_copies: int = 4,

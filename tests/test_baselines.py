@@ -63,6 +63,19 @@ def test_vec_env_seeding_is_reproducible() -> None:
     assert not np.array_equal(a[:3], a[3:])
 
 
+def test_team_env_seeds_its_opponent_like_the_gymnasium_envs() -> None:
+    """One opponent-seed derivation: the SB3 team env and ``ODGTeamEnv`` draw the same opponent stream."""
+    from odg_env import ODGTeamEnv
+
+    par = team_parallel_env("attacker", "random")
+    gym_env = ODGTeamEnv(team="attacker", opponent="random")
+    par.reset(seed=8)
+    gym_env.reset(seed=8)
+    obs = np.zeros((1, 3, ODGConfig().obs_dim), np.float32)
+    for _ in range(3):
+        np.testing.assert_array_equal(par.opponent.act(obs), gym_env.opponent.act(obs))
+
+
 def test_tiny_training_run_gives_a_team_policy(tiny_attackers: SB3TeamPolicy) -> None:
     p = tiny_attackers
     assert p.team == "attacker" and p.n_team == 4

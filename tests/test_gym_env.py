@@ -327,3 +327,46 @@ def test_render_rgb_array() -> None:
     frame = env.render()
     assert isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.dtype == np.uint8
     env.close()
+
+
+# ---------------------------------------------------------------------- shared with the other shells
+def test_opponent_takes_every_policy_spec_through_the_one_resolver() -> None:
+    import sys
+    import types
+
+    mod = types.ModuleType("opponents_for_gym_test")
+    mod.zero = lambda config, team: odg_env.ZeroPolicy(config, team)  # type: ignore[attr-defined]
+    sys.modules[mod.__name__] = mod
+    try:
+        env = ODGTeamEnv(team="defender", opponent="opponents_for_gym_test:zero")
+        assert isinstance(env.opponent, odg_env.ZeroPolicy) and env.opponent.team == "attacker"
+    finally:
+        del sys.modules[mod.__name__]
+    assert isinstance(ODGTeamEnv(team="attacker", opponent="scripted").opponent, InterceptDefenders)
+    with pytest.raises(ValueError, match=r"opponent must be one of .*'clever'"):
+        ODGTeamEnv(opponent="clever")
+    with pytest.raises(ValueError, match="opponent 'no_such_module:x'"):
+        ODGTeamEnv(opponent="no_such_module:x")
+
+
+def test_opponent_is_reseeded_by_the_documented_derivation() -> None:
+    """``reset(seed)`` reseeds the opponent with ``opponent_seed(seed)``, a stream apart from the world's."""
+    from odg_env.envs._common import opponent_seed
+
+    env = ODGTeamEnv(opponent="random")
+    env.reset(seed=5)
+    want = np.random.default_rng(opponent_seed(5)).uniform(-1.0, 1.0, size=(2, 3, 2))
+    got = env.opponent.act(np.zeros((2, 3, env.config.obs_dim), np.float32))
+    np.testing.assert_array_equal(got, want.astype(np.float32))
+    assert opponent_seed(5) != opponent_seed(6) and opponent_seed(None) is None
+    assert opponent_seed([5]) == opponent_seed(5)
+
+
+def test_every_env_declares_the_one_tuple_of_render_modes() -> None:
+    from odg_env.render.renderer import RENDER_MODES
+
+    envs = [parallel_env(), ODGTeamEnv(), odg_env.ODGTeamVectorEnv(2)]
+    for env in envs:
+        assert env.metadata["render_modes"] == list(RENDER_MODES)
+        with pytest.raises(ValueError, match="render_mode must be one of"):
+            type(env)(render_mode="ascii")

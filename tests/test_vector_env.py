@@ -203,3 +203,20 @@ def test_gymnasium_vector_wrappers_work_on_it() -> None:
             recorded += int(done.sum())
         returns[term | trunc] = 0.0
     assert recorded >= 4
+
+
+def test_world_is_a_property_with_one_view_per_sub_env() -> None:
+    """``envs.world[k]`` is what ``world`` of a scalar env seeded ``seed + k`` shows."""
+    envs = ODGTeamVectorEnv(num_envs=3, team="attacker")
+    envs.reset(seed=4)
+    envs.step(np.zeros((3, 3, 2), np.float32))
+    views = envs.world
+    assert isinstance(views, tuple) and len(views) == 3
+    for k, view in enumerate(views):
+        scalar = ODGTeamEnv(team="attacker")
+        scalar.reset(seed=4 + k)
+        scalar.step(np.zeros((3, 2), np.float32))
+        np.testing.assert_array_equal(view.positions, scalar.world.positions)
+        np.testing.assert_array_equal(view.alive, scalar.world.alive)
+        assert view.step == scalar.world.step == 1
+    assert not views[0].positions.flags.writeable

@@ -159,9 +159,9 @@ from pettingzoo import ParallelEnv
 
 from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
-from odg_env.render.renderer import LazyRenderer
+from odg_env.envs._common import OneWorldShell, check_render_mode
+from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING
-from odg_env.world import WorldView
 
 AgentID = str
 #: What ``ParallelEnv.step`` returns: observations, rewards, terminations, truncations, infos.
@@ -174,12 +174,12 @@ ParallelStep = tuple[
 ]
 
 
-class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float32]]):
+class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float32]]):
     """PettingZoo ``ParallelEnv`` of the ODG; see the module docstring for the full documentation."""
 
     metadata: ClassVar[dict[str, Any]] = {
         "name": "odg_v0",
-        "render_modes": ["human", "rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "is_parallelizable": True,
         "render_fps": 10,
     }
@@ -188,11 +188,7 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
         self, config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any
     ) -> None:
         self.config = make_config(config, **kwargs)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode)
         self.sim = BatchedODG(self.config, num_worlds=1)
         c = self.config
         self.possible_agents: list[AgentID] = c.agent_names
@@ -319,17 +315,6 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
 
     def state(self) -> NDArray[np.float32]:
         return self.sim.state()[0]
-
-    @property
-    def world(self) -> WorldView:
-        """Read-only arrays of the current world (positions, velocities, alive, team, target, step)."""
-        return WorldView.from_sim(self.sim, 0)
-
-    def render(self) -> NDArray[np.uint8] | None:
-        return self._renderer.frame(self.world)
-
-    def close(self) -> None:
-        self._renderer.close()
 
 
 def _copy_box(box: spaces.Box) -> spaces.Box:

@@ -26,54 +26,15 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from odg_env.config import ODGConfig, make_config
+from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
-from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
-from odg_env.eval.scripted import POLICY_NAMES, make_policy, team_sizes
-from odg_env.render.renderer import LazyRenderer
+from odg_env.envs._common import OneWorldShell, TeamShell, check_team_actions, reseed_opponent
+from odg_env.eval.policy import PolicySpec, check_policy_output
+from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
-from odg_env.world import WorldView
-
-RENDER_MODES: list[str] = ["human", "rgb_array"]
 
 
-def build_opponent(opponent: str | Policy, config: ODGConfig, team: Team) -> Policy:
-    """The opponent of ``team``: a policy name of :func:`odg_env.eval.scripted.make_policy` or a policy object."""
-    opp_team: Team = "attacker" if team == "defender" else "defender"
-    if isinstance(opponent, str):
-        if opponent not in POLICY_NAMES:
-            raise ValueError(f"opponent must be one of {POLICY_NAMES} or a policy object, got {opponent!r}")
-        return make_policy(opponent, config, opp_team)
-    if not callable(getattr(opponent, "act", None)):
-        raise TypeError(
-            f"opponent must be a policy name or an object with an act(obs) method, got {type(opponent).__name__}"
-        )
-    return opponent
-
-
-def opponent_seed(seed: int | list[int | None] | None) -> int | None:
-    """A seed for the opponent policy derived from the reset seed (independent of the world's stream)."""
-    if seed is None:
-        return None
-    entropy = (
-        [int(seed)] if isinstance(seed, int | np.integer) else [0 if s is None else int(s) for s in seed]
-    )
-    return int(np.random.SeedSequence(entropy, spawn_key=(0x0D6,)).generate_state(2, np.uint64)[0] >> 1)
-
-
-def check_render_mode(render_mode: str | None) -> str | None:
-    if render_mode is not None and render_mode not in RENDER_MODES:
-        raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
-    return render_mode
-
-
-def team_slice(config: ODGConfig, team: Team) -> slice:
-    """The learner team's rows in the global agent order."""
-    nd = config.n_defenders
-    return slice(0, nd) if team == "defender" else slice(nd, config.n_agents)
-
-
-class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     """The ODG as a single-agent Gymnasium env: one team is the learner, the other a fixed policy.
 
     ## Description
@@ -137,15 +98,17 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     ```
 
     * ``team``: ``"defender"`` or ``"attacker"`` (fixed by the id).
-    * ``opponent``: ``"scripted"`` (default), ``"random"``, ``"zero"`` or a policy object for the other
-      team. Its randomness is seeded from ``reset(seed)``, so one seed gives one episode.
+    * ``opponent``: the other team's policy, any spec of :func:`odg_env.eval.policy.resolve_policy`:
+      ``"scripted"`` (default), ``"random"``, ``"zero"``, ``"module:attr"`` or a policy object. Its
+      randomness is seeded from ``reset(seed)``, so one seed gives one episode.
     * ``config``: an :class:`~odg_env.ODGConfig`; any :class:`~odg_env.ODGConfig` field (``preset``,
       ``n_defenders``, ``n_attackers``, ``crash_mode``, ``max_cycles``, ...) as a keyword, validated
       (unknown names raise a ``ValueError``).
     * ``render_mode``: ``None``, ``"human"`` or ``"rgb_array"`` (needs the ``render`` extra).
 
     Seeding only through ``reset(seed=...)``: it seeds ``self.np_random``, which is the world's generator
-    itself (spawns draw from it), and reseeds the opponent with a seed derived from it.
+    itself (spawns draw from it), and reseeds the opponent (when it has ``reset``) with
+    :func:`odg_env.envs._common.opponent_seed` of it, a stream independent of the world's.
 
     ## Version History
 
@@ -153,23 +116,17 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     """
 
     # Gymnasium declares `metadata` as an instance attribute, so no ClassVar (mypy would refuse it).
-    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 10}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
         team: str = "defender",
-        opponent: str | Policy = "scripted",
+        opponent: PolicySpec = "scripted",
         config: ODGConfig | None = None,
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
-        self.team: Team = check_team(team)
-        self.config = make_config(config, **kwargs)
-        self.render_mode = check_render_mode(render_mode)
-        self.opponent = build_opponent(opponent, self.config, self.team)
-        self.n_team, self.n_opponents = team_sizes(self.config, self.team)
-        self._mine = team_slice(self.config, self.team)
-        self._theirs = team_slice(self.config, "attacker" if self.team == "defender" else "defender")
+        self._set_team(team, opponent, config, render_mode, kwargs)
         self.sim = BatchedODG(self.config, num_worlds=1)
         obs_dim = self.config.obs_dim
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
@@ -189,9 +146,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         # The world draws its spawns from the env's own generator: one stream per env.
         self.sim.rngs[0] = self.np_random
         self._full_obs = self.sim.reset()
-        reset = getattr(self.opponent, "reset", None)
-        if callable(reset):
-            reset(opponent_seed(seed))
+        reseed_opponent(self.opponent, seed)
         self._obs = self._full_obs[0, self._mine].copy()
         if self.render_mode == "human":
             self.render()
@@ -200,7 +155,7 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     def step(self, action: ArrayLike) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self.sim.done[0]:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
-        mine = self._check_action(action)
+        mine = check_team_actions(action, (self.n_team, 2), "action")
         theirs = check_policy_output(
             self.opponent.act(self._full_obs[:, self._theirs]), (1, self.n_opponents, 2), "opponent policy"
         )
@@ -221,19 +176,6 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.render()
         return self._obs.copy(), reward, terminated, truncated, info
 
-    def _check_action(self, action: object) -> NDArray[np.float64]:
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise TypeError(
-                f"action must be a numeric array of shape {(self.n_team, 2)}, got {action!r}"
-            ) from err
-        if a.shape != (self.n_team, 2):
-            raise ValueError(f"action must have shape {(self.n_team, 2)}, got shape {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        return a
-
     def _info(self, out: Any) -> dict[str, Any]:
         alive = self.sim.alive[0]
         info: dict[str, Any] = {
@@ -251,14 +193,3 @@ class ODGTeamEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
             info["hit_target"] = out.events.hit_target[0, self._mine].copy()
             info["agent_rewards"] = out.rewards[0, self._mine].copy()
         return info
-
-    @property
-    def world(self) -> WorldView:
-        """Read-only arrays of the current world (positions, velocities, alive, team, target, step)."""
-        return WorldView.from_sim(self.sim, 0)
-
-    def render(self) -> NDArray[np.uint8] | None:
-        return self._renderer.frame(self.world)
-
-    def close(self) -> None:
-        self._renderer.close()

@@ -29,25 +29,18 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from odg_env.config import ODGConfig, make_config
+from odg_env.config import ODGConfig
 from odg_env.core import BatchedODG
-from odg_env.envs.team import (
-    RENDER_MODES,
-    build_opponent,
-    check_render_mode,
-    opponent_seed,
-    team_slice,
-)
-from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
-from odg_env.eval.scripted import team_sizes
-from odg_env.render.renderer import LazyRenderer
+from odg_env.envs._common import TeamShell, check_team_actions, reseed_opponent
+from odg_env.eval.policy import PolicySpec, check_policy_output
+from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
 from odg_env.world import WorldView
 
 _OUTCOME_NAMES = np.asarray(OUTCOMES, dtype=object)
 
 
-class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
     """``num_envs`` single-team ODG envs (see :class:`~odg_env.envs.team.ODGTeamEnv`) in one batched world.
 
     Spaces are the scalar env's batched with :func:`gymnasium.vector.utils.batch_space`: observations
@@ -74,8 +67,9 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
     Args:
         num_envs: Number of sub-envs ``B``.
         team: The learner team, ``"defender"`` or ``"attacker"``.
-        opponent: ``"scripted"``, ``"random"``, ``"zero"`` or a policy object (called on
-            ``(B, n_opponents, obs_dim)`` observations).
+        opponent: ``"scripted"``, ``"random"``, ``"zero"``, ``"module:attr"`` or a policy object (see
+            :func:`odg_env.eval.policy.resolve_policy`), called on ``(B, n_opponents, obs_dim)``
+            observations.
         config: An :class:`~odg_env.ODGConfig`; or its fields as keywords.
         render_mode: ``None``, ``"rgb_array"`` (``render()`` returns one frame per sub-env) or
             ``"human"`` (shows sub-env 0).
@@ -83,7 +77,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
 
     # Gymnasium declares `metadata` as an instance attribute, so no ClassVar (mypy would refuse it).
     metadata: dict[str, Any] = {  # noqa: RUF012
-        "render_modes": RENDER_MODES,
+        "render_modes": list(RENDER_MODES),
         "render_fps": 10,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
@@ -92,7 +86,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         self,
         num_envs: int = 1,
         team: str = "defender",
-        opponent: str | Policy = "scripted",
+        opponent: PolicySpec = "scripted",
         config: ODGConfig | None = None,
         render_mode: str | None = None,
         **kwargs: Any,
@@ -100,13 +94,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         self.num_envs = int(num_envs)
-        self.team: Team = check_team(team)
-        self.config = make_config(config, **kwargs)
-        self.render_mode = check_render_mode(render_mode)
-        self.opponent = build_opponent(opponent, self.config, self.team)
-        self.n_team, self.n_opponents = team_sizes(self.config, self.team)
-        self._mine = team_slice(self.config, self.team)
-        self._theirs = team_slice(self.config, "attacker" if self.team == "defender" else "defender")
+        self._set_team(team, opponent, config, render_mode, kwargs)
         self.sim = BatchedODG(self.config, num_worlds=self.num_envs)
         b, obs_dim = self.num_envs, self.config.obs_dim
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
@@ -136,9 +124,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
                 raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
             seed = list(seed)
         self._full_obs = self.sim.reset(seed=seed)
-        reset = getattr(self.opponent, "reset", None)
-        if callable(reset):
-            reset(opponent_seed(seed))  # type: ignore[arg-type]
+        reseed_opponent(self.opponent, seed)
         self._obs = self._full_obs[:, self._mine].copy()
         self._prev_done[:] = False
         self._started = True
@@ -157,7 +143,7 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
     ]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        mine = self._check_actions(actions)
+        mine = check_team_actions(actions, (self.num_envs, self.n_team, 2), "actions")
         resetting = self._prev_done
         any_resetting = bool(resetting.any())
         if any_resetting:
@@ -196,21 +182,6 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             self.render()
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def _check_actions(self, actions: object) -> NDArray[np.float64]:
-        shape = (self.num_envs, self.n_team, 2)
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise TypeError(
-                f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}"
-            ) from err
-        if a.shape != shape:
-            raise ValueError(f"actions must have shape {shape}, got shape {a.shape}")
-        if not np.isfinite(a).all():
-            bad = np.argwhere(~np.isfinite(a).all(axis=2))[0]
-            raise ValueError(f"action of agent {int(bad[1])} in sub-env {int(bad[0])} is not finite")
-        return a
-
     def _info(
         self, crashed: NDArray[np.bool_], hit: NDArray[np.bool_], agent_rewards: NDArray[np.float64]
     ) -> dict[str, Any]:
@@ -231,17 +202,21 @@ class ODGTeamVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         return info
 
     # ------------------------------------------------------------------ views
-    def world(self, index: int = 0) -> WorldView:
-        """Read-only arrays of sub-env ``index``'s current world."""
-        if not 0 <= index < self.num_envs:
-            raise ValueError(f"index must be in [0, {self.num_envs}), got {index!r}")
-        return WorldView.from_sim(self.sim, index)
+    @property
+    def world(self) -> tuple[WorldView, ...]:
+        """Read-only arrays of every sub-env's current world: ``world[k]`` is sub-env ``k``'s.
+
+        The scalar envs' ``world`` property, batched like ``render()``: one snapshot per sub-env, taken
+        on each access (so it costs ``num_envs`` copies; hold on to the tuple rather than indexing
+        ``envs.world`` in a loop).
+        """
+        return tuple(WorldView.from_sim(self.sim, k) for k in range(self.num_envs))
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
         if self.render_mode != "rgb_array":  # "human" shows sub-env 0; None warns
-            self._renderer.frame(self.world(0))
+            self._renderer.frame(WorldView.from_sim(self.sim, 0))
             return None
-        frames = [self._renderer.frame(self.world(k)) for k in range(self.num_envs)]
+        frames = [self._renderer.frame(view) for view in self.world]
         return tuple(f for f in frames if f is not None)
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from odg_env.config import ODGConfig, make_config
-from odg_env.eval.policy import Team, check_team
-from odg_env.eval.runner import PolicySpec, evaluate, resolve_policy
+from odg_env.eval.policy import PolicySpec, Team, check_team, resolve_policy
+from odg_env.eval.runner import evaluate
 from odg_env.eval.stats import Estimate
 
 ANCHORS: tuple[str, ...] = ("random", "zero", "scripted")

@@ -11,14 +11,23 @@ wrapper around another library's model.
 
 Policies that keep state or randomness across steps may also implement ``reset(seed)``, called at the
 start of an evaluation or an episode batch with an int seed or ``None``.
+
+Wherever the project takes a policy (the Gymnasium envs' ``opponent``, :func:`odg_env.eval.runner.evaluate`,
+the leaderboard, the GIF recorder, the SB3 baseline's opponent, the command line) it takes a
+:data:`PolicySpec` and turns it into a policy with the one :func:`resolve_policy`: a policy object, a
+scripted anchor name of :mod:`odg_env.eval.scripted` (``"random"``, ``"scripted"``, ``"zero"``), or
+``"module:attr"`` where ``attr`` is a policy object or a factory ``attr(config, team) -> Policy``.
 """
 
 from __future__ import annotations
 
-from typing import Literal, Protocol, runtime_checkable
+import importlib
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from odg_env.config import ODGConfig
 
 Team = Literal["defender", "attacker"]
 TEAMS: tuple[Team, ...] = ("defender", "attacker")
@@ -38,6 +47,17 @@ def check_team(team: str) -> Team:
     return team  # type: ignore[return-value]
 
 
+def other_team(team: Team) -> Team:
+    """The opponent of ``team``."""
+    return "attacker" if check_team(team) == "defender" else "defender"
+
+
+def team_rows(config: ODGConfig, team: Team) -> slice:
+    """``team``'s rows in the global agent order (defenders first, then attackers)."""
+    nd = config.n_defenders
+    return slice(0, nd) if check_team(team) == "defender" else slice(nd, config.n_agents)
+
+
 def check_policy_output(
     actions: object, shape: tuple[int, int, int], who: str = "policy"
 ) -> NDArray[np.float32]:
@@ -51,3 +71,61 @@ def check_policy_output(
     if not np.isfinite(a).all():
         raise ValueError(f"{who} returned non-finite actions")
     return a
+
+
+#: What :func:`resolve_policy` accepts: a policy object, an anchor name or ``"module:attr"``.
+PolicySpec = str | Policy
+
+
+def resolve_policy(
+    spec: PolicySpec, config: ODGConfig, team: Team, seed: int | None = None, *, who: str = "policy"
+) -> Policy:
+    """Turn a policy spec into a policy for ``team`` of ``config``.
+
+    Args:
+        spec: A policy object (returned as is), a scripted anchor name (``"random"``, ``"scripted"``,
+            ``"zero"``; see :func:`odg_env.eval.scripted.make_policy`) or ``"module:attr"``, where
+            ``attr`` (dotted for nested attributes) is a policy object or a factory
+            ``attr(config, team) -> Policy``.
+        config: The game the policy plays (given to the anchors and factories).
+        team: The team it plays, ``"defender"`` or ``"attacker"``.
+        seed: Seed of a random anchor's generator (``None``: fresh entropy until ``reset(seed)``).
+        who: How error messages name the argument, e.g. ``"opponent"`` or ``"defender_policy"``.
+
+    Raises:
+        ValueError: for an unknown team or anchor name, a module that does not import or a missing
+            attribute (the message quotes the spec).
+        TypeError: for an object without an ``act`` method, or a ``module:attr`` that gives none.
+    """
+    # The anchors are built on this module's protocol, so they are imported when first needed.
+    from odg_env.eval.scripted import POLICY_NAMES, make_policy
+
+    check_team(team)
+    if not isinstance(spec, str):
+        if not callable(getattr(spec, "act", None)):
+            raise TypeError(
+                f"{who} must be a policy name or an object with an act(obs) method, got {type(spec).__name__}"
+            )
+        return spec
+    if spec in POLICY_NAMES:
+        return make_policy(spec, config, team, seed=seed)
+    if ":" not in spec:
+        raise ValueError(
+            f"{who} must be one of {POLICY_NAMES}, 'module:attr' or a policy object, got {spec!r}"
+        )
+    module_name, attr = spec.split(":", 1)
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as err:
+        raise ValueError(f"cannot import module {module_name!r} of {who} {spec!r}: {err}") from err
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"module {module_name!r} has no attribute {attr!r} ({who} {spec!r})")
+        obj = getattr(obj, part)
+    if isinstance(obj, type) or not callable(getattr(obj, "act", None)):
+        if not callable(obj):
+            raise TypeError(f"{who} {spec!r} is neither a policy nor a factory(config, team)")
+        obj = obj(config, team)
+    if not callable(getattr(obj, "act", None)):
+        raise TypeError(f"{who} {spec!r} did not give a policy with an act(obs) method")
+    return obj  # type: ignore[no-any-return]

@@ -13,7 +13,6 @@ episodes are not over-represented. The leaderboard built on it is :mod:`odg_env.
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -21,12 +20,9 @@ import numpy as np
 
 from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
-from odg_env.eval.policy import Policy, Team, check_policy_output, check_team
-from odg_env.eval.scripted import POLICY_NAMES, make_policy
+from odg_env.eval.policy import PolicySpec, check_policy_output, resolve_policy
 from odg_env.eval.stats import Estimate
 from odg_env.rules import OUTCOMES
-
-PolicySpec = str | Policy
 
 
 @dataclass
@@ -66,35 +62,6 @@ class EvalResult:
             f"  crashes         {self.crashes}",
         ]
         return "\n".join(rows)
-
-
-def resolve_policy(spec: PolicySpec, config: ODGConfig, team: Team, seed: int | None = None) -> Policy:
-    """Turn a policy spec (object, anchor name or ``"module:attr"``) into a policy for ``team``."""
-    check_team(team)
-    if not isinstance(spec, str):
-        if not callable(getattr(spec, "act", None)):
-            raise TypeError(f"a policy needs an act(obs) method; got {type(spec).__name__}")
-        return spec
-    if spec in POLICY_NAMES:
-        return make_policy(spec, config, team, seed=seed)
-    if ":" not in spec:
-        raise ValueError(f"policy must be one of {POLICY_NAMES} or 'module:attr', got {spec!r}")
-    module_name, attr = spec.split(":", 1)
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as err:
-        raise ValueError(f"cannot import module {module_name!r} of policy {spec!r}: {err}") from err
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"module {module_name!r} has no attribute {attr!r} (policy {spec!r})")
-        obj = getattr(obj, part)
-    if isinstance(obj, type) or not callable(getattr(obj, "act", None)):
-        if not callable(obj):
-            raise TypeError(f"{spec!r} is neither a policy nor a factory(config, team)")
-        obj = obj(config, team)
-    if not callable(getattr(obj, "act", None)):
-        raise TypeError(f"{spec!r} did not give a policy with an act(obs) method")
-    return obj  # type: ignore[no-any-return]
 
 
 def _name(spec: PolicySpec) -> str:

@@ -6,8 +6,9 @@ PosixPath('episode.gif')
 
 or from the shell: ``odg-env gif --out episode.gif --preset 3v3 --seed 0``.
 
-Each team is driven by a policy: a name for :func:`odg_env.eval.scripted.make_policy` (``"scripted"``,
-``"random"``, ``"zero"``) or any object with the team-policy ``act`` method of :mod:`odg_env.eval.policy`.
+Each team is driven by a policy, any spec of :func:`odg_env.eval.policy.resolve_policy`: an anchor name
+(``"scripted"``, ``"random"``, ``"zero"``), ``"module:attr"`` or any object with the team-policy ``act``
+method of :mod:`odg_env.eval.policy`.
 Policies see every row of their team, frozen agents included (the env ignores those actions). The GIF
 has one frame for the reset and one per step; the last frame is held for a second. It needs the
 ``render`` extra (pygame-ce, imageio, pillow).
@@ -24,30 +25,15 @@ from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig, make_config
 from odg_env.envs.parallel import parallel_env
-from odg_env.eval.policy import Policy, Team, check_policy_output
-from odg_env.eval.scripted import POLICY_NAMES, make_policy
+from odg_env.eval.policy import TEAMS, PolicySpec, check_policy_output, resolve_policy, team_rows
 from odg_env.io import atomic_path
-
-PolicyLike = str | Policy
-
-
-def _resolve(policy: PolicyLike, config: ODGConfig, team: Team, seed: int) -> Policy:
-    if isinstance(policy, str):
-        if policy not in POLICY_NAMES:
-            raise ValueError(
-                f"{team}_policy must be one of {POLICY_NAMES} or a policy object, got {policy!r}"
-            )
-        return make_policy(policy, config, team, seed=seed)
-    if not callable(getattr(policy, "act", None)):
-        raise TypeError(f"{team}_policy must be a policy name or have an act(obs) method, got {policy!r}")
-    return policy
 
 
 def record_episode(
     *,
     config: ODGConfig | None = None,
-    defender_policy: PolicyLike = "scripted",
-    attacker_policy: PolicyLike = "scripted",
+    defender_policy: PolicySpec = "scripted",
+    attacker_policy: PolicySpec = "scripted",
     seed: int = 0,
     size: int = 480,
     **config_kwargs: Any,
@@ -65,8 +51,8 @@ def record_episode(
         raise TypeError(f"seed must be an int, got {seed!r}")
     cfg = make_config(config, **config_kwargs)
     policies = {
-        "defender": _resolve(defender_policy, cfg, "defender", int(seed)),
-        "attacker": _resolve(attacker_policy, cfg, "attacker", int(seed) + 1),
+        "defender": resolve_policy(defender_policy, cfg, "defender", int(seed), who="defender_policy"),
+        "attacker": resolve_policy(attacker_policy, cfg, "attacker", int(seed) + 1, who="attacker_policy"),
     }
     for k, p in enumerate(policies.values()):
         reset = getattr(p, "reset", None)
@@ -76,8 +62,7 @@ def record_episode(
 
     env = parallel_env(config=cfg)
     renderer = Renderer(cfg, "rgb_array", size=size)
-    nd = cfg.n_defenders
-    teams: dict[str, slice] = {"defender": slice(0, nd), "attacker": slice(nd, cfg.n_agents)}
+    teams = {team: team_rows(cfg, team) for team in TEAMS}
     try:
         env.reset(seed=int(seed))
         frames = [_frame(renderer, env)]
@@ -108,8 +93,8 @@ def save_episode_gif(
     path: str | os.PathLike[str],
     *,
     config: ODGConfig | None = None,
-    defender_policy: PolicyLike = "scripted",
-    attacker_policy: PolicyLike = "scripted",
+    defender_policy: PolicySpec = "scripted",
+    attacker_policy: PolicySpec = "scripted",
     seed: int = 0,
     fps: float = 10,
     size: int = 480,
@@ -121,7 +106,7 @@ def save_episode_gif(
     Args:
         path: Where to write the GIF (parent directories are created).
         config: Base config; ``config_kwargs`` (``preset="3v4"``, ``crash_mode=...``, ...) override it.
-        defender_policy: ``"scripted"``, ``"random"``, ``"zero"`` or a policy object.
+        defender_policy: ``"scripted"``, ``"random"``, ``"zero"``, ``"module:attr"`` or a policy object.
         attacker_policy: Same for the attackers.
         seed: Seed of the episode and of random policies.
         fps: Frames per second of the GIF.

@@ -1,0 +1,148 @@
+"""What the env shells share: the render-mode check, the single-team setup and the opponent seed.
+
+The single-team Gymnasium env (:mod:`odg_env.envs.team`) and its native vector env
+(:mod:`odg_env.envs.team_vector`) take the same arguments and must agree on them exactly (sub-env ``k``
+of the vector env *is* a scalar env seeded ``seed + k``), so both build themselves with
+:class:`TeamShell` and reseed their opponent with :func:`reseed_opponent`. The two one-world shells (the PettingZoo env and
+the single-team Gymnasium env) take ``world``, ``render`` and ``close`` from :class:`OneWorldShell`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from odg_env.config import ODGConfig, make_config
+from odg_env.core import BatchedODG
+from odg_env.eval.policy import Policy, PolicySpec, Team, check_team, other_team, resolve_policy, team_rows
+from odg_env.eval.scripted import team_sizes
+from odg_env.render.renderer import RENDER_MODES, LazyRenderer
+from odg_env.world import WorldView
+
+#: ``spawn_key`` of the opponent's seed sequence: keeps its stream apart from the worlds' (``SeedSequence(s)``).
+OPPONENT_SPAWN_KEY: tuple[int, ...] = (0x0D6,)
+
+
+def check_render_mode(render_mode: str | None) -> str | None:
+    """Validate a ``render_mode`` argument: ``None`` or one of :data:`~odg_env.render.renderer.RENDER_MODES`."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be one of {list(RENDER_MODES)} or None, got {render_mode!r}")
+    return render_mode
+
+
+def opponent_seed(seed: int | Sequence[int | None] | None) -> int | None:
+    """The seed an env gives its opponent policy's ``reset`` after ``reset(seed)``: the one derivation.
+
+    ``SeedSequence(entropy, spawn_key=OPPONENT_SPAWN_KEY)``, where ``entropy`` is ``[seed]`` (or the
+    vector env's per-sub-env seeds, ``None`` read as 0), and the first 63 bits of its state. The worlds
+    draw from ``SeedSequence(seed)`` itself, so the two streams are independent, and one reset seed gives
+    one episode, opponent included. ``None`` stays ``None`` (the opponent keeps its generator).
+    """
+    if seed is None:
+        return None
+    entropy = (
+        [int(seed)] if isinstance(seed, int | np.integer) else [0 if s is None else int(s) for s in seed]
+    )
+    state = np.random.SeedSequence(entropy, spawn_key=OPPONENT_SPAWN_KEY).generate_state(2, np.uint64)
+    return int(state[0] >> 1)
+
+
+def check_team_actions(actions: object, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
+    """Validate the learner team's actions: numeric, of ``shape`` (``(..., n_team, 2)``), finite.
+
+    Args:
+        actions: What the user passed to ``step``.
+        shape: The expected shape: ``(n_team, 2)``, or ``(num_envs, n_team, 2)`` for the vector env.
+        name: The argument's name in the messages (``"action"``, ``"actions"``).
+
+    Raises:
+        TypeError: for non-numeric actions.
+        ValueError: for a wrong shape, or a NaN or infinite action (naming the agent and the sub-env).
+    """
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise TypeError(
+            f"{name} must be a numeric array of shape {shape}, got {type(actions).__name__}"
+        ) from err
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        *env, agent = (int(i) for i in np.argwhere(~np.isfinite(a).all(axis=-1))[0])
+        where = f" in sub-env {env[0]}" if env else ""
+        raise ValueError(
+            f"{name} must be finite: the action of agent {agent}{where} is {a[(*env, agent)].tolist()}"
+        )
+    return a
+
+
+def reseed_opponent(opponent: Policy, seed: int | Sequence[int | None] | None) -> None:
+    """Reseed ``opponent`` (when it has ``reset``) with :func:`opponent_seed` of an env's reset seed."""
+    reset = getattr(opponent, "reset", None)
+    if callable(reset):
+        reset(opponent_seed(seed))
+
+
+class TeamShell:
+    """The arguments of a single-team env, validated once for the scalar env and its vector env.
+
+    Attributes:
+        team: The learner team.
+        config: The game.
+        render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
+        opponent: The other team's policy.
+        n_team: Agents of the learner team.
+        n_opponents: Agents of the other team.
+    """
+
+    team: Team
+    config: ODGConfig
+    render_mode: str | None
+    opponent: Policy
+    n_team: int
+    n_opponents: int
+    _mine: slice  # the learner team's rows in the global agent order
+    _theirs: slice  # the other team's rows
+
+    def _set_team(
+        self,
+        team: str,
+        opponent: PolicySpec,
+        config: ODGConfig | None,
+        render_mode: str | None,
+        overrides: dict[str, Any],
+    ) -> None:
+        """Validate and resolve the arguments (``overrides`` are config fields) into the attributes."""
+        self.team = check_team(team)
+        self.config = make_config(config, **overrides)
+        self.render_mode = check_render_mode(render_mode)
+        self.opponent = resolve_policy(opponent, self.config, other_team(self.team), who="opponent")
+        self.n_team, self.n_opponents = team_sizes(self.config, self.team)
+        self._mine = team_rows(self.config, self.team)
+        self._theirs = team_rows(self.config, other_team(self.team))
+
+
+class OneWorldShell:
+    """``world``, ``render`` and ``close`` of an env that runs world 0 of ``self.sim``.
+
+    Mixed in (first) by the envs that hold one world: they set ``sim`` and ``_renderer`` in ``__init__``.
+    """
+
+    sim: BatchedODG
+    _renderer: LazyRenderer
+
+    @property
+    def world(self) -> WorldView:
+        """Read-only arrays of the current world (positions, velocities, alive, team, target, step)."""
+        return WorldView.from_sim(self.sim, 0)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The current frame: an RGB array in ``"rgb_array"`` mode, None otherwise (a window in ``"human"``)."""
+        return self._renderer.frame(self.world)
+
+    def close(self) -> None:
+        """Close the renderer's window, if any."""
+        self._renderer.close()
