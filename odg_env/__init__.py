@@ -12,7 +12,10 @@ The full documentation of the game is the module docstring of :mod:`odg_env.envs
 (``python -m pydoc odg_env.envs.parallel``), also carried by ``help(odg_env.env)``.
 """
 
+from typing import Any
+
 from odg_env import odg_v0
+from odg_env._moved import MOVED, import_moved
 from odg_env.config import PAIR_KINDS, PRESETS, ODGConfig
 from odg_env.core import BatchedODG, StepResult
 from odg_env.envs import registration as _registration  # noqa: F401  (registers the Gymnasium ids)
@@ -56,3 +59,10 @@ __all__ = [
     "parallel_env",
     "raw_env",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # The moved modules were attributes of the package once it was imported; their shims still are.
+    if name in MOVED:
+        return import_moved(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

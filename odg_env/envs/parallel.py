@@ -340,3 +340,12 @@ def env(config: ODGConfig | None = None, render_mode: str | None = None, **kwarg
     from pettingzoo.utils.conversions import parallel_to_aec
 
     return parallel_to_aec(parallel_env(config, render_mode, **kwargs))
+
+
+# ``odg_env.env`` is this function (the PettingZoo convention), so ``help(odg_env.env)`` shows its
+# docstring: let it carry the documentation of the game, which is this module's docstring (both are
+# None under ``python -OO``).
+if env.__doc__ and __doc__:
+    env.__doc__ += (
+        f"\n\nThe documentation of the game (``python -m pydoc odg_env.envs.parallel``):\n{__doc__}"
+    )
