@@ -2,9 +2,10 @@
 
 The single-team Gymnasium env (:mod:`odg_env.envs.team`) and its native vector env
 (:mod:`odg_env.envs.team_vector`) take the same arguments and must agree on them exactly (sub-env ``k``
-of the vector env *is* a scalar env seeded ``seed + k``), so both build themselves with
-:class:`TeamShell` and reseed their opponent with :func:`reseed_opponent`. The two one-world shells (the PettingZoo env and
-the single-team Gymnasium env) take ``world``, ``render`` and ``close`` from :class:`OneWorldShell`.
+of the vector env *is* a scalar env seeded ``seed + k``), so both validate them with :class:`TeamShell`,
+check actions with :func:`check_team_actions` and reseed their opponent with :func:`reseed_opponent`
+(the SB3 team env of ``baselines`` too). The two one-world shells (the PettingZoo env and the
+single-team Gymnasium env) take ``world``, ``render`` and ``close`` from :class:`OneWorldShell`.
 """
 
 from __future__ import annotations
@@ -22,12 +23,13 @@ from odg_env.eval.scripted import team_sizes
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.world import WorldView
 
-#: ``spawn_key`` of the opponent's seed sequence: keeps its stream apart from the worlds' (``SeedSequence(s)``).
+#: ``spawn_key`` of the opponent's seed sequence: keeps its stream apart from the worlds'
+#: (``SeedSequence(seed)``).
 OPPONENT_SPAWN_KEY: tuple[int, ...] = (0x0D6,)
 
 
 def check_render_mode(render_mode: str | None) -> str | None:
-    """Validate a ``render_mode`` argument: ``None`` or one of :data:`~odg_env.render.renderer.RENDER_MODES`."""
+    """Validate ``render_mode``: ``None`` or one of :data:`~odg_env.render.renderer.RENDER_MODES`."""
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise ValueError(f"render_mode must be one of {list(RENDER_MODES)} or None, got {render_mode!r}")
     return render_mode
@@ -140,7 +142,7 @@ class OneWorldShell:
         return WorldView.from_sim(self.sim, 0)
 
     def render(self) -> NDArray[np.uint8] | None:
-        """The current frame: an RGB array in ``"rgb_array"`` mode, None otherwise (a window in ``"human"``)."""
+        """The current frame: an RGB array in ``"rgb_array"`` mode, else None (``"human"`` draws a window)."""
         return self._renderer.frame(self.world)
 
     def close(self) -> None:

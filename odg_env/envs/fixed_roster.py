@@ -2,8 +2,8 @@
 
 Stable-Baselines3 through SuperSuit's ``pettingzoo_env_to_vec_env_v1`` treats every agent as one slot of a
 vector env and requires ``agents == possible_agents`` after every step. In the ODG (``crash_mode="freeze"``)
-a crashed agent leaves ``agents``. :func:`fixed_roster` wraps a :class:`~odg_env.envs.parallel.ODGParallelEnv` so
-that:
+a crashed agent leaves ``agents``. :func:`fixed_roster` wraps a
+:class:`~odg_env.envs.parallel.ODGParallelEnv` so that:
 
 - ``agents`` always equals ``possible_agents`` from ``reset()`` until the episode ends, and is empty after;
 - a crashed agent is *down*: it keeps its slot, its reward is 0 from the step after its crash on (the crash
@@ -149,5 +149,5 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
 
 
 def fixed_roster(env: ODGParallelEnv, down_observation: DownObservation = "zeros") -> FixedRosterParallelEnv:
-    """Wrap an ODG parallel env so that crashed agents keep their slot; see :mod:`odg_env.envs.fixed_roster`."""
+    """Wrap an ODG parallel env so that crashed agents keep their slot (see the module docstring)."""
     return FixedRosterParallelEnv(env, down_observation=down_observation)

@@ -57,9 +57,10 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
     ## Observation Space
 
     ``Box(-inf, inf, (n_team, obs_dim), float32)``: row ``i`` is the observation of the team's ``i``-th
-    agent, with the layout of :mod:`odg_env.envs.parallel` (own position relative to the target, own velocity, the
-    other agents' positions relative to the target, teammates first, the sentinel for frozen agents,
-    alive bits with ``alive_flags``); ``obs_dim = 4 + 2 (N - 1)`` (``+ N - 1`` with ``alive_flags``).
+    agent, with the layout of :mod:`odg_env.envs.parallel` (own position relative to the target, own
+    velocity, the other agents' positions relative to the target, teammates first, the sentinel for
+    frozen agents, alive bits with ``alive_flags``); ``obs_dim = 4 + 2 (N - 1)`` (``+ N - 1`` with
+    ``alive_flags``).
     The row of a frozen agent keeps showing the observation of the step it crashed.
 
     ## Rewards

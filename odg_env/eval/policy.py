@@ -5,9 +5,9 @@ A *team policy* maps a batch of one team's observations to that team's actions::
     actions = policy.act(obs)   # obs: (B, n_team, obs_dim) float32 -> actions: (B, n_team, 2) in [-1, 1]
 
 ``obs`` holds, for each of ``B`` worlds, the observations of that team's agents in global order (see
-:mod:`odg_env.envs.parallel` for the layout). Rows of frozen agents still hold an observation; their actions are
-ignored. Anything with such an ``act`` method is a policy: a scripted controller, a trained actor, a
-wrapper around another library's model.
+:mod:`odg_env.envs.parallel` for the layout). Rows of frozen agents still hold an observation; their
+actions are ignored. Anything with such an ``act`` method is a policy: a scripted controller, a trained
+actor, a wrapper around another library's model.
 
 Policies that keep state or randomness across steps may also implement ``reset(seed)``, called at the
 start of an evaluation or an episode batch with an int seed or ``None``.

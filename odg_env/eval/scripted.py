@@ -10,11 +10,12 @@ Every policy here implements the team-policy protocol of :mod:`odg_env.eval.poli
 | ``"zero"``    | :class:`ZeroPolicy`        | no force: agents coast to a stop                               |
 | ``"scripted"``| attackers: :class:`HeadForTargetAttackers`; defenders: :class:`InterceptDefenders` |  |
 
-The scripted policies read **observations only** (the layout of :mod:`odg_env.envs.parallel`: own position relative
-to the target, own velocity, the others' positions relative to the target, teammates then opponents),
-so they play either side of any config and need no access to the simulator. A frozen agent is detected
-from the alive bits when the config has ``alive_flags``, else from the sentinel (an entry exactly equal
-to ``config.sentinel``; a live agent lands on that float32 value with probability zero).
+The scripted policies read **observations only** (the layout of :mod:`odg_env.envs.parallel`: own
+position relative to the target, own velocity, the others' positions relative to the target, teammates
+then opponents), so they play either side of any config and need no access to the simulator. A frozen
+agent is detected from the alive bits when the config has ``alive_flags``, else from the sentinel (an
+entry exactly equal to ``config.sentinel``; a live agent lands on that float32 value with probability
+zero).
 
 All positions in an observation are relative to the target, so every agent of a world shares one frame
 with the target at the origin; a policy can rebuild its whole team from any row.
