@@ -12,8 +12,8 @@ from numpy.typing import NDArray
 
 import odg_env
 from odg_env import ODGConfig, ODGTeamEnv, parallel_env
-from odg_env.policies import HeadForTargetAttackers, InterceptDefenders
-from odg_env.registration import ENV_IDS, register_envs
+from odg_env.envs.registration import ENV_IDS, register_envs
+from odg_env.eval.scripted import HeadForTargetAttackers, InterceptDefenders
 
 IDS = list(ENV_IDS)
 # Our observation spaces are genuinely unbounded; the checker's advice does not apply.
@@ -62,13 +62,13 @@ def same(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> bool:
 def test_ids_are_registered_with_both_entry_points() -> None:
     for env_id, team in ENV_IDS.items():
         spec = gymnasium.spec(env_id)
-        assert spec.entry_point == "odg_env.gym_env:ODGTeamEnv"
-        assert spec.vector_entry_point == "odg_env.vector_env:ODGTeamVectorEnv"
+        assert spec.entry_point == "odg_env.envs.team:ODGTeamEnv"
+        assert spec.vector_entry_point == "odg_env.envs.team_vector:ODGTeamVectorEnv"
         assert spec.max_episode_steps is None  # the env truncates on its own
         assert spec.kwargs == {"team": team}
     register_envs()  # a second registration is a no-op, not a re-registration warning or error
     assert gymnasium.spec(IDS[0]).kwargs == {"team": "defender"}
-    assert odg_env.registration is not None
+    assert odg_env.envs.registration is not None
 
 
 def test_make_passes_game_keywords_through() -> None:
@@ -327,3 +327,46 @@ def test_render_rgb_array() -> None:
     frame = env.render()
     assert isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.dtype == np.uint8
     env.close()
+
+
+# ---------------------------------------------------------------------- shared with the other shells
+def test_opponent_takes_every_policy_spec_through_the_one_resolver() -> None:
+    import sys
+    import types
+
+    mod = types.ModuleType("opponents_for_gym_test")
+    mod.zero = lambda config, team: odg_env.ZeroPolicy(config, team)  # type: ignore[attr-defined]
+    sys.modules[mod.__name__] = mod
+    try:
+        env = ODGTeamEnv(team="defender", opponent="opponents_for_gym_test:zero")
+        assert isinstance(env.opponent, odg_env.ZeroPolicy) and env.opponent.team == "attacker"
+    finally:
+        del sys.modules[mod.__name__]
+    assert isinstance(ODGTeamEnv(team="attacker", opponent="scripted").opponent, InterceptDefenders)
+    with pytest.raises(ValueError, match=r"opponent must be one of .*'clever'"):
+        ODGTeamEnv(opponent="clever")
+    with pytest.raises(ValueError, match="opponent 'no_such_module:x'"):
+        ODGTeamEnv(opponent="no_such_module:x")
+
+
+def test_opponent_is_reseeded_by_the_documented_derivation() -> None:
+    """``reset(seed)`` reseeds the opponent with ``opponent_seed(seed)``, a stream apart from the world's."""
+    from odg_env.envs._common import opponent_seed
+
+    env = ODGTeamEnv(opponent="random")
+    env.reset(seed=5)
+    want = np.random.default_rng(opponent_seed(5)).uniform(-1.0, 1.0, size=(2, 3, 2))
+    got = env.opponent.act(np.zeros((2, 3, env.config.obs_dim), np.float32))
+    np.testing.assert_array_equal(got, want.astype(np.float32))
+    assert opponent_seed(5) != opponent_seed(6) and opponent_seed(None) is None
+    assert opponent_seed([5]) == opponent_seed(5)
+
+
+def test_every_env_declares_the_one_tuple_of_render_modes() -> None:
+    from odg_env.render.renderer import RENDER_MODES
+
+    envs = [parallel_env(), ODGTeamEnv(), odg_env.ODGTeamVectorEnv(2)]
+    for env in envs:
+        assert env.metadata["render_modes"] == list(RENDER_MODES)
+        with pytest.raises(ValueError, match="render_mode must be one of"):
+            type(env)(render_mode="ascii")

@@ -157,11 +157,11 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from odg_env.config import ODGConfig
+from odg_env.config import ODGConfig, make_config
 from odg_env.core import BatchedODG
-from odg_env.rendering import LazyRenderer
+from odg_env.envs._common import OneWorldShell, check_render_mode
+from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.rules import OUTCOMES, RUNNING
-from odg_env.world import WorldView
 
 AgentID = str
 #: What ``ParallelEnv.step`` returns: observations, rewards, terminations, truncations, infos.
@@ -174,21 +174,12 @@ ParallelStep = tuple[
 ]
 
 
-def make_config(config: ODGConfig | None = None, **kwargs: Any) -> ODGConfig:
-    """A config from an optional base config plus keyword overrides (validated)."""
-    if config is None:
-        return ODGConfig.from_kwargs(**kwargs)
-    if not isinstance(config, ODGConfig):
-        raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
-    return config.replace(**kwargs) if kwargs else config
-
-
-class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float32]]):
+class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float32]]):
     """PettingZoo ``ParallelEnv`` of the ODG; see the module docstring for the full documentation."""
 
     metadata: ClassVar[dict[str, Any]] = {
         "name": "odg_v0",
-        "render_modes": ["human", "rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "is_parallelizable": True,
         "render_fps": 10,
     }
@@ -197,11 +188,7 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
         self, config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any
     ) -> None:
         self.config = make_config(config, **kwargs)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode)
         self.sim = BatchedODG(self.config, num_worlds=1)
         c = self.config
         self.possible_agents: list[AgentID] = c.agent_names
@@ -329,17 +316,6 @@ class ODGParallelEnv(ParallelEnv[AgentID, NDArray[np.float32], NDArray[np.float3
     def state(self) -> NDArray[np.float32]:
         return self.sim.state()[0]
 
-    @property
-    def world(self) -> WorldView:
-        """Read-only arrays of the current world (positions, velocities, alive, team, target, step)."""
-        return WorldView.from_sim(self.sim, 0)
-
-    def render(self) -> NDArray[np.uint8] | None:
-        return self._renderer.frame(self.world)
-
-    def close(self) -> None:
-        self._renderer.close()
-
 
 def _copy_box(box: spaces.Box) -> spaces.Box:
     return spaces.Box(box.low, box.high, box.shape, box.dtype)  # type: ignore[arg-type]
@@ -364,3 +340,12 @@ def env(config: ODGConfig | None = None, render_mode: str | None = None, **kwarg
     from pettingzoo.utils.conversions import parallel_to_aec
 
     return parallel_to_aec(parallel_env(config, render_mode, **kwargs))
+
+
+# ``odg_env.env`` is this function (the PettingZoo convention), so ``help(odg_env.env)`` shows its
+# docstring: let it carry the documentation of the game, which is this module's docstring (both are
+# None under ``python -OO``).
+if env.__doc__ and __doc__:
+    env.__doc__ += (
+        f"\n\nThe documentation of the game (``python -m pydoc odg_env.envs.parallel``):\n{__doc__}"
+    )

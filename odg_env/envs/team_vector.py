@@ -1,0 +1,223 @@
+"""Native batched Gymnasium ``VectorEnv`` of the single-team ODG, on one :class:`~odg_env.BatchedODG`.
+
+``gymnasium.make_vec("odg_env/ODG-Defense-v0", num_envs=B, vectorization_mode="vector_entry_point")``
+returns an :class:`ODGTeamVectorEnv`: ``B`` worlds advanced by one numpy call per step, no subprocesses
+and no copies of a scalar env. Sub-env ``k`` behaves exactly like an :class:`~odg_env.envs.team.ODGTeamEnv`
+seeded with ``seed + k`` (given a deterministic opponent such as the scripted default).
+
+Example:
+    >>> import gymnasium
+    >>> import numpy as np
+    >>> import odg_env  # registers the ids
+    >>> envs = gymnasium.make_vec("odg_env/ODG-Attack-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    >>> obs, infos = envs.reset(seed=0)
+    >>> obs.shape
+    (8, 3, 14)
+    >>> obs, rewards, terminated, truncated, infos = envs.step(np.zeros((8, 3, 2), np.float32))
+    >>> rewards.shape, terminated.dtype
+    ((8,), dtype('bool'))
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import ArrayLike, NDArray
+
+from odg_env.config import ODGConfig
+from odg_env.core import BatchedODG
+from odg_env.envs._common import TeamShell, check_team_actions, reseed_opponent
+from odg_env.eval.policy import PolicySpec, check_policy_output
+from odg_env.render.renderer import RENDER_MODES, LazyRenderer
+from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
+from odg_env.world import WorldView
+
+_OUTCOME_NAMES = np.asarray(OUTCOMES, dtype=object)
+
+
+class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+    """``num_envs`` single-team ODG envs (see :class:`~odg_env.envs.team.ODGTeamEnv`) in one batched world.
+
+    Spaces are the scalar env's batched with :func:`gymnasium.vector.utils.batch_space`: observations
+    ``(num_envs, n_team, obs_dim)``, actions ``Box(-1, 1, (num_envs, n_team, 2))``; rewards, terminations
+    and truncations are ``(num_envs,)`` arrays, with the scalar env's meaning per sub-env.
+
+    Autoreset: ``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP`` (Gymnasium's default). The step
+    on which sub-env ``k`` terminates or truncates returns its last observation; on the next ``step`` it
+    is reset (by mask, with its own generator) and that step returns its first observation, reward 0,
+    ``terminated = truncated = False``, and ignores its action: the simulator does not advance it
+    (``BatchedODG.step(..., active=...)``). The opponent policy is still called on the whole batch that
+    step, so it sees the reset sub-envs' first observations; their opponent actions are ignored too.
+
+    Seeding: ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``reset(seed=[s_0, ...])`` with
+    ``s_k``), exactly as a scalar env seeded with ``s + k``; ``reset()`` and the autoresets continue each
+    sub-env's own generator. The opponent policy is called once per step on the whole batch and reseeded
+    (when it has ``reset``) only by ``reset``; a random opponent therefore draws for all sub-envs from one
+    generator, so only deterministic opponents reproduce the scalar envs' trajectories exactly.
+
+    ``infos`` hold, per sub-env (each with an all-true ``_key`` mask, the Gymnasium vector convention),
+    the scalar env's ``outcome`` (strings), ``step``, ``alive``, ``opponent_alive``, ``crashed``,
+    ``hit_target`` and ``agent_rewards``.
+
+    Args:
+        num_envs: Number of sub-envs ``B``.
+        team: The learner team, ``"defender"`` or ``"attacker"``.
+        opponent: ``"scripted"``, ``"random"``, ``"zero"``, ``"module:attr"`` or a policy object (see
+            :func:`odg_env.eval.policy.resolve_policy`), called on ``(B, n_opponents, obs_dim)``
+            observations.
+        config: An :class:`~odg_env.ODGConfig`; or its fields as keywords.
+        render_mode: ``None``, ``"rgb_array"`` (``render()`` returns one frame per sub-env) or
+            ``"human"`` (shows sub-env 0).
+    """
+
+    # Gymnasium declares `metadata` as an instance attribute, so no ClassVar (mypy would refuse it).
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 10,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        team: str = "defender",
+        opponent: PolicySpec = "scripted",
+        config: ODGConfig | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self._set_team(team, opponent, config, render_mode, kwargs)
+        self.sim = BatchedODG(self.config, num_worlds=self.num_envs)
+        b, obs_dim = self.num_envs, self.config.obs_dim
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.n_team, 2), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, b)
+        self.action_space = batch_space(self.single_action_space, b)
+        self._obs = np.zeros((b, self.n_team, obs_dim), dtype=np.float32)
+        self._full_obs = np.zeros((b, self.config.n_agents, obs_dim), dtype=np.float32)
+        self._actions = np.zeros((b, self.config.n_agents, 2))
+        self._prev_done = np.zeros(b, dtype=bool)
+        self._started = False
+        self._renderer = LazyRenderer(
+            self.config, render_mode, self.metadata["render_fps"], "to gymnasium.make_vec"
+        )
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        elif seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, Sequence):
+                raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
+            seed = list(seed)
+        self._full_obs = self.sim.reset(seed=seed)
+        reseed_opponent(self.opponent, seed)
+        self._obs = self._full_obs[:, self._mine].copy()
+        self._prev_done[:] = False
+        self._started = True
+        b = self.num_envs
+        info = self._info(
+            np.zeros((b, self.n_team), bool), np.zeros((b, self.n_team), bool), np.zeros((b, self.n_team))
+        )
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), info
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        mine = check_team_actions(actions, (self.num_envs, self.n_team, 2), "actions")
+        resetting = self._prev_done
+        any_resetting = bool(resetting.any())
+        if any_resetting:
+            # NEXT_STEP autoreset: the sub-envs that finished last step start afresh (each with its own
+            # generator) and sit this step out; the opponent still sees their first observations.
+            self._full_obs = self.sim.reset(mask=resetting)
+        theirs = check_policy_output(
+            self.opponent.act(self._full_obs[:, self._theirs]),
+            (self.num_envs, self.n_opponents, 2),
+            "opponent policy",
+        )
+        self._actions[:, self._mine] = mine
+        self._actions[:, self._theirs] = theirs
+        # Inactive (resetting) worlds come back untouched: first observation, reward 0, no flags.
+        out = self.sim.step(self._actions, active=~resetting if any_resetting else None)
+        full_obs = out.obs
+        self._full_obs = full_obs
+
+        acted = out.acted[:, self._mine]  # (B, n_team)
+        new_obs = full_obs[:, self._mine]
+        # Frozen agents keep the observation of the step they crashed; reset sub-envs start afresh.
+        keep = ~acted & ~resetting[:, None]
+        self._obs = np.where(keep[..., None], self._obs, new_obs)
+        agent_rewards = out.rewards[:, self._mine]
+        n_acted = acted.sum(axis=1)
+        rewards = np.where(acted, agent_rewards, 0.0).sum(axis=1) / np.maximum(n_acted, 1)
+        code = out.outcome
+        terminated = (code != RUNNING) & (code != TIMEOUT)
+        truncated = code == TIMEOUT
+        self._prev_done = terminated | truncated
+
+        crashed = out.events.crashed[:, self._mine].copy()
+        hit = out.events.hit_target[:, self._mine].copy()
+        info = self._info(crashed, hit, agent_rewards)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _info(
+        self, crashed: NDArray[np.bool_], hit: NDArray[np.bool_], agent_rewards: NDArray[np.float64]
+    ) -> dict[str, Any]:
+        alive = self.sim.alive
+        values: dict[str, NDArray[Any]] = {
+            "outcome": _OUTCOME_NAMES[self.sim.outcome],
+            "step": self.sim.steps.copy(),
+            "alive": alive[:, self._mine].copy(),
+            "opponent_alive": alive[:, self._theirs].copy(),
+            "crashed": crashed,
+            "hit_target": hit,
+            "agent_rewards": agent_rewards,
+        }
+        info: dict[str, Any] = {}
+        for key, value in values.items():
+            info[key] = value
+            info[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return info
+
+    # ------------------------------------------------------------------ views
+    @property
+    def world(self) -> tuple[WorldView, ...]:
+        """Read-only arrays of every sub-env's current world: ``world[k]`` is sub-env ``k``'s.
+
+        The scalar envs' ``world`` property, batched like ``render()``: one snapshot per sub-env, taken
+        on each access (so it costs ``num_envs`` copies; hold on to the tuple rather than indexing
+        ``envs.world`` in a loop).
+        """
+        return tuple(WorldView.from_sim(self.sim, k) for k in range(self.num_envs))
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        if self.render_mode != "rgb_array":  # "human" shows sub-env 0; None warns
+            self._renderer.frame(WorldView.from_sim(self.sim, 0))
+            return None
+        frames = [self._renderer.frame(view) for view in self.world]
+        return tuple(f for f in frames if f is not None)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._renderer.close()
