@@ -19,7 +19,7 @@ With ``masked=True`` (the ``"masked"`` variant) row ``j`` counts in agent ``i``'
 are 0, and means are over the counted rows.
 
 All agents' networks are :class:`fa_maddpg.networks.StackedMLP`, so each update is a handful of batched
-matrix products, not a loop over agents; :mod:`fa_maddpg.looped` is the same math as a per-agent loop.
+matrix products, not a loop over agents; ``tests/maddpg_looped.py`` is the same math as a per-agent loop.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Every agent has its own actor and its own critic, but all agents' networks have 
 weights are stored stacked, ``(n_agents, in, out)`` per layer, and evaluated over ``(n_agents, batch, in)``
 inputs in one call per layer. Since no parameter is shared between the slices, the gradient of a sum of
 per-agent losses is, slice by slice, each agent's own gradient, and an element-wise optimiser (Adam)
-over the stacked tensors equals one optimiser per agent. :mod:`fa_maddpg.looped` checks this against
+over the stacked tensors equals one optimiser per agent. ``tests/maddpg_looped.py`` checks this against
 ordinary per-agent ``nn.Linear`` networks.
 
 Initialisation is PyTorch's ``nn.Linear`` default (weights and biases uniform in

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -10,7 +13,6 @@ from hypothesis import strategies as st
 
 from fa_maddpg.buffer import DEAD_OBS, ReplayBuffer, insert_step, storage_rule
 from fa_maddpg.config import TrainConfig
-from fa_maddpg.looped import LoopedMADDPG, looped_update, restack, unstack
 from fa_maddpg.maddpg import (
     MADDPG,
     TensorBatch,
@@ -23,6 +25,9 @@ from fa_maddpg.maddpg import (
 )
 from fa_maddpg.networks import StackedMLP
 from odg_env import BatchedODG, ODGConfig
+
+sys.path.insert(0, str(Path(__file__).parent))
+from maddpg_looped import LoopedMADDPG, looped_update, restack, unstack
 
 N, D = 4, 10  # agents, obs dim of a 2v2 game
 

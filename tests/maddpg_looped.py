@@ -1,9 +1,9 @@
-"""The MADDPG update as a plain per-agent loop: the reference for :mod:`fa_maddpg.maddpg`.
+"""The MADDPG update as a plain per-agent loop: the test reference for :mod:`fa_maddpg.maddpg`.
 
 Each agent gets ordinary ``nn.Linear`` networks and its own Adam optimisers, copied from a batched
 :class:`fa_maddpg.maddpg.MADDPG`, and :func:`looped_update` does the same math one agent at a time, the
-obvious way. The tests check that one batched update equals one looped update, and
-``benchmarks/bench_maddpg.py`` times both.
+obvious way. ``tests/test_fa_maddpg.py`` checks that one batched update equals one looped update, and
+``benchmarks/bench_maddpg.py`` times both. It is a reference, not part of the installed package.
 """
 
 from __future__ import annotations
