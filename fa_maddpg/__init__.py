@@ -28,12 +28,15 @@ Decisions the paper leaves open (each documented where it is made):
 - the "average reward of all normal agents" is the mean over all agents of each agent's summed reward
   over the steps in which it was alive.
 
-Modules: :mod:`~fa_maddpg.config` (``TrainConfig``), :mod:`~fa_maddpg.networks` (stacked per-agent
-MLPs), :mod:`~fa_maddpg.buffer` (replay buffer and storage rules), :mod:`~fa_maddpg.maddpg` (batched
-updates), :mod:`~fa_maddpg.looped` (the same math as a per-agent loop), :mod:`~fa_maddpg.train`,
-:mod:`~fa_maddpg.evaluate`, :mod:`~fa_maddpg.checkpoint`, :mod:`~fa_maddpg.policy` (trained actors
-as team policies), :mod:`~fa_maddpg.reproduce`, :mod:`~fa_maddpg.plots` and :mod:`~fa_maddpg.cli`
-(``fa-maddpg train | evaluate | reproduce | plot``).
+Modules. The algorithm: :mod:`~fa_maddpg.config` (``TrainConfig``), :mod:`~fa_maddpg.networks`
+(stacked per-agent MLPs), :mod:`~fa_maddpg.buffer` (replay buffer and storage rules),
+:mod:`~fa_maddpg.maddpg` (batched updates), :mod:`~fa_maddpg.train` (the training loop),
+:mod:`~fa_maddpg.policy` (trained actors as team policies) and :mod:`~fa_maddpg.trainer` (the algorithm
+as a ``Trainer`` of the shared machinery, and ``evaluate_run``). The paper's experiment:
+:mod:`~fa_maddpg.reproduce` and :mod:`~fa_maddpg.cli` (``fa-maddpg train | evaluate | reproduce |
+plot``). The training machinery that does not depend on the algorithm (run folder, checkpoints, logs,
+seeding, evaluation of a run, plots, the grid of runs) is :mod:`fa_maddpg.common`, for every trainer of
+the project; importing it does not import the algorithm (the names below are loaded on first use).
 
 Example:
     >>> from fa_maddpg import TrainConfig, train
@@ -41,7 +44,36 @@ Example:
     >>> summary = train(cfg)  # doctest: +SKIP
 """
 
-from fa_maddpg.config import ALGORITHMS, TrainConfig
-from fa_maddpg.train import train
+from __future__ import annotations
+
+import sys
+from importlib import import_module
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fa_maddpg.config import ALGORITHMS, TrainConfig
+    from fa_maddpg.train import train
 
 __all__ = ["ALGORITHMS", "TrainConfig", "train"]
+
+_LAZY = {"ALGORITHMS": "fa_maddpg.config", "TrainConfig": "fa_maddpg.config", "train": "fa_maddpg.train"}
+
+
+def __getattr__(name: str) -> Any:
+    """Load the public names on first use, so that ``fa_maddpg.common`` imports without the algorithm."""
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fa_maddpg' has no attribute {name!r}")
+
+
+class _Package(ModuleType):
+    def __setattr__(self, name: str, value: Any) -> None:
+        # Importing the submodule fa_maddpg.train binds it as the package attribute ``train``; the
+        # package's ``train`` is the function (``from fa_maddpg import train``), so bind that instead.
+        if name == "train" and isinstance(value, ModuleType):
+            value = value.train
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

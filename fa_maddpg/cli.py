@@ -78,8 +78,9 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from fa_maddpg.evaluate import evaluate_run
-    from fa_maddpg.train import CONFIG, train
+    from fa_maddpg.common.run_dir import RunDir
+    from fa_maddpg.train import train
+    from fa_maddpg.trainer import evaluate_run
 
     config = _config_from_args(args)
     if args.resume and not any(
@@ -87,9 +88,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         for f in dataclasses.fields(TrainConfig)
         if f.name not in ("out_dir", "progress", "device", "env")
     ):
-        saved = Path(config.out_dir) / CONFIG
-        if saved.exists():  # resume with the stored config unless flags override it
-            base = TrainConfig.from_dict(json.loads(saved.read_text(encoding="utf-8")))
+        run = RunDir(config.out_dir)
+        if run.config.exists():  # resume with the stored config unless flags override it
+            base = TrainConfig.from_dict(run.read_config())
             config = base.replace(progress=config.progress, device=config.device)
     summary = train(config, resume=args.resume)
     print(json.dumps(summary, indent=2))
@@ -101,7 +102,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from fa_maddpg.evaluate import evaluate_run
+    from fa_maddpg.trainer import evaluate_run
 
     ev = evaluate_run(
         args.run_dir, steps=args.steps, seed=args.seed, crash_mode=args.crash_mode, write=not args.no_write
@@ -133,15 +134,16 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from fa_maddpg.plots import plot_all
+    from fa_maddpg.common.plots import plot_all
+    from fa_maddpg.common.run_dir import RunDir
 
     root = Path(args.root)
     out = Path(args.out) if args.out else root
-    if (root / "log.jsonl").exists():  # a single run: view it as a one-run grid
+    if RunDir(root).log.exists():  # a single run: view it as a one-run grid
         import tempfile
 
         with tempfile.TemporaryDirectory() as tmp:
-            cfg = json.loads((root / "config.json").read_text(encoding="utf-8"))
+            cfg = RunDir(root).read_config()
             link = Path(tmp) / cfg["scenario"] / cfg["algorithm"] / f"seed{cfg['seed']}"
             link.parent.mkdir(parents=True)
             link.symlink_to(root.resolve())

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fa_maddpg.checkpoint import CHECKPOINT, atomic_savez, load_checkpoint
+from fa_maddpg.common.checkpoint import atomic_savez, load_checkpoint
+from fa_maddpg.common.run_dir import CHECKPOINT, POLICY
 from fa_maddpg.config import TrainConfig
 from odg_env.config import ODGConfig
 from odg_env.policy import check_team
@@ -68,7 +69,8 @@ class ActorPolicy:
         """Stateless and deterministic: nothing to reset."""
 
 
-POLICY_FILE = "policy.npz"
+#: The file name of an exported policy in a run directory.
+POLICY_FILE = POLICY
 
 
 def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str] | None = None) -> Path:

@@ -11,31 +11,30 @@ checkpoint.pt, summary.json, eval.json, all written atomically). A run whose ``e
 skipped, and an interrupted run resumes from its last checkpoint, so the whole experiment is resumable
 by running the same command again. Runs are scheduled seed by seed, so that a partial experiment covers
 every scenario and algorithm.
+
+The grid runner, the packing and the aggregation over seeds are the shared machinery of
+:mod:`fa_maddpg.common.grid`; this module holds what is the paper's: its Table 3, the grid of its
+experiment and the report that compares the two.
 """
 
 from __future__ import annotations
 
-import gzip
 import json
-import math
-import multiprocessing
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fa_maddpg.checkpoint import atomic_write_json, atomic_write_text
+from fa_maddpg.common.checkpoint import atomic_write_json, atomic_write_text
+from fa_maddpg.common.evaluation import mean_ci
+from fa_maddpg.common.grid import collect, pack_results, paired_differences, run_grid, summarize
+from fa_maddpg.common.plots import LABELS, SCENARIO_ORDER, plot_all
+from fa_maddpg.common.run_dir import grid_run_dir
 from fa_maddpg.config import TrainConfig
-from fa_maddpg.evaluate import EVAL, evaluate_run
-from fa_maddpg.plots import LABELS, SCENARIO_ORDER, plot_all, read_log
-from fa_maddpg.policy import export_policy
-from fa_maddpg.train import train
-from odg_env import evaluation
-from odg_env.io import atomic_path
+from fa_maddpg.trainer import TRAINER
 
 #: Table 3 of the paper: scenario -> algorithm -> (execution episodes, average reward).
 PAPER_TABLE3: dict[str, dict[str, tuple[int, float]]] = {
@@ -49,114 +48,12 @@ DEFAULT_SCENARIOS = ("3v3", "3v4", "3v5", "4v3")
 DEFAULT_ALGORITHMS = ("fa_maddpg", "maddpg", "masked")
 
 
-def run_dir(out: str | os.PathLike[str], scenario: str, algorithm: str, seed: int) -> Path:
-    return Path(out) / "runs" / scenario / algorithm / f"seed{seed}"
-
-
-def run_one(config: dict[str, Any]) -> dict[str, Any]:
-    """Train (resuming if interrupted) and evaluate one run; a top-level function for worker processes."""
-    cfg = TrainConfig.from_dict(config)
-    d = Path(cfg.out_dir)
-    if (d / EVAL).exists():
-        return {"out_dir": str(d), "skipped": True}
-    t0 = time.perf_counter()
-    summary = train(cfg, resume=True)
-    ev = evaluate_run(d)
-    return {
-        "out_dir": str(d),
-        "skipped": False,
-        "wall_s": time.perf_counter() - t0,
-        "train": summary,
-        "episodes": ev["episodes"],
-        "average_reward": ev["average_reward"],
-    }
-
-
-#: Fields of the packed log (the cumulative ``env_steps`` and ``updates`` are in ``summary.json``).
-PACKED_FIELDS = ("episode", "reward", "defender_reward", "attacker_reward", "outcome", "length", "crashes",
-                 "intercepts", "stored")  # fmt: skip
-
-
-def pack_run(d: Path, digits: int = 3) -> None:
-    """Small committable copies of a finished run: ``policy.npz`` (actors only) and ``log.jsonl.gz``.
-
-    The packed log keeps :data:`PACKED_FIELDS`, floats rounded to ``digits`` decimals; ``checkpoint.pt``
-    and ``log.jsonl`` stay (the results directory's ``.gitignore`` keeps them out of version control).
-    """
-    if not (d / "checkpoint.pt").exists() or not (d / "log.jsonl").exists():
-        return
-    export_policy(d)
-    lines = []
-    for rec in read_log(d / "log.jsonl"):
-        small = {k: rec[k] for k in PACKED_FIELDS if k in rec}
-        lines.append(
-            json.dumps({k: round(v, digits) if isinstance(v, float) else v for k, v in small.items()})
-        )
-    data = gzip.compress(("\n".join(lines) + "\n").encode("utf-8"), mtime=0)
-    with atomic_path(d / "log.jsonl.gz") as tmp:
-        tmp.write_bytes(data)
-
-
-def pack_results(out: str | os.PathLike[str]) -> int:
-    """:func:`pack_run` every evaluated run under ``<out>/runs``; returns how many."""
-    runs = [p.parent for p in sorted((Path(out) / "runs").glob("*/*/seed*/eval.json"))]
-    for d in runs:
-        pack_run(d)
-    return len(runs)
-
-
-def bootstrap_ci(
-    values: Sequence[float], reps: int = 10_000, level: float = 0.95, seed: int = 0
-) -> tuple[float, float, float]:
-    """Mean and percentile-bootstrap confidence interval of the mean (over seeds), NaNs dropped.
-
-    The interval is :func:`odg_env.evaluation.bootstrap_ci`'s; with fewer than two values it is NaN.
-    """
-    x = [float(v) for v in values if v == v]
-    if not x:
-        return math.nan, math.nan, math.nan
-    if len(x) == 1:
-        return x[0], math.nan, math.nan
-    lo, hi = evaluation.bootstrap_ci(x, reps=reps, confidence=level, seed=seed)
-    return float(np.mean(x)), lo, hi
-
-
-def collect(out: str | os.PathLike[str]) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """``scenario -> algorithm -> [eval.json of each finished seed]``."""
-    res: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    for p in sorted((Path(out) / "runs").glob("*/*/seed*/eval.json")):
-        ev = json.loads(p.read_text(encoding="utf-8"))
-        summ = p.parent / "summary.json"
-        if summ.exists():
-            ev["train_summary"] = json.loads(summ.read_text(encoding="utf-8"))
-        res.setdefault(p.parent.parent.parent.name, {}).setdefault(p.parent.parent.name, []).append(ev)
-    return res
-
-
 def _fmt(mean: float, lo: float, hi: float, digits: int = 1) -> str:
     if mean != mean:
         return "n/a"
     if lo != lo:
         return f"{mean:.{digits}f}"
     return f"{mean:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
-
-def summarize(out: str | os.PathLike[str]) -> dict[str, Any]:
-    """Per scenario and algorithm: seeds, and mean with CI of every reported metric."""
-    table: dict[str, Any] = {}
-    for sc, algs in collect(out).items():
-        for alg, evs in algs.items():
-            row: dict[str, Any] = {"seeds": sorted(e["train_seed"] for e in evs)}
-            for key in ("episodes", "average_reward", "completion_rate", "attackers_win", "defenders_win",
-                        "timeout", "defender_reward", "attacker_reward", "mean_length"):  # fmt: skip
-                vals = [float(e[key]) for e in evs]
-                m, lo, hi = bootstrap_ci(vals)
-                row[key] = {"mean": m, "lo": lo, "hi": hi, "values": vals}
-            row["train_episodes"] = sorted({int(e["train_episodes"]) for e in evs})
-            walls = [e["train_summary"]["wall_s"] for e in evs if "train_summary" in e]
-            row["train_wall_s_mean"] = float(np.mean(walls)) if walls else math.nan
-            table.setdefault(sc, {})[alg] = row
-    return table
 
 
 def _agreement(table: dict[str, Any]) -> list[str]:
@@ -198,31 +95,6 @@ def _agreement(table: dict[str, Any]) -> list[str]:
         "percentage points (paper: nearly +37)."
     )
     return lines
-
-
-def paired_differences(out: str | os.PathLike[str], a: str, b: str) -> dict[str, dict[str, Any]]:
-    """Per scenario, ``a - b`` of each metric paired by seed (same training seed, same evaluation worlds).
-
-    Returns ``scenario -> metric -> {"mean", "lo", "hi", "n", "clear"}`` where ``clear`` says whether the
-    95% bootstrap interval of the mean paired difference excludes 0.
-    """
-    res = collect(out)
-    table: dict[str, dict[str, Any]] = {}
-    for sc, algs in res.items():
-        if a not in algs or b not in algs:
-            continue
-        ea = {e["train_seed"]: e for e in algs[a]}
-        eb = {e["train_seed"]: e for e in algs[b]}
-        common = sorted(set(ea) & set(eb))
-        if not common:
-            continue
-        row: dict[str, Any] = {}
-        for key in ("episodes", "average_reward", "completion_rate"):
-            diffs = [float(ea[k][key]) - float(eb[k][key]) for k in common]
-            m, lo, hi = bootstrap_ci(diffs)
-            row[key] = {"mean": m, "lo": lo, "hi": hi, "n": len(common), "clear": bool(lo > 0 or hi < 0)}
-        table[sc] = row
-    return table
 
 
 def _paired_lines(out: str | os.PathLike[str]) -> list[str]:
@@ -281,8 +153,8 @@ def _ablation_lines(out: str | os.PathLike[str]) -> list[str]:
                     ("average_reward", 2, 1.0),
                     ("completion_rate", 1, 100.0),
                 ):
-                    m, lo, hi = bootstrap_ci([scale * float(e[key]) for e, _ in pairs])
-                    dm, dlo, dhi = bootstrap_ci([scale * (float(e[key]) - float(b[key])) for e, b in pairs])
+                    m, lo, hi = mean_ci([scale * float(e[key]) for e, _ in pairs])
+                    dm, dlo, dhi = mean_ci([scale * (float(e[key]) - float(b[key])) for e, b in pairs])
                     d = _fmt(dm, dlo, dhi, digits)
                     clear = dlo == dlo and (dlo > 0 or dhi < 0)
                     cells.append(f"{_fmt(m, lo, hi, digits)} ({'**' + d + '**' if clear else d})")
@@ -445,7 +317,7 @@ def reproduce(
             episodes=episodes,
             eval_steps=eval_steps,
             num_envs=num_envs,
-            out_dir=str(run_dir(out, sc, alg, seed)),
+            out_dir=str(grid_run_dir(out, sc, alg, seed)),
             progress=False,
             **overrides,
         ).to_dict()
@@ -453,35 +325,16 @@ def reproduce(
         for sc in scenarios
         for alg in algorithms
     ]
-    todo = [c for c in configs if not (Path(c["out_dir"]) / EVAL).exists()]
-    print(
-        f"{len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do, {workers} workers",
-        flush=True,
-    )
-    results: list[dict[str, Any]] = []
-    if todo:
-        from tqdm.auto import tqdm
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = {pool.submit(run_one, c): c for c in todo}
-            with tqdm(total=len(todo), unit="run") as bar:
-                for fut in as_completed(futures):
-                    r = fut.result()
-                    results.append(r)
-                    bar.update(1)
-                    bar.write(
-                        f"{r['out_dir']}: {r.get('wall_s', 0):.0f} s, {r.get('episodes')} execution episodes, "
-                        f"average reward {r.get('average_reward', float('nan')):.2f}"
-                    )
-    pack_results(out)
+    results = run_grid(TRAINER, configs, workers)
+    pack_results(out, TRAINER)
     plot_all(Path(out) / "runs", out)
     wall = time.perf_counter() - t0
     with open(Path(out) / "invocations.jsonl", "a", encoding="utf-8") as f:
         stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         f.write(
-            json.dumps({"finished": stamp, "command": command, "wall_s": wall, "trained": len(todo)}) + "\n"
+            json.dumps({"finished": stamp, "command": command, "wall_s": wall, "trained": len(results)})
+            + "\n"
         )
     if report is not None:
         write_report(out, report, command=command, expected_runs=len(configs))
-    return {"runs": len(configs), "trained": len(todo), "wall_s": wall, "results": results}
+    return {"runs": len(configs), "trained": len(results), "wall_s": wall, "results": results}

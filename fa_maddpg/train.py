@@ -11,55 +11,51 @@ Per vector step of ``num_envs`` worlds (one world is the paper's protocol):
    transitions, one batched update of every agent's critic, actor and targets;
 5. finished worlds are logged and reset.
 
-Logged per episode (``log.jsonl``, one JSON object a line): ``episode`` (1-based), ``reward``, the
-paper's "average reward of all normal agents in that episode", defined here as the mean over all ``N``
-agents of each agent's summed reward over the steps in which it was alive (a frozen agent gets no reward
-after its crash, so its pre-crash return, crash penalty included, is what it contributes; in
-``"continue"`` mode every agent is alive throughout); ``defender_reward`` and ``attacker_reward`` (the
-same mean within each team); ``outcome``; ``length`` (steps); ``crashes`` (agents frozen);
-``intercepts`` (attacker-steps touching a defender, the collision count that ``"continue"`` mode has in
-place of crashes); ``stored`` (transitions of the episode put in the replay buffer); ``env_steps`` and ``updates`` so far. Every episode counts, including the parts that
-FA-MADDPG does not store.
+Logged per episode (``log.jsonl``, :mod:`fa_maddpg.common.episodes`): the episode's reward (the mean
+over all agents of each agent's summed reward while alive, the paper's "average reward of all normal
+agents"), the team rewards, outcome, length, crashes, intercepts, ``stored`` (transitions of the episode
+put in the replay buffer), ``env_steps`` and ``updates`` so far. Every episode counts, including the parts
+that FA-MADDPG does not store.
 
-Checkpoints (:mod:`fa_maddpg.checkpoint`) every ``checkpoint_every`` episodes hold everything the loop
-needs, the replay buffer and every RNG state included, so ``train(config, resume=True)`` after an
-interruption gives the same result as an uninterrupted run with the same seed (on CPU).
+The run folder, log, seeds, episode accounting and checkpoint files are the shared machinery of
+:mod:`fa_maddpg.common`; this module is the algorithm's loop. A checkpoint (``checkpoint.pt``, format
+:data:`fa_maddpg.common.checkpoint.FORMAT`) every ``checkpoint_every`` episodes holds, besides the common
+keys (``config``, ``episode``, ``complete``, ``summary``, ``sim``, ``accum``): ``learner`` (actors,
+critics, their targets and both Adam optimisers), ``env_steps``, ``updates``, ``next_update_at``, the RNG
+states ``torch_rng`` and ``rng`` (the learner's numpy generator; each world's generator is in ``sim``),
+and in ``accum`` also ``fa_open`` and the current ``obs``. While a run is in progress its replay buffer is
+saved beside it as ``buffer.npz``; the final checkpoint of a finished run drops it. So
+``train(config, resume=True)`` after an interruption gives the same result as an uninterrupted run with
+the same seed (on CPU).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
 from collections import deque
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from fa_maddpg import checkpoint as ckpt
 from fa_maddpg.buffer import ReplayBuffer, insert_step
+from fa_maddpg.common import checkpoint as ckpt
+from fa_maddpg.common.episodes import EpisodeStats
+from fa_maddpg.common.logs import EpisodeLog, truncate_log
+from fa_maddpg.common.run_dir import RunDir
+from fa_maddpg.common.seeding import seeds
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.maddpg import MADDPG, TensorBatch, update
-from odg_env import OUTCOMES, BatchedODG
+from odg_env import BatchedODG
 
-LOG = "log.jsonl"
-CONFIG = "config.json"
-SUMMARY = "summary.json"
-
-
-def seeds(seed: int, num_envs: int) -> tuple[int, np.random.Generator, list[int]]:
-    """Independent streams from one seed: torch init seed, the learner's generator, the world seeds."""
-    s_torch, s_learner, s_env = np.random.SeedSequence(seed).spawn(3)
-    torch_seed = int(s_torch.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
-    world_seeds = [int(s) for s in s_env.generate_state(num_envs, dtype=np.uint32)]
-    return torch_seed, np.random.default_rng(s_learner), world_seeds
+#: Config fields that may change when a run is resumed (they do not change its numbers).
+RESUMABLE_CHANGES = ("progress", "device")
 
 
 def make_learner(config: TrainConfig, torch_seed: int) -> tuple[MADDPG, torch.Generator]:
+    """The learner of ``config``, its networks initialised from a generator seeded with ``torch_seed``."""
     env_cfg = config.env_config()
     gen = torch.Generator().manual_seed(torch_seed)
     learner = MADDPG.create(
@@ -75,32 +71,6 @@ def make_learner(config: TrainConfig, torch_seed: int) -> tuple[MADDPG, torch.Ge
     return learner, gen
 
 
-def _sim_state(sim: BatchedODG) -> dict[str, Any]:
-    state = sim.get_state()
-    rngs = state.pop("rngs")
-    return {**{k: torch.from_numpy(v) for k, v in state.items()}, "rngs": rngs}
-
-
-def _restore_sim(sim: BatchedODG, checkpoint: dict[str, Any]) -> None:
-    state = dict(checkpoint["sim"])
-    if "rngs" not in state:  # written before BatchedODG.get_state: generators beside, "needs_reset"
-        state["rngs"] = checkpoint["env_rngs"]
-        state["done"] = state.pop("needs_reset")
-    sim.set_state({k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in state.items()})
-
-
-def _rewrite_log(path: Path, keep: int) -> None:
-    """Keep the first ``keep`` episode lines of a log (those covered by the checkpoint)."""
-    if not path.exists():
-        if keep:
-            raise ValueError(f"checkpoint covers {keep} episodes but {path} is missing")
-        return
-    lines = path.read_text(encoding="utf-8").splitlines()
-    if len(lines) < keep:
-        raise ValueError(f"{path} has {len(lines)} episodes, the checkpoint covers {keep}")
-    ckpt.atomic_write_text(path, "".join(line + "\n" for line in lines[:keep]))
-
-
 def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None = None) -> dict[str, Any]:
     """Train every agent of both teams with ``config.algorithm``; write the run directory.
 
@@ -112,13 +82,15 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
 
     Returns:
         A summary: episodes, env steps, updates, wall time and rates.
+
+    Raises:
+        ValueError: when resuming a checkpoint written by a different config, or one whose log is
+            shorter than the episodes it covers.
     """
     torch.set_num_threads(config.torch_threads)
-    out = Path(config.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    run = RunDir(config.out_dir).create()
     env_cfg = config.env_config()
     n, b_envs = env_cfg.n_agents, config.num_envs
-    nd = env_cfg.n_defenders
     algorithm = config.algorithm
     masked = algorithm == "masked"
 
@@ -127,45 +99,33 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
     sim = BatchedODG(env_cfg, num_worlds=b_envs)
     capacity = min(config.buffer_size, (config.episodes + b_envs) * env_cfg.max_cycles)
     buffer = ReplayBuffer(capacity, n, env_cfg.obs_dim)
+    stats = EpisodeStats(b_envs, n, env_cfg.n_defenders)
 
     episode, env_steps, updates = 0, 0, 0
     next_update_at = config.update_every
-    ep_ret = np.zeros((b_envs, n))
-    ep_len = np.zeros(b_envs, dtype=np.int64)
-    ep_crash = np.zeros(b_envs, dtype=np.int64)
-    ep_inter = np.zeros(b_envs, dtype=np.int64)
-    ep_store = np.zeros(b_envs, dtype=np.int64)
-    fa_open = np.ones(b_envs, dtype=bool)
-    ckpt_path, buf_path, log_path = out / ckpt.CHECKPOINT, out / ckpt.BUFFER, out / LOG
+    fa_open = np.ones(b_envs, dtype=bool)  # (B,) FA: no crash yet in the world's episode
 
-    if resume and ckpt_path.exists():
-        state = ckpt.load_checkpoint(ckpt_path)
-        saved = TrainConfig.from_dict(state["config"])
-        if saved.replace(progress=config.progress, device=config.device) != config.replace(
-            progress=config.progress, device=config.device
-        ):
-            raise ValueError(f"{ckpt_path} was written by a different config; refusing to resume")
+    if resume and run.can_resume():
+        state = ckpt.load_checkpoint(run.checkpoint)
+        saved = TrainConfig.from_dict(state["config"])  # validates the stored config
+        ckpt.check_same_config(saved.to_dict(), config.to_dict(), run.checkpoint, ignore=RESUMABLE_CHANGES)
         if state["complete"]:
             return dict(state["summary"])
         learner.load_state_dict(state["learner"])
         gen.set_state(state["torch_rng"])
         rng.bit_generator.state = state["rng"]
-        _restore_sim(sim, state)
-        buffer.load_state_dict(ckpt.load_buffer(buf_path))
+        ckpt.restore_sim(sim, state)
+        buffer.load_state_dict(ckpt.load_arrays(run.buffer))
         episode, env_steps, updates = state["episode"], state["env_steps"], state["updates"]
         next_update_at = state["next_update_at"]
-        acc = state["accum"]
-        ep_ret, ep_len = acc["ep_ret"].numpy().copy(), acc["ep_len"].numpy().copy()
-        ep_crash, ep_inter = acc["ep_crash"].numpy().copy(), acc["ep_inter"].numpy().copy()
-        ep_store = acc["ep_store"].numpy().copy()
-        fa_open = acc["fa_open"].numpy().copy()
-        obs = acc["obs"].numpy().copy()
-        _rewrite_log(log_path, episode)
+        acc = ckpt.to_arrays(state["accum"])
+        stats.load_state_dict(acc)
+        fa_open, obs = acc["fa_open"], acc["obs"]
+        truncate_log(run.log, episode)
     else:
         obs = sim.reset(seed=world_seeds)
-        log_path.unlink(missing_ok=True)
-        buf_path.unlink(missing_ok=True)
-    ckpt.atomic_write_json(out / CONFIG, config.to_dict())
+        run.start_fresh()
+    run.write_config(config.to_dict())
 
     target = config.episodes if stop_at_episode is None else min(stop_at_episode, config.episodes)
     start_size = config.start_size
@@ -175,13 +135,11 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
     steps0, updates0 = env_steps, updates
     recent: deque[float] = deque(maxlen=100)
     bar = tqdm(total=config.episodes, initial=episode, disable=not config.progress, unit="ep", smoothing=0.05)
-    log = open(log_path, "a", encoding="utf-8")  # noqa: SIM115 (kept open for the whole loop)
+    log = EpisodeLog(run.log)
 
     def save(complete: bool, summary: dict[str, Any] | None = None) -> None:
-        log.flush()
-        os.fsync(log.fileno())
-        payload = {
-            "format": ckpt.FORMAT,
+        log.sync()  # the checkpoint covers no episode that is not on disk
+        state = {
             "config": config.to_dict(),
             "learner": learner.state_dict(),
             "episode": episode,
@@ -190,24 +148,12 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
             "next_update_at": next_update_at,
             "torch_rng": gen.get_state(),
             "rng": rng.bit_generator.state,
-            "sim": _sim_state(sim),
-            "accum": {
-                "ep_ret": torch.from_numpy(ep_ret.copy()),
-                "ep_len": torch.from_numpy(ep_len.copy()),
-                "ep_crash": torch.from_numpy(ep_crash.copy()),
-                "ep_inter": torch.from_numpy(ep_inter.copy()),
-                "ep_store": torch.from_numpy(ep_store.copy()),
-                "fa_open": torch.from_numpy(fa_open.copy()),
-                "obs": torch.from_numpy(obs.copy()),
-            },
+            "sim": ckpt.sim_state(sim),
+            "accum": ckpt.to_tensors({**stats.state_dict(), "fa_open": fa_open, "obs": obs}),
             "complete": complete,
             "summary": summary or {},
         }
-        if not complete:
-            ckpt.atomic_savez(buf_path, buffer.state_dict())  # buffer first: a checkpoint needs it
-        ckpt.atomic_torch_save(ckpt_path, payload)
-        if complete:
-            buf_path.unlink(missing_ok=True)
+        ckpt.save_checkpoint(run, state, arrays=None if complete else buffer.state_dict())
 
     try:
         while episode < target:
@@ -223,11 +169,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
             rows = insert_step(buffer, algorithm, fa_open, obs, actions, res.rewards, res.obs, res.acted,
                                crashed, res.terminated, config.strict_crash_transition)  # fmt: skip
             fa_open = rows.open_next
-            ep_store += rows.keep
-            ep_ret += res.rewards
-            ep_len += 1
-            ep_crash += crashed.sum(axis=1)
-            ep_inter += res.events.intercepted.sum(axis=1)
+            stats.add(res.rewards, crashed, res.events.intercepted, rows.keep)
             env_steps += b_envs
             # 4. learn
             while env_steps >= next_update_at:
@@ -248,32 +190,14 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                     if episode >= config.episodes:
                         break  # (a stop_at_episode stop still logs every world that ended in this step)
                     episode += 1
-                    rec = {
-                        "episode": episode,
-                        "reward": float(ep_ret[w].mean()),
-                        "defender_reward": float(ep_ret[w, :nd].mean()),
-                        "attacker_reward": float(ep_ret[w, nd:].mean()),
-                        "outcome": OUTCOMES[res.outcome[w]],
-                        "length": int(ep_len[w]),
-                        "crashes": int(ep_crash[w]),
-                        "intercepts": int(ep_inter[w]),
-                        "stored": int(ep_store[w]),
-                        "env_steps": env_steps,
-                        "updates": updates,
-                    }
-                    log.write(json.dumps(rec) + "\n")
+                    rec = stats.record(int(w), episode, int(res.outcome[w]), env_steps, updates)
+                    log.write(rec)
                     recent.append(rec["reward"])
                     bar.update(1)
                     if episode % 50 == 0:
                         rate = (env_steps - steps0) / max(time.perf_counter() - t0, 1e-9)
                         bar.set_postfix(reward=f"{np.mean(recent):.2f}", steps_s=f"{rate:.0f}", refresh=False)
-                ep_ret[ended], ep_len[ended], ep_crash[ended], ep_inter[ended], ep_store[ended] = (
-                    0.0,
-                    0,
-                    0,
-                    0,
-                    0,
-                )
+                stats.reset(ended)
                 fa_open[ended] = True
                 obs = sim.reset(mask=ended)
                 every = config.checkpoint_every
@@ -302,5 +226,5 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
     finally:
         log.close()
     if episode >= config.episodes:
-        ckpt.atomic_write_json(out / SUMMARY, summary)
+        run.write_summary(summary)
     return summary

@@ -23,8 +23,8 @@ import numpy as np
 import torch
 
 from fa_maddpg.config import TrainConfig
-from fa_maddpg.evaluate import evaluate_run
 from fa_maddpg.train import train
+from fa_maddpg.trainer import evaluate_run
 
 GOLDEN = Path(__file__).parent / "data" / "fa_maddpg_golden.json"
 #: An interrupted run (checkpoint format 1, replay buffer, log), written before the training machinery

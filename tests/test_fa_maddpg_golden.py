@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from fa_maddpg.common.evaluation import evaluate
 from fa_maddpg.config import TrainConfig
-from fa_maddpg.evaluate import evaluate
 from fa_maddpg.policy import load_policy
 
 sys.path.insert(0, str(Path(__file__).parent))

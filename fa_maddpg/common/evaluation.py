@@ -1,42 +1,44 @@
-"""Execution evaluation as in the paper's Section 4.2.2.
+"""Execution evaluation of a trained run, as in the paper's Section 4.2.2, and the statistics over seeds.
 
-All agents of both teams act with their trained actors, deterministically (no noise), in
-``crash_mode="freeze"`` (whatever mode they were trained in), from random initial positions, for a fixed
-budget of environment steps (paper: 50,000). Reported:
+All agents of both teams act with their trained policies, deterministically, in ``crash_mode="freeze"``
+(whatever mode they were trained in), from random initial positions, for a fixed budget of environment
+steps (paper: 50,000). :func:`evaluate` reports:
 
 - ``episodes``: episodes *completed* within the budget (the paper's "execution episodes"; the episode
   running when the budget ends is not counted);
 - ``average_reward``: mean over those episodes of the episode reward, the mean over all agents of each
-  agent's summed reward while alive (as in training, see :mod:`fa_maddpg.train`), and
+  agent's summed reward while alive (as in training, :mod:`fa_maddpg.common.episodes`), and
   ``defender_reward`` / ``attacker_reward`` within each team;
 - ``completion_rate``: fraction of episodes that end because an attacker hit the target or every
   attacker was intercepted (the paper's task completion), and the split into ``attackers_win``,
   ``defenders_win`` and ``timeout`` fractions;
 - ``episode_rewards``: the per-episode rewards in order (the paper's Figure 6).
 
-The evaluation worlds are seeded from ``eval_seed`` (by default ``10_000 + seed`` of the run), the same
-for every algorithm, so that the algorithms of one seed meet the same initial positions.
+:func:`evaluate_run` evaluates a run directory with its trainer's policy loader. The evaluation world is
+seeded from ``EVAL_SEED_OFFSET + seed`` of the run by default, the same for every algorithm, so that the
+algorithms of one seed meet the same initial positions.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from fa_maddpg.checkpoint import atomic_write_json, load_checkpoint
-from fa_maddpg.config import TrainConfig
-from fa_maddpg.policy import load_policy
-from odg_env import OUTCOMES, BatchedODG, ODGConfig
+from fa_maddpg.common.checkpoint import atomic_write_json, load_checkpoint
+from fa_maddpg.common.interface import RunConfig, Trainer
+from fa_maddpg.common.run_dir import EVAL
+from odg_env import OUTCOMES, BatchedODG, ODGConfig, evaluation
 
-EVAL = "eval.json"
 EVAL_SEED_OFFSET = 10_000
 
+#: A joint deterministic policy of every agent: ``(1, N, obs_dim) -> (1, N, 2)``.
 JointAct = Callable[[NDArray[np.float32]], NDArray[np.float32]]
 
 
@@ -48,6 +50,9 @@ def evaluate(act: JointAct, env_config: ODGConfig, steps: int = 50_000, seed: in
         env_config: The game; evaluated as given (use ``crash_mode="freeze"`` for the paper's protocol).
         steps: Environment step budget.
         seed: Seed of the evaluation world.
+
+    Raises:
+        ValueError: if ``steps < 1``.
     """
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
@@ -102,6 +107,7 @@ def evaluate(act: JointAct, env_config: ODGConfig, steps: int = 50_000, seed: in
 
 def evaluate_run(
     run_dir: str | os.PathLike[str],
+    trainer: Trainer[Any],
     steps: int | None = None,
     seed: int | None = None,
     crash_mode: str = "freeze",
@@ -111,18 +117,22 @@ def evaluate_run(
 
     Args:
         run_dir: Directory with ``checkpoint.pt``.
+        trainer: The trainer that wrote it (reads its config and loads its policy).
         steps: Step budget; ``None`` uses the run's ``eval_steps``.
-        seed: Evaluation seed; ``None`` uses ``10_000 + config.seed``.
+        seed: Evaluation seed; ``None`` uses ``EVAL_SEED_OFFSET + config.seed``.
         crash_mode: ``"freeze"`` (the paper's execution protocol) or ``"continue"``.
         write: Write ``eval.json`` (atomically).
+
+    Returns:
+        :func:`evaluate`'s result with ``algorithm``, ``scenario``, ``train_seed``, ``train_episodes`` and
+        ``complete`` of the run.
     """
     state = load_checkpoint(run_dir)
-    config = TrainConfig.from_dict(state["config"])
-    policy = load_policy(run_dir, team="all")
-    env_cfg = config.env_config(crash_mode=crash_mode)
+    config: RunConfig = trainer.config_from_dict(state["config"])
+    policy = trainer.load_policy(run_dir, "all")
     result = evaluate(
         policy.act,
-        env_cfg,
+        config.env_config(crash_mode=crash_mode),
         steps=config.eval_steps if steps is None else steps,
         seed=EVAL_SEED_OFFSET + config.seed if seed is None else seed,
     )
@@ -136,3 +146,19 @@ def evaluate_run(
     if write:
         atomic_write_json(Path(run_dir) / EVAL, result)
     return result
+
+
+def mean_ci(
+    values: Sequence[float], reps: int = 10_000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """Mean and percentile-bootstrap confidence interval of the mean (over seeds), NaNs dropped.
+
+    The interval is :func:`odg_env.evaluation.bootstrap_ci`'s; with fewer than two values it is NaN.
+    """
+    x = [float(v) for v in values if v == v]
+    if not x:
+        return math.nan, math.nan, math.nan
+    if len(x) == 1:
+        return x[0], math.nan, math.nan
+    lo, hi = evaluation.bootstrap_ci(x, reps=reps, confidence=level, seed=seed)
+    return float(np.mean(x)), lo, hi

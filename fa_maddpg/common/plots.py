@@ -8,12 +8,13 @@
 - :func:`plot_completion_rates`: Figure 7, completion rates per scenario and algorithm (mean over seeds,
   with the seeds as dots).
 
-Runs are found as ``<root>/<scenario>/<algorithm>/seed<k>/`` holding ``log.jsonl`` and ``eval.json``.
+Runs are found as ``<root>/<scenario>/<algorithm>/seed<k>/`` holding ``log.jsonl`` (or ``log.jsonl.gz``)
+and ``eval.json`` (:func:`fa_maddpg.common.run_dir.find_runs`). The figures need nothing of the trainer
+but these files; an algorithm missing from :data:`LABELS` is drawn under its own name.
 """
 
 from __future__ import annotations
 
-import gzip
 import json
 import os
 from pathlib import Path
@@ -26,25 +27,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
+from fa_maddpg.common.logs import has_log, read_log
+from fa_maddpg.common.run_dir import find_runs
 from odg_env.io import atomic_path
 
+#: Display names and colours of the project's algorithms, in the order the figures list them.
 LABELS = {"fa_maddpg": "FA-MADDPG", "maddpg": "MADDPG", "masked": "masked MADDPG"}
 COLORS = {"fa_maddpg": "tab:blue", "maddpg": "tab:red", "masked": "tab:green"}
 SCENARIO_ORDER = ("3v3", "3v4", "3v5", "4v3")
-
-
-def read_log(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Episode records of ``log.jsonl`` (or of its packed copy ``log.jsonl.gz``)."""
-    p = Path(path)
-    if not p.exists() and p.with_name(p.name + ".gz").exists():
-        with gzip.open(p.with_name(p.name + ".gz"), "rt", encoding="utf-8") as f:
-            return [json.loads(line) for line in f if line.strip()]
-    with open(p, encoding="utf-8") as f:
-        return [json.loads(line) for line in f if line.strip()]
-
-
-def has_log(d: Path) -> bool:
-    return (d / "log.jsonl").exists() or (d / "log.jsonl.gz").exists()
 
 
 def moving_average(x: NDArray[np.float64], window: int) -> NDArray[np.float64]:
@@ -56,15 +46,6 @@ def moving_average(x: NDArray[np.float64], window: int) -> NDArray[np.float64]:
     idx = np.arange(1, len(x) + 1)
     lo = np.maximum(idx - window, 0)
     return (c[idx] - c[lo]) / (idx - lo)
-
-
-def find_runs(root: str | os.PathLike[str]) -> dict[tuple[str, str], list[Path]]:
-    """``(scenario, algorithm) -> [run dirs]`` under ``root``."""
-    out: dict[tuple[str, str], list[Path]] = {}
-    for d in sorted(Path(root).glob("*/*/seed*")):
-        if d.is_dir():
-            out.setdefault((d.parent.parent.name, d.parent.name), []).append(d)
-    return out
 
 
 def _grid(scenarios: list[str]) -> tuple[plt.Figure, list[plt.Axes]]:
