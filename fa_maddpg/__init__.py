@@ -11,7 +11,7 @@ the crash mode they train in and in what they store (:mod:`fa_maddpg.buffer`):
 | `maddpg`    | `"continue"` | everything (the paper's "agents still run normally after a collision") |
 | `masked`    | `"freeze"`   | everything, frozen agents as a sentinel input, their losses masked    |
 
-All three are evaluated the same way, in ``"freeze"`` (:mod:`fa_maddpg.evaluate`).
+All three are evaluated the same way, in ``"freeze"`` (:mod:`fa_maddpg.common.evaluation`).
 
 Decisions the paper leaves open (each documented where it is made):
 
