@@ -6,7 +6,7 @@ Measures:
    torch thread): wall time, environment steps per second and gradient updates per second;
 2. one MADDPG update of every agent (critics, actors, targets; batch 1024), batched over agents
    (:func:`fa_maddpg.maddpg.update`) against the same math as a per-agent loop
-   (:func:`fa_maddpg.looped.looped_update`), and their ratio.
+   (``looped_update`` of ``tests/maddpg_looped.py``), and their ratio.
 
 Usage::
 
@@ -21,17 +21,21 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from fa_maddpg.config import TrainConfig
-from fa_maddpg.looped import LoopedMADDPG, looped_update
 from fa_maddpg.maddpg import MADDPG, TensorBatch, update
 from fa_maddpg.train import train
 from odg_env import ODGConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from maddpg_looped import LoopedMADDPG, looped_update
 
 
 def bench_update(scenario: str, batch_size: int, repeats: int, seed: int = 0) -> dict[str, object]:

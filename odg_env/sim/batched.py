@@ -276,10 +276,16 @@ class BatchedODG:
     def _selected(self, mask: ArrayLike | None, what: str) -> NDArray[np.intp]:
         if mask is None:
             return np.arange(self.num_worlds)
-        m = self.backend.to_numpy(mask) if not isinstance(mask, np.ndarray) and hasattr(mask, "device") else mask
+        m = (
+            self.backend.to_numpy(mask)
+            if not isinstance(mask, np.ndarray) and hasattr(mask, "device")
+            else mask
+        )
         m = np.asarray(m)
         if m.shape != (self.num_worlds,) or m.dtype != bool:
-            raise ValueError(f"{what} must be a bool array of shape ({self.num_worlds},), got {m.dtype} {m.shape}")
+            raise ValueError(
+                f"{what} must be a bool array of shape ({self.num_worlds},), got {m.dtype} {m.shape}"
+            )
         return np.flatnonzero(m)
 
     def reset(
@@ -367,7 +373,11 @@ class BatchedODG:
         on_device = not be.is_numpy and hasattr(actions, "device") and not isinstance(actions, np.ndarray)
         if on_device:
             a = actions
-            kind = "f" if a.dtype.is_floating_point else ("b" if a.dtype == xp.bool else ("c" if a.dtype.is_complex else "i"))
+            kind = (
+                "f"
+                if a.dtype.is_floating_point
+                else ("b" if a.dtype == xp.bool else ("c" if a.dtype.is_complex else "i"))
+            )
         else:
             a = np.asarray(actions)
             kind = a.dtype.kind

@@ -292,7 +292,6 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
 __all__ = [
     "RUNNING",
     "Touch",
-
     "contact_force",
     "detect_events",
     "forces",
