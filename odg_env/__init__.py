@@ -17,7 +17,6 @@ from typing import Any
 from odg_env import odg_v0
 from odg_env._moved import MOVED, import_moved
 from odg_env.config import PAIR_KINDS, PRESETS, ODGConfig
-from odg_env.core import BatchedODG, StepResult
 from odg_env.envs import registration as _registration  # noqa: F401  (registers the Gymnasium ids)
 from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
 from odg_env.envs.parallel import ODGParallelEnv, env, parallel_env, raw_env
@@ -30,8 +29,8 @@ from odg_env.eval.scripted import (
     ZeroPolicy,
     make_policy,
 )
-from odg_env.rules import OUTCOMES
-from odg_env.world import WorldView
+from odg_env.sim import BatchedODG, StepResult, WorldView
+from odg_env.sim.state import OUTCOMES
 
 __version__ = "0.1.0"
 

@@ -1,4 +1,4 @@
-"""The deprecation warning of the modules that moved into ``envs/``, ``eval/`` and ``render/``.
+"""The deprecation warning of the modules that moved into ``sim/``, ``envs/``, ``eval/`` and ``render/``.
 
 The old module paths (``odg_env.gym_env``, ``odg_env.policies``, ...) are kept as small shims that
 re-export the names from their new home and warn once, on import, with :func:`warn_moved`.
@@ -21,6 +21,11 @@ MOVED: dict[str, str] = {
     "evaluation": "odg_env.eval.stats, odg_env.eval.runner and odg_env.eval.leaderboard",
     "rendering": "odg_env.render.renderer",
     "gif": "odg_env.render.gif",
+    "core": "odg_env.sim.batched",
+    "rules": "odg_env.sim.state",
+    "world": "odg_env.sim.world",
+    "spawn": "odg_env.sim.spawn",
+    "observations": "odg_env.sim.state",
 }
 
 

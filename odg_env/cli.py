@@ -20,7 +20,7 @@ import numpy as np
 
 from odg_env.config import PRESETS
 from odg_env.envs.parallel import parallel_env
-from odg_env.rules import OUTCOMES
+from odg_env.sim.state import OUTCOMES
 
 
 def play(

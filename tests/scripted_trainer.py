@@ -25,7 +25,7 @@ from fa_maddpg.common.logs import EpisodeLog
 from fa_maddpg.common.run_dir import RunDir
 from fa_maddpg.common.seeding import seeds
 from odg_env import BatchedODG, ODGConfig, make_policy
-from odg_env.policy import Policy
+from odg_env.eval.policy import Policy
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ import pytest
 from numpy.typing import NDArray
 
 from odg_env import BatchedODG, ODGConfig
-from odg_env.core import StepResult
-from odg_env.rules import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING, TIMEOUT
+from odg_env.sim import StepResult
+from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING, TIMEOUT
 
 
 def placed(config, positions, target=(0.0, 0.0), velocities=None):
@@ -202,7 +202,7 @@ def test_spawn_is_overlap_free_and_inside_the_canvas(cfg):
     sim = BatchedODG(cfg, 512)
     sim.reset(seed=0)
     pos = np.concatenate([sim.target[:, None], sim.pos], axis=1)
-    radii = np.concatenate([[cfg.target_radius], sim.layout.radius])
+    radii = np.concatenate([[cfg.target_radius], sim.radius])
     gap = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
     min_gap = radii[:, None] + radii[None]
     off = ~np.eye(len(radii), dtype=bool)
@@ -279,7 +279,7 @@ def _fields(out: StepResult) -> list[NDArray[Any]]:
 
 
 def _generator_states(sim: BatchedODG) -> list[Mapping[str, Any]]:
-    return [rng.bit_generator.state for rng in sim.rngs]
+    return [sim.streams.state(k) for k in range(sim.num_worlds)]
 
 
 @pytest.mark.parametrize(
@@ -416,9 +416,9 @@ def test_set_state_refuses_bad_states():
     ],
 )
 def test_one_world_spawn_equals_the_batched_spawn(cfg):
-    from odg_env.spawn import spawn
+    from odg_env.sim.spawn import spawn
 
-    radii = BatchedODG(cfg, 1).layout.radius
+    radii = BatchedODG(cfg, 1).radius
     args = (radii, cfg.target_radius, cfg.target_position, cfg.random_target, cfg.canvas)
     for seed in range(40):
         one = spawn([np.random.default_rng(seed)], *args)

@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fa_maddpg.common.evaluation import evaluate
@@ -28,7 +29,11 @@ def test_short_runs_give_the_recorded_weights_logs_and_evaluations(tmp_path):
 
 
 def test_committed_policies_replay_their_recorded_evaluation():
-    """The seed-0 policies under results/runs play the first episodes of their eval.json again, exactly."""
+    """The seed-0 policies under results/runs play the first episodes of their eval.json again.
+
+    The same episodes (lengths and outcomes exactly), and returns to 1e-9: the simulator's sums may
+    round in another order than the one that recorded them (odg-env 0.1.0).
+    """
     runs = sorted(RESULTS.glob("*/*/seed0/policy.npz"))
     assert len(runs) == 12  # 4 scenarios x 3 algorithms
     for path in runs:
@@ -39,4 +44,4 @@ def test_committed_policies_replay_their_recorded_evaluation():
         got = evaluate(policy.act, config.env_config(crash_mode="freeze"), steps=300, seed=recorded["seed"])
         k = len(got["episode_rewards"])
         assert k > 5, d
-        assert got["episode_rewards"] == recorded["episode_rewards"][:k], d
+        np.testing.assert_allclose(got["episode_rewards"], recorded["episode_rewards"][:k], rtol=0, atol=1e-9)

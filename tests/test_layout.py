@@ -28,6 +28,11 @@ MOVED_NAMES: dict[str, tuple[str, str]] = {
     "evaluation": ("bootstrap_ci", "odg_env.eval.stats"),
     "rendering": ("Renderer", "odg_env.render.renderer"),
     "gif": ("save_episode_gif", "odg_env.render.gif"),
+    "core": ("BatchedODG", "odg_env.sim.batched"),
+    "rules": ("OUTCOMES", "odg_env.sim.state"),
+    "world": ("WorldView", "odg_env.sim.world"),
+    "spawn": ("spawn", "odg_env.sim.spawn"),
+    "observations": ("observation_order", "odg_env.sim.state"),
 }
 
 

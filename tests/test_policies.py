@@ -16,8 +16,9 @@ from odg_env.eval.scripted import (
     ZeroPolicy,
     make_policy,
 )
-from odg_env.observations import observe
-from odg_env.rules import ATTACKERS_WIN, DEFENDERS_WIN
+from odg_env.sim import State, observation_order
+from odg_env.sim.observations import observe
+from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN
 
 CONFIGS = [
     pytest.param({}, id="3v3"),
@@ -126,7 +127,7 @@ def test_parse_detects_frozen_agents(alive_flags: bool, team: Team) -> None:
     obs = sim.reset(seed=5)
     defenders, attackers = InterceptDefenders(config), HeadForTargetAttackers(config)
     nd, r = config.n_defenders, rows(config, team)
-    order = sim.layout.obs_order[r]  # (n_team, N - 1) global indices of the others
+    order = observation_order(nd, config.n_attackers)[r]  # (n_team, N - 1) global indices of the others
     k = policy.n_team - 1
     seen_frozen = 0
     for _ in range(config.max_cycles):
@@ -146,11 +147,15 @@ def one_world_obs(config: ODGConfig, team: Team, positions: list[tuple[float, fl
     sim = BatchedODG(config, num_worlds=1)
     pos = np.asarray(positions, dtype=np.float64)[None]
     vel = np.zeros_like(pos)
-    lay = sim.layout
-    obs = observe(
-        pos, vel, np.ones((1, len(positions)), bool), np.zeros((1, 2)), lay.obs_order, lay.sentinel, False
+    state = State(
+        pos=pos,
+        vel=vel,
+        alive=np.ones((1, len(positions)), bool),
+        target=np.zeros((1, 2)),
+        steps=np.zeros(1, np.int64),
+        outcome=np.zeros(1, np.int8),
     )
-    return obs[:, rows(config, team)]
+    return observe(sim.params, state)[:, rows(config, team)]
 
 
 def test_attacker_with_a_free_path_flies_straight_at_the_target() -> None:

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 import odg_env
 from odg_env import BatchedODG, ODGConfig
+from odg_env.sim import observation_order
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -36,7 +37,7 @@ def test_batched_invariants(config, seed, scale):
     sim = BatchedODG(config, b)
     sim.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    order = sim.layout.obs_order
+    order = observation_order(config.n_defenders, config.n_attackers)
     for _ in range(60):
         alive_before = sim.alive.copy()
         pos_before = sim.pos.copy()

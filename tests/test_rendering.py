@@ -16,7 +16,7 @@ from pettingzoo.test import render_test
 import odg_env
 from odg_env.config import ODGConfig
 from odg_env.render.renderer import COLORS, Renderer
-from odg_env.world import WorldView
+from odg_env.sim import WorldView
 
 CONFIG = ODGConfig(n_defenders=2, n_attackers=2, max_cycles=30)
 

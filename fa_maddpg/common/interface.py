@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Generic, Protocol, TypeVar
 
 from odg_env import ODGConfig
-from odg_env.policy import Policy
+from odg_env.eval.policy import Policy
 
 
 class RunConfig(Protocol):

@@ -17,11 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig, make_config
-from odg_env.core import BatchedODG
 from odg_env.eval.policy import Policy, PolicySpec, Team, check_team, other_team, resolve_policy, team_rows
 from odg_env.eval.scripted import team_sizes
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
-from odg_env.world import WorldView
+from odg_env.sim import BatchedODG, WorldView
 
 #: ``spawn_key`` of the opponent's seed sequence: keeps its stream apart from the worlds'
 #: (``SeedSequence(seed)``).

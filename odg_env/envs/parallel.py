@@ -158,10 +158,10 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from odg_env.config import ODGConfig, make_config
-from odg_env.core import BatchedODG
 from odg_env.envs._common import OneWorldShell, check_render_mode
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
-from odg_env.rules import OUTCOMES, RUNNING
+from odg_env.sim import BatchedODG
+from odg_env.sim.state import OUTCOMES, RUNNING
 
 AgentID = str
 #: What ``ParallelEnv.step`` returns: observations, rewards, terminations, truncations, infos.

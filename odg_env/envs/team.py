@@ -27,11 +27,11 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.core import BatchedODG
 from odg_env.envs._common import OneWorldShell, TeamShell, check_team_actions, reseed_opponent
 from odg_env.eval.policy import PolicySpec, check_policy_output
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
-from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
+from odg_env.sim import BatchedODG
+from odg_env.sim.state import OUTCOMES, RUNNING, TIMEOUT
 
 
 class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -145,8 +145,7 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         # The world draws its spawns from the env's own generator: one stream per env.
-        self.sim.rngs[0] = self.np_random
-        self._full_obs = self.sim.reset()
+        self._full_obs = self.sim.reset(generators=[self.np_random])
         reseed_opponent(self.opponent, seed)
         self._obs = self._full_obs[0, self._mine].copy()
         if self.render_mode == "human":

@@ -30,12 +30,11 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.core import BatchedODG
 from odg_env.envs._common import TeamShell, check_team_actions, reseed_opponent
 from odg_env.eval.policy import PolicySpec, check_policy_output
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
-from odg_env.rules import OUTCOMES, RUNNING, TIMEOUT
-from odg_env.world import WorldView
+from odg_env.sim import BatchedODG, WorldView
+from odg_env.sim.state import OUTCOMES, RUNNING, TIMEOUT
 
 _OUTCOME_NAMES = np.asarray(OUTCOMES, dtype=object)
 

@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from odg_env.config import ODGConfig, make_config
-from odg_env.core import BatchedODG
 from odg_env.eval.policy import PolicySpec, check_policy_output, resolve_policy
 from odg_env.eval.stats import Estimate
-from odg_env.rules import OUTCOMES
+from odg_env.sim import BatchedODG
+from odg_env.sim.state import OUTCOMES
 
 
 @dataclass

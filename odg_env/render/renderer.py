@@ -1,6 +1,6 @@
 """Top-down pygame rendering of one ODG world.
 
-:class:`Renderer` draws a :class:`~odg_env.world.WorldView` with a fixed camera:
+:class:`Renderer` draws a :class:`~odg_env.sim.world.WorldView` with a fixed camera:
 
 - the picture is ``size`` x ``size`` pixels: a status band at the top, a legend band at the bottom, and
   between them the square viewport (outlined) showing ``[-view, view]^2`` with
@@ -33,7 +33,7 @@ from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.world import WorldView
+from odg_env.sim import WorldView
 
 RENDER_MODES: tuple[str, ...] = ("human", "rgb_array")
 

@@ -358,7 +358,7 @@ class BatchedODG:
         )
 
     # ------------------------------------------------------------------ step
-    def check_actions(self, actions: ArrayLike, active: NDArray[np.bool_] | None = None) -> Array:
+    def check_actions(self, actions: Any, active: NDArray[np.bool_] | None = None) -> Array:
         """Validate ``(B, N, 2)`` actions: right shape, real numbers, finite (in the worlds ``active``).
 
         Returns:
@@ -370,6 +370,7 @@ class BatchedODG:
         """
         be, xp = self.backend, self.backend.xp
         shape = (self.num_worlds, self.n_agents, 2)
+        a: Any
         on_device = not be.is_numpy and hasattr(actions, "device") and not isinstance(actions, np.ndarray)
         if on_device:
             a = actions
@@ -384,7 +385,7 @@ class BatchedODG:
         if tuple(a.shape) != shape:
             raise ValueError(f"actions must have shape {shape}, got {tuple(a.shape)}")
         if kind not in "fiu":
-            raise TypeError(f"actions must be real numbers, got dtype {a.dtype}")
+            raise TypeError(f"actions must be numeric (real numbers), got dtype {a.dtype}")
         a = be.asarray(a)
         finite = xp.isfinite(a)
         if active is not None:

@@ -60,6 +60,23 @@ def norm(xp: Any, v: Array) -> Array:
     return xp.sqrt(v[0] * v[0] + v[1] * v[1])
 
 
+def ordered_sum(x: Array, axis: int) -> Array:
+    """The sum over ``axis``, term after term in index order.
+
+    Library reductions pick their summation order from the shape and memory layout (numpy sums a
+    contiguous run of 8 or more pairwise), so ``xp.sum`` could round world ``k`` of a batch differently
+    from the same world alone; a fixed order keeps every world's result independent of the batch size
+    and the backend.
+    """
+    index: list[Any] = [slice(None)] * x.ndim
+    index[axis] = 0
+    total = x[tuple(index)]
+    for k in range(1, x.shape[axis]):
+        index[axis] = k
+        total = total + x[tuple(index)]
+    return total
+
+
 def world_last(xp: Any, a: Array) -> Array:
     """``(B, N, 2)`` to ``(2, N, B)``, ``(B, N)`` to ``(N, B)``, ``(B, 2)`` to ``(2, B)``, and back (views)."""
     return xp.permute_dims(a, tuple(range(a.ndim - 1, -1, -1)))
@@ -126,7 +143,7 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
     on = p.push_valid & alive & partners(xp, in_play, p.push, k)
     push = contact_force(p, delta, norm(xp, delta), p.push_dist, on)
-    return xp.clip(actions, -1.0, 1.0) * p.max_force + xp.sum(push, axis=1)
+    return xp.clip(actions, -1.0, 1.0) * p.max_force + ordered_sum(push, axis=1)
 
 
 def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> tuple[Array, Array]:
@@ -219,13 +236,13 @@ def rewards(p: Params, touch: Touch, target_dist: Array, alive: Array, events: E
     r_def = (
         nearest
         - c.defender_target_penalty * xp.astype(any_hit, fdt)
-        - xp.sum(xp.where(touch.opponent, touch.dist, 0.0), axis=0)
+        - ordered_sum(xp.where(touch.opponent, touch.dist, 0.0), axis=0)
         - c.defender_collision_penalty * xp.astype(events.defender_hit, fdt)
     )
     if c.shared_defender_reward:
         def0 = alive & ~is_att
         n_def = xp.sum(xp.astype(def0, fdt), axis=0)
-        total = xp.sum(xp.where(def0, r_def, 0.0), axis=0)
+        total = ordered_sum(xp.where(def0, r_def, 0.0), axis=0)
         r_def = xp.broadcast_to(total / xp.clip(n_def, min=1.0), r_def.shape)
     return xp.where(alive, xp.where(is_att, r_att, r_def), 0.0)
 
@@ -297,6 +314,7 @@ __all__ = [
     "forces",
     "integrate",
     "norm",
+    "ordered_sum",
     "outcome",
     "partners",
     "rewards",

@@ -27,9 +27,9 @@ MAX_BLOCKS = 10_000
 class RandomSource(Protocol):
     """What :func:`spawn` draws from (a :class:`numpy.random.Generator` is one)."""
 
-    def random(self, size: Any = None, out: NDArray[np.float64] | None = None) -> Any: ...
+    def random(self, *args: Any, **kwargs: Any) -> Any: ...
 
-    def uniform(self, low: float, high: float, size: Any) -> Any: ...
+    def uniform(self, *args: Any, **kwargs: Any) -> Any: ...
 
 
 class WorldStreams:
@@ -76,7 +76,7 @@ class WorldStreams:
             raise ValueError(f"generator state of world {k} must be a PCG64 state, got {name!r}")
         bit_generator = np.random.PCG64()
         try:
-            bit_generator.state = state
+            bit_generator.state = state  # type: ignore[assignment]
         except (TypeError, ValueError, KeyError) as err:
             raise ValueError(f"generator state of world {k} is not a valid PCG64 state: {err}") from err
         self._generators[k] = np.random.Generator(bit_generator)
