@@ -131,11 +131,40 @@ def _compare_step(out: Any, k: int, ref: RefStep, where: str) -> None:
             _close(f"obs[{i}]", obs, out.obs[k, i], OBS_ATOL, where)
 
 
-def run_batched_parity(config: ODGConfig, seed: int, n_steps: int, num_worlds: int = NUM_WORLDS) -> Counts:
+class _HostView:
+    """A simulator whose arrays are read back to the host as numpy (for the torch backend)."""
+
+    def __init__(self, sim: BatchedODG) -> None:
+        self.sim = sim
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self.sim, name)
+        return (
+            self.sim.backend.to_numpy(value)
+            if name in ("pos", "vel", "alive", "target", "steps", "outcome")
+            else value
+        )
+
+    def state(self) -> NDArray[np.float32]:
+        return self.sim.backend.to_numpy(self.sim.state())
+
+
+def _host_result(sim: BatchedODG, out: Any) -> Any:
+    host = sim.backend.to_numpy
+    events = type(out.events)(*(host(e) for e in out.events))
+    return type(out)(*(events if f is out.events else host(f) for f in out))
+
+
+def run_batched_parity(
+    config: ODGConfig, seed: int, n_steps: int, num_worlds: int = NUM_WORLDS, backend: str = "numpy"
+) -> Counts:
     """Step ``BatchedODG`` and one reference world per batch entry with the same actions; compare all."""
     counts = Counts()
-    sim = BatchedODG(config, num_worlds=num_worlds)
-    obs = sim.reset(seed=seed)
+    core = BatchedODG(
+        config, num_worlds=num_worlds, backend=backend, dtype="float64" if backend == "torch" else None
+    )
+    sim: Any = _HostView(core)
+    obs = core.backend.to_numpy(core.reset(seed=seed))
     rng = np.random.default_rng(10_000 + seed)
 
     def fresh(k: int, obs: NDArray[np.float32], where: str) -> ReferenceWorld:
@@ -151,7 +180,7 @@ def run_batched_parity(config: ODGConfig, seed: int, n_steps: int, num_worlds: i
         actions = rng.uniform(-1.0, 1.0, (num_worlds, config.n_agents, 2))
         wild = rng.random(actions.shape) < 0.2
         actions[wild] *= 3.0
-        out = sim.step(actions)
+        out = _host_result(core, core.step(actions))
         state = sim.state()
         for k in range(num_worlds):
             where = f"seed={seed} world={k} step={t} (episode step {refs[k].steps + 1})"
@@ -162,7 +191,7 @@ def run_batched_parity(config: ODGConfig, seed: int, n_steps: int, num_worlds: i
         done = np.asarray(sim.done, dtype=bool).copy()
         _close("done", [r.done for r in refs], done, 0.0, f"seed={seed} step={t}")
         if done.any():
-            obs = sim.reset(mask=done)
+            obs = core.backend.to_numpy(core.reset(mask=done))
             for k in np.flatnonzero(done).tolist():
                 refs[k] = fresh(k, obs, f"seed={seed} world={k} reset after step {t}")
             for k in np.flatnonzero(~done).tolist():
@@ -283,12 +312,17 @@ CASES: list[tuple[str, dict[str, Any], set[str]]] = [
 ]
 
 
+BACKENDS = ["numpy", pytest.param("torch", marks=pytest.mark.torch)]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize(("kwargs", "expect"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_batched_matches_reference(kwargs: dict[str, Any], expect: set[str]) -> None:
+def test_batched_matches_reference(kwargs: dict[str, Any], expect: set[str], backend: str) -> None:
+    """The numpy backend, and the torch backend in float64, against the reference (1e-9, same events)."""
     config = ODGConfig.from_kwargs(**kwargs)
     counts = Counts()
     for seed in (0, 101):
-        counts += run_batched_parity(config, seed, n_steps=40)
+        counts += run_batched_parity(config, seed, n_steps=40, backend=backend)
     assert counts.episodes >= NUM_WORLDS, counts
     assert counts.clipped_actions > 0, counts
     for name in expect:

@@ -10,6 +10,7 @@ torch is reached through ``array_api_compat.torch``, the small pure-Python adapt
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, Literal
 
 import numpy as np
@@ -53,6 +54,28 @@ class Backend:
         return a.detach().cpu().numpy()  # type: ignore[no-any-return]
 
 
+def _numpy_namespace() -> SimpleNamespace:
+    """numpy's array-API namespace with its cheapest spellings of some of the calls the kernels make.
+
+    numpy (>= 2) implements the standard in its main namespace, but several of those functions are
+    Python wrappers around a method or a ufunc that cost a few microseconds a call; on the small arrays
+    of a single world (``B = 1``) that overhead is much of a step. Each override computes exactly what
+    the standard function does; every other name is numpy's own (copied once, so a lookup is cheap).
+    """
+    ns = SimpleNamespace(**{k: getattr(np, k) for k in dir(np) if not k.startswith("_")})
+    ns.any = lambda x, axis=None: np.logical_or.reduce(x, axis=axis)
+    ns.min = lambda x, axis=None: np.minimum.reduce(x, axis=axis)
+    ns.reshape = lambda x, shape: x.reshape(shape)
+    ns.permute_dims = lambda x, axes: x.transpose(axes)
+    ns.take = lambda x, indices, axis=None: x.take(indices, axis=axis)
+    ns.astype = lambda x, dtype, copy=True: x.astype(dtype, copy=copy)
+    ns.concat = lambda arrays, axis=0: np.concatenate(arrays, axis=axis)
+    return ns
+
+
+NUMPY = _numpy_namespace()
+
+
 def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None = None) -> Backend:
     """Resolve a backend name, device and dtype, refusing bad values with a clear error.
 
@@ -82,7 +105,7 @@ def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None =
             raise ValueError(f"the numpy backend runs on the CPU only, got device={device!r}")
         if dtype not in (None, "float64"):
             raise ValueError(f"the numpy backend computes in float64, got dtype={dtype!r}")
-        return Backend("numpy", np, "cpu", np.float64)
+        return Backend("numpy", NUMPY, "cpu", np.float64)
     try:
         import torch
         from array_api_compat import torch as xp_torch

@@ -143,7 +143,8 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
     on = p.push_valid & alive & partners(xp, in_play, p.push, k)
     push = contact_force(p, delta, norm(xp, delta), p.push_dist, on)
-    return xp.clip(actions, -1.0, 1.0) * p.max_force + ordered_sum(push, axis=1)
+    clipped = xp.minimum(xp.maximum(actions, -1.0), 1.0)
+    return clipped * p.max_force + ordered_sum(push, axis=1)
 
 
 def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> tuple[Array, Array]:
@@ -159,7 +160,7 @@ def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> 
     c = p.config
     new_vel = vel * (1.0 - c.damping) + force * p.inv_mass_dt
     speed = norm(xp, new_vel)
-    new_vel = new_vel * xp.clip(p.max_speed / xp.where(speed > 0.0, speed, xp.inf), max=1.0)
+    new_vel = new_vel * xp.minimum(p.max_speed / xp.where(speed > 0.0, speed, xp.inf), 1.0)
     return xp.where(alive, pos + new_vel * c.dt, pos), xp.where(alive, new_vel, vel)
 
 
@@ -214,37 +215,33 @@ def rewards(p: Params, touch: Touch, target_dist: Array, alive: Array, events: E
     """The paper's equations (5), (6) and (7): ``(N, B)`` rewards, 0 for agents frozen before the step.
 
     ``j`` runs over the opponents alive at the start of the step; a minimum or sum over no live
-    opponent contributes 0; each collision term is paid once per step.
+    opponent contributes 0; each collision term is paid once per step. Defenders are the agents
+    ``[:n_defenders]``, attackers the rest.
     """
     xp = p.backend.xp
     c = p.config
-    fdt = p.backend.float_dtype
-    is_att = p.is_attacker
+    d, a = slice(0, c.n_defenders), slice(c.n_defenders, None)
     # Attackers: -d(i, target) + min_j d(i, defender_j) + hit bonus - interception penalty.
-    to_def = xp.min(xp.where(touch.opponent, touch.dist, xp.inf), axis=0)
-    to_def = xp.where(to_def < xp.inf, to_def, 0.0)
+    to_def = xp.min(xp.where(touch.opponent[:, a], touch.dist[:, a], xp.inf), axis=0)
     r_att = (
-        to_def
-        - target_dist
-        + c.target_hit_reward * xp.astype(events.hit_target, fdt)
-        - c.intercept_penalty * xp.astype(events.intercepted, fdt)
+        xp.where(to_def < xp.inf, to_def, 0.0)
+        - target_dist[a]
+        + xp.where(events.hit_target[a], c.target_hit_reward, 0.0)
+        - xp.where(events.intercepted[a], c.intercept_penalty, 0.0)
     )
     # Defenders: min_j d(target, attacker_j) - target penalty - sum_j d(i, attacker_j) - collision.
-    nearest = xp.min(xp.where(alive & is_att, target_dist, xp.inf), axis=0)
-    nearest = xp.where(nearest < xp.inf, nearest, 0.0)
-    any_hit = xp.any(events.hit_target, axis=0)
+    nearest = xp.min(xp.where(alive[a], target_dist[a], xp.inf), axis=0)
     r_def = (
-        nearest
-        - c.defender_target_penalty * xp.astype(any_hit, fdt)
-        - ordered_sum(xp.where(touch.opponent, touch.dist, 0.0), axis=0)
-        - c.defender_collision_penalty * xp.astype(events.defender_hit, fdt)
+        xp.where(nearest < xp.inf, nearest, 0.0)
+        - xp.where(xp.any(events.hit_target[a], axis=0), c.defender_target_penalty, 0.0)
+        - ordered_sum(xp.where(touch.opponent[:, d], touch.dist[:, d], 0.0), axis=0)
+        - xp.where(events.defender_hit[d], c.defender_collision_penalty, 0.0)
     )
-    if c.shared_defender_reward:
-        def0 = alive & ~is_att
-        n_def = xp.sum(xp.astype(def0, fdt), axis=0)
-        total = ordered_sum(xp.where(def0, r_def, 0.0), axis=0)
-        r_def = xp.broadcast_to(total / xp.clip(n_def, min=1.0), r_def.shape)
-    return xp.where(alive, xp.where(is_att, r_att, r_def), 0.0)
+    if c.shared_defender_reward:  # eq. (7): the mean over the defenders alive at the start
+        live = alive[d]
+        n_live = xp.sum(xp.astype(live, p.backend.float_dtype), axis=0)  # an exact count
+        r_def = xp.where(live, ordered_sum(xp.where(live, r_def, 0.0), axis=0) / xp.maximum(n_live, 1.0), 0.0)
+    return xp.where(alive, xp.concat([r_def, r_att], axis=0), 0.0)
 
 
 def outcome(p: Params, events: Events, alive: Array, steps: Array) -> Array:

@@ -1,0 +1,171 @@
+"""The numpy and torch backends of the simulator: one kernel source, the same game.
+
+torch in float64 is checked against the per-agent reference in ``test_parity.py`` (1e-9, identical
+events). Here: torch float32 (the fast default on GPUs) against numpy float64 with a tolerance and a
+bound on event mismatches, tensors in and out, and the backend's bad-input errors. The memory estimate
+is backend-independent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from odg_env import BatchedODG, ODGConfig
+from odg_env.sim import estimate_memory
+
+torch = pytest.importorskip("torch")
+pytestmark = pytest.mark.torch
+
+#: float32 tolerances for one step from a float64 state: positions and velocities are O(1) with a float32
+#: ulp of 1.2e-7; a step does a few dozen operations, and the soft contact force amplifies a position
+#: error by up to ``contact_force / contact_margin * dt**2 = 1e3`` near contact.
+F32_STATE_ATOL = 1e-4
+F32_REWARD_ATOL = 1e-4
+F32_OBS_ATOL = 1e-4
+#: A float32 step decides a contact, a hit or a crash differently from float64 only when a distance lies
+#: within about 1e-6 of its threshold; at the density of these games that is far below one event in
+#: 10,000 agent-steps. The bound leaves a margin of 10x.
+F32_EVENT_MISMATCH_RATE = 1e-3
+
+
+def _sync_from(dst: BatchedODG, src: BatchedODG) -> None:
+    """Put ``src``'s state (positions, alive flags, counters, streams) into ``dst``."""
+    dst.set_state(src.get_state())
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"preset": "3v3"},
+        {"preset": "3v5", "agent_radius": 0.15, "target_radius": 0.2, "max_cycles": 15},
+        {"n_defenders": 4, "n_attackers": 4, "crash_mode": "continue", "alive_flags": True},
+    ],
+    ids=["3v3", "3v5-busy", "4v4-continue"],
+)
+def test_float32_tracks_float64_step_by_step(kwargs: dict) -> None:
+    """From the same state, one float32 step agrees with float64 within the stated tolerances."""
+    config = ODGConfig.from_kwargs(**kwargs)
+    b, n = 64, config.n_agents
+    ref = BatchedODG(config, b)
+    f32 = BatchedODG(config, b, backend="torch", dtype="float32")
+    ref.reset(seed=3)
+    rng = np.random.default_rng(0)
+    mismatches = agent_steps = events = 0
+    for _ in range(200):
+        _sync_from(f32, ref)
+        actions = rng.uniform(-1.5, 1.5, (b, n, 2))
+        want = ref.step(actions)
+        got = f32.step(torch.from_numpy(actions).to(torch.float32))
+        assert got.obs.dtype == torch.float32 and got.rewards.dtype == torch.float32
+        np.testing.assert_allclose(f32.pos.numpy(), ref.pos, rtol=0, atol=F32_STATE_ATOL)
+        np.testing.assert_allclose(f32.vel.numpy(), ref.vel, rtol=0, atol=F32_STATE_ATOL)
+        np.testing.assert_allclose(got.rewards.numpy(), want.rewards, rtol=0, atol=F32_REWARD_ATOL)
+        np.testing.assert_allclose(got.obs.numpy(), want.obs, rtol=0, atol=F32_OBS_ATOL)
+        flags_got = [got.terminated, got.truncated, *got.events[1:]]
+        flags_want = [want.terminated, want.truncated, *want.events[1:]]
+        mismatches += sum(int((g.numpy() != w).sum()) for g, w in zip(flags_got, flags_want, strict=True))
+        agent_steps += b * n
+        events += int(want.events.contacts.sum() + want.events.hit_target.sum())
+        done = ref.done
+        if done.any():
+            ref.reset(mask=done)
+    assert events > 0  # the comparison saw contacts or hits
+    assert mismatches <= F32_EVENT_MISMATCH_RATE * agent_steps, (mismatches, agent_steps)
+
+
+def test_torch_takes_and_returns_tensors_on_its_device() -> None:
+    sim = BatchedODG(ODGConfig(), 8, backend="torch")
+    obs = sim.reset(seed=0)
+    assert isinstance(obs, torch.Tensor) and obs.device.type == "cpu" and obs.dtype == torch.float32
+    assert sim.pos.dtype == torch.float64  # float64 by default on the CPU
+    out = sim.step(torch.zeros(8, 6, 2))
+    for field in (out.obs, out.rewards, out.terminated, out.truncated, out.acted, out.outcome, *out.events):
+        assert isinstance(field, torch.Tensor)
+    np_sim = BatchedODG(ODGConfig(), 8)
+    np_sim.reset(seed=0)
+    np_out = np_sim.step(np.zeros((8, 6, 2)))
+    np.testing.assert_allclose(out.rewards.numpy(), np_out.rewards, rtol=0, atol=1e-12)
+    # A device mask resets like a host one.
+    sim.reset(mask=torch.tensor([True] + [False] * 7))
+    assert sim.done.tolist() == [False] * 8
+
+
+def test_world_k_plays_the_same_episode_on_either_backend() -> None:
+    config = ODGConfig.from_kwargs(preset="3v4", random_target=True)
+    a, b = BatchedODG(config, 5), BatchedODG(config, 5, backend="torch")
+    np.testing.assert_array_equal(a.reset(seed=9), b.reset(seed=9).numpy())
+    np.testing.assert_array_equal(a.target, b.target.numpy())
+    rng = np.random.default_rng(1)
+    ended = 0
+    for _ in range(60):
+        act = rng.uniform(-1, 1, (5, config.n_agents, 2))
+        np.testing.assert_array_equal(a.step(act).outcome, b.step(torch.from_numpy(act)).outcome.numpy())
+        np.testing.assert_allclose(a.pos, b.pos.numpy(), rtol=0, atol=1e-9)
+        done = a.done
+        assert done.tolist() == b.done.tolist()
+        if done.any():
+            ended += int(done.sum())
+            np.testing.assert_array_equal(a.reset(mask=done), b.reset(mask=done).numpy())
+    assert ended > 5
+
+
+def test_torch_rejects_bad_actions_clearly() -> None:
+    sim = BatchedODG(ODGConfig(), 2, backend="torch")
+    sim.reset(seed=0)
+    bad = torch.zeros(2, 6, 2)
+    bad[1, 4, 0] = float("nan")
+    with pytest.raises(ValueError, match="attacker_1 in world 1 is not finite"):
+        sim.step(bad)
+    with pytest.raises(TypeError, match="numeric"):
+        sim.step(torch.zeros(2, 6, 2, dtype=torch.bool))
+    with pytest.raises(TypeError, match="numeric"):
+        sim.step(torch.zeros(2, 6, 2, dtype=torch.complex64))
+    with pytest.raises(ValueError, match="shape"):
+        sim.step(torch.zeros(2, 6, 3))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"backend": "jax"}, ValueError, "backend must be one of"),
+        ({"backend": 3}, TypeError, "backend must be a string"),
+        ({"backend": "numpy", "device": "cuda"}, ValueError, "numpy backend runs on the CPU"),
+        ({"backend": "numpy", "dtype": "float32"}, ValueError, "numpy backend computes in float64"),
+        ({"backend": "torch", "dtype": "float16"}, ValueError, "dtype must be one of"),
+        ({"backend": "torch", "device": "tpu:0"}, ValueError, "device"),
+    ],
+)
+def test_bad_backend_arguments(kwargs: dict, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        BatchedODG(ODGConfig(), 2, **kwargs)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error raised without CUDA")
+def test_cuda_without_cuda_is_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="CUDA"):
+        BatchedODG(ODGConfig(), 2, backend="torch", device="cuda")
+
+
+def test_memory_estimate_refuses_impossible_batches_at_once() -> None:
+    need = estimate_memory(ODGConfig(), 10**8)
+    assert need > 100 * 2**30  # well over what any test machine has
+    with pytest.raises(ValueError, match=r"num_worlds=100000000 of a 3v3 game needs about .* GiB"):
+        BatchedODG(ODGConfig(), 10**8)
+
+
+def test_memory_estimate_bounds_the_measured_peak() -> None:
+    """The estimate is an upper bound of what a reset and a few steps allocate (tracemalloc)."""
+    import tracemalloc
+
+    config = ODGConfig(n_defenders=10, n_attackers=10)
+    b = 2048
+    tracemalloc.start()
+    sim = BatchedODG(config, b)
+    sim.reset(seed=0)
+    for _ in range(3):
+        sim.step(np.zeros((b, config.n_agents, 2)))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    est = estimate_memory(config, b)
+    assert peak <= est <= 8 * peak, (peak, est)
