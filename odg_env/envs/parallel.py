@@ -229,22 +229,27 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         live = self.agents
         index = self._index
+        # Fast path for well-formed input; anything unusual goes through _fill_actions (outside the
+        # except block, so an error is reported alone), which raises the precise error.
+        batch = None
         try:
-            # Fast path for well-formed input; anything unusual goes through _fill_actions, which
-            # raises the precise error.
-            if not isinstance(actions, dict) or len(actions) != len(live):
-                raise ValueError
-            arr = np.asarray([actions[a] for a in live], dtype=np.float64)
-            # (math.isfinite over a list is cheaper than np.isfinite(...).all() for a dozen values.)
-            if arr.shape != (len(live), 2) or not all(map(math.isfinite, arr.ravel().tolist())):
-                raise ValueError
-            if live == self.possible_agents:  # everyone alive, in global order: arr is the batch
-                batch = arr.reshape(self._actions.shape)
-            else:  # frozen agents' actions are zeros (the simulator ignores them)
-                batch = self._actions
-                batch.fill(0.0)
-                batch[0, [index[a] for a in live]] = arr
+            if isinstance(actions, dict) and len(actions) == len(live):
+                arr = np.asarray([actions[a] for a in live])
+                # (math.isfinite over a list is cheaper than np.isfinite(...).all() for a dozen values.)
+                if (
+                    arr.dtype.kind in "fiu"
+                    and arr.shape == (len(live), 2)
+                    and all(map(math.isfinite, arr.ravel().tolist()))
+                ):
+                    if live == self.possible_agents:  # everyone alive, in global order: arr is the batch
+                        batch = arr.reshape(self._actions.shape)
+                    else:  # frozen agents' actions are zeros (the simulator ignores them)
+                        batch = self._actions
+                        batch.fill(0.0)
+                        batch[0, [index[a] for a in live]] = arr
         except (KeyError, TypeError, ValueError):
+            batch = None
+        if batch is None:
             self._actions.fill(0.0)
             self._fill_actions(actions)
             batch = self._actions
@@ -304,9 +309,12 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             raise ValueError(f"actions given for agents that are not live: {extra}{why}")
         for a in self.agents:
             try:
-                act = np.asarray(actions[a], dtype=np.float64)
-            except (TypeError, ValueError) as err:
-                raise TypeError(f"action of {a} must be numeric, got {actions[a]!r}") from err
+                act = np.asarray(actions[a])
+            except (TypeError, ValueError):
+                act = np.asarray(None)
+            if act.dtype.kind not in "fiu":  # bools, strings, complex, objects
+                raise TypeError(f"action of {a} must be real numbers, got {actions[a]!r}")
+            act = act.astype(np.float64)
             if act.shape != (2,):
                 raise ValueError(f"action of {a} must have shape (2,), got shape {act.shape}")
             if not np.isfinite(act).all():
