@@ -47,6 +47,12 @@ class Backend:
         """``values`` as an array of this backend on its device (``float_dtype`` unless ``dtype``)."""
         return self.xp.asarray(values, dtype=self.float_dtype if dtype is None else dtype, device=self.device)
 
+    def contiguous(self, a: Array) -> Array:
+        """``a`` laid out in C order (a copy only if it is not already)."""
+        if self.is_numpy:
+            return np.ascontiguousarray(a)
+        return a.contiguous()
+
     def to_numpy(self, a: Array) -> np.ndarray:
         """A host numpy copy-or-view of ``a`` (a device-to-host copy for a CUDA tensor)."""
         if self.is_numpy:

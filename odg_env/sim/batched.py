@@ -362,7 +362,8 @@ class BatchedODG:
         """Validate ``(B, N, 2)`` actions: right shape, real numbers, finite (in the worlds ``active``).
 
         Returns:
-            The actions as an array of the backend's float dtype (not yet clipped).
+            The actions as a ``(B, N, 2)`` array of the backend's float dtype (not yet clipped; laid out
+            world-last in memory, as the kernels read them).
 
         Raises:
             ValueError: a wrong shape, or a NaN or infinite action (naming the agent and world).
@@ -396,7 +397,8 @@ class BatchedODG:
             value = be.to_numpy(a[world, agent]).tolist()
             name = self.config.agent_names[agent]
             raise ValueError(f"action of {name} in world {world} is not finite: {value}")
-        return a
+        # The kernels read the actions world-last, (2, N, B): lay them out so in memory, once.
+        return kernels.world_last(xp, be.contiguous(kernels.world_last(xp, a)))
 
     def step(self, actions: ArrayLike, active: ArrayLike | None = None) -> StepResult:
         """Advance every world (or the worlds selected by ``active``) by one step.
