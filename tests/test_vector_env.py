@@ -220,3 +220,128 @@ def test_world_is_a_property_with_one_view_per_sub_env() -> None:
         np.testing.assert_array_equal(view.alive, scalar.world.alive)
         assert view.step == scalar.world.step == 1
     assert not views[0].positions.flags.writeable
+
+
+# ---------------------------------------------------------------------- the torch backend
+def _host(x: Any) -> np.ndarray:
+    return x.detach().cpu().numpy() if not isinstance(x, np.ndarray) else x
+
+
+@pytest.mark.torch
+@pytest.mark.parametrize("team", ["defender", "attacker"])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"preset": "3v5", "crash_mode": "continue", "opponent": "zero"},
+        {"preset": "4v3", "max_cycles": 12},
+    ],
+)
+def test_torch_backend_gives_the_numpy_trajectories(team: str, kwargs: dict[str, Any]) -> None:
+    """float64 on the CPU: every sub-env's observations and rewards to 1e-9, flags and infos exactly."""
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    ref = ODGTeamVectorEnv(num_envs=4, team=team, **kwargs)
+    dev = make_vec(IDS[0] if team == "defender" else IDS[1], 4, backend="torch", device="cpu", **kwargs)
+    assert dev.sim.backend.name == "torch" and dev.sim.backend.float_dtype == torch.float64
+    o_ref, _ = ref.reset(seed=11)
+    o_dev, _ = dev.reset(seed=11)
+    assert isinstance(o_dev, torch.Tensor) and o_dev.dtype == torch.float32 and o_dev.device.type == "cpu"
+    np.testing.assert_array_equal(_host(o_dev), o_ref)
+    rng = np.random.default_rng(3)
+    episodes = 0
+    for t in range(80):
+        actions = rng.uniform(-1, 1, ref.action_space.shape)
+        # tensors in (float32 and float64) and numpy in
+        given = torch.from_numpy(actions) if t % 3 == 0 else actions if t % 3 == 1 else actions.tolist()
+        out_ref = ref.step(actions)
+        out_dev = dev.step(given)
+        obs, rew, term, trunc, info = out_dev
+        for x, dtype in ((obs, torch.float32), (rew, torch.float64), (term, torch.bool), (trunc, torch.bool)):
+            assert isinstance(x, torch.Tensor) and x.dtype == dtype and x.device.type == "cpu"
+        np.testing.assert_allclose(_host(obs), out_ref[0], rtol=0, atol=1e-9, err_msg=f"step {t}")
+        np.testing.assert_allclose(_host(rew), out_ref[1], rtol=0, atol=1e-9, err_msg=f"step {t}")
+        np.testing.assert_array_equal(_host(term), out_ref[2])
+        np.testing.assert_array_equal(_host(trunc), out_ref[3])
+        assert set(info) == set(out_ref[4])
+        for key, value in out_ref[4].items():
+            if key == "agent_rewards":
+                np.testing.assert_allclose(_host(info[key]), value, rtol=0, atol=1e-9)
+            else:
+                np.testing.assert_array_equal(_host(info[key]), value, err_msg=key)
+        episodes += int(out_ref[2].sum() + out_ref[3].sum())
+    assert episodes >= 4  # the autoreset is compared too
+
+
+@pytest.mark.torch
+def test_torch_backend_float32_and_bad_backend_device_dtype() -> None:
+    torch = pytest.importorskip("torch")
+    env = ODGTeamVectorEnv(num_envs=2, backend="torch", dtype="float32")
+    env.reset(seed=0)
+    _, rew, *_ = env.step(torch.zeros((2, 3, 2)))
+    assert rew.dtype == torch.float32
+    with pytest.raises(ValueError, match="backend"):
+        ODGTeamVectorEnv(num_envs=2, backend="jax")
+    with pytest.raises(ValueError, match="dtype"):
+        ODGTeamVectorEnv(num_envs=2, backend="torch", dtype="float16")
+    with pytest.raises(ValueError, match="CPU only"):
+        ODGTeamVectorEnv(num_envs=2, device="cuda")  # the numpy backend
+    with pytest.raises(ValueError, match="device"):
+        ODGTeamVectorEnv(num_envs=2, backend="torch", device="tpu:x")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match=r"device='cuda'.*CUDA"):
+            make_vec(IDS[0], 2, backend="torch", device="cuda")
+
+
+@pytest.mark.torch
+def test_torch_backend_checks_tensor_actions_like_numpy() -> None:
+    torch = pytest.importorskip("torch")
+    env = ODGTeamVectorEnv(num_envs=3, backend="torch")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3, 3, 2\)"):
+        env.step(torch.zeros((3, 2)))
+    bad = torch.zeros((3, 3, 2))
+    bad[2, 1, 1] = float("nan")
+    with pytest.raises(ValueError, match="agent 1 in sub-env 2"):
+        env.step(bad)
+    with pytest.raises(TypeError, match="real"):
+        env.step(torch.zeros((3, 3, 2), dtype=torch.complex64))
+    env.step(torch.zeros((3, 3, 2), dtype=torch.int64))  # integers are numbers
+
+
+@pytest.mark.torch
+def test_opponent_gets_host_numpy_unless_it_accepts_tensors() -> None:
+    torch = pytest.importorskip("torch")
+    seen: list[type] = []
+
+    class NumpyStill:
+        def act(self, obs: Any) -> np.ndarray:
+            seen.append(type(obs))
+            return np.zeros((obs.shape[0], 3, 2), np.float32)
+
+    class TensorStill:
+        accepts_tensors = True
+
+        def act(self, obs: Any) -> Any:
+            seen.append(type(obs))
+            return torch.zeros((obs.shape[0], 3, 2), device=obs.device)
+
+    outs = []
+    for opponent in (NumpyStill(), TensorStill()):
+        env = ODGTeamVectorEnv(num_envs=2, opponent=opponent, backend="torch")
+        env.reset(seed=5)
+        outs.append(env.step(torch.zeros((2, 3, 2)))[0])
+    assert seen == [np.ndarray, torch.Tensor]
+    torch.testing.assert_close(outs[0], outs[1], rtol=0, atol=0)
+    # on the numpy backend the declaration changes nothing: numpy in, numpy out
+    env = ODGTeamVectorEnv(num_envs=2, opponent=NumpyStill())
+    assert not env.opponent_on_device
+
+    class Broken(TensorStill):
+        def act(self, obs: Any) -> Any:
+            return torch.full((obs.shape[0], 3, 2), float("inf"))
+
+    env = ODGTeamVectorEnv(num_envs=2, opponent=Broken(), backend="torch")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="opponent policy returned non-finite"):
+        env.step(torch.zeros((2, 3, 2)))

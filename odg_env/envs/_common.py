@@ -10,6 +10,7 @@ single-team Gymnasium env) take ``world``, ``render`` and ``close`` from :class:
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,10 +18,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig, make_config
-from odg_env.eval.policy import Policy, PolicySpec, Team, check_team, other_team, resolve_policy, team_rows
+from odg_env.eval.policy import (
+    Policy,
+    PolicySpec,
+    Team,
+    check_policy_output,
+    check_team,
+    other_team,
+    resolve_policy,
+    team_rows,
+)
 from odg_env.eval.scripted import team_sizes
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG, WorldView
+from odg_env.sim.backend import Array, Backend
 
 #: ``spawn_key`` of the opponent's seed sequence: keeps its stream apart from the worlds'
 #: (``SeedSequence(seed)``).
@@ -77,6 +88,53 @@ def check_team_actions(actions: object, shape: tuple[int, ...], name: str) -> ND
         raise ValueError(
             f"{name} must be finite: the action of agent {agent}{where} is {a[(*env, agent)].tolist()}"
         )
+    return a
+
+
+def is_tensor(value: object) -> bool:
+    """Whether ``value`` is a torch tensor (without importing torch when it is not loaded)."""
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(value, torch.Tensor)
+
+
+def check_tensor_actions(actions: Any, shape: tuple[int, ...], name: str, backend: Backend) -> Array:
+    """:func:`check_team_actions` of a torch tensor: the same checks and messages, kept on the device.
+
+    Returns the actions as a tensor of ``backend``'s float dtype on its device (a copy when ``actions``
+    has another dtype or device). One host sync: the all-finite flag.
+
+    Raises:
+        TypeError: for a complex tensor.
+        ValueError: for a wrong shape, or a NaN or infinite action (naming the agent and the sub-env).
+    """
+    if actions.is_complex():
+        raise TypeError(f"{name} must be a real tensor of shape {shape}, got dtype {actions.dtype}")
+    if tuple(actions.shape) != shape:
+        raise ValueError(f"{name} must have shape {shape}, got shape {tuple(actions.shape)}")
+    a = backend.asarray(actions)
+    xp = backend.xp
+    if not bool(xp.all(xp.isfinite(a))):
+        check_team_actions(backend.to_numpy(a), shape, name)  # raises, naming the first bad action
+    return a
+
+
+def check_tensor_policy_output(
+    actions: Any, shape: tuple[int, int, int], who: str, backend: Backend
+) -> Array:
+    """:func:`odg_env.eval.policy.check_policy_output` of a tensor-policy's actions, on ``backend``.
+
+    A tensor is checked on the device (one host sync, the all-finite flag); anything else is checked as
+    numpy and copied to the device.
+    """
+    if not is_tensor(actions):
+        return backend.asarray(check_policy_output(actions, shape, who))
+    if actions.is_complex() or actions.dtype == backend.xp.bool:
+        raise TypeError(f"{who} returned non-numeric actions: a {actions.dtype} tensor")
+    if tuple(actions.shape) != shape:
+        raise ValueError(f"{who} returned actions of shape {tuple(actions.shape)}, expected {shape}")
+    a = backend.asarray(actions)
+    if not bool(backend.xp.all(backend.xp.isfinite(a))):
+        raise ValueError(f"{who} returned non-finite actions")
     return a
 
 

@@ -3,7 +3,9 @@
 ``gymnasium.make_vec("odg_env/ODG-Defense-v0", num_envs=B, vectorization_mode="vector_entry_point")``
 returns an :class:`ODGTeamVectorEnv`: ``B`` worlds advanced by one numpy call per step, no subprocesses
 and no copies of a scalar env. Sub-env ``k`` behaves exactly like an :class:`~odg_env.envs.team.ODGTeamEnv`
-seeded with ``seed + k`` (given a deterministic opponent such as the scripted default).
+seeded with ``seed + k`` (given a deterministic opponent such as the scripted default). With
+``backend="torch", device="cuda"`` the batch lives on a GPU and the env takes and returns torch tensors
+there.
 
 Example:
     >>> import gymnasium
@@ -30,8 +32,15 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.envs._common import TeamShell, check_team_actions, reseed_opponent
-from odg_env.eval.policy import PolicySpec, check_policy_output
+from odg_env.envs._common import (
+    TeamShell,
+    check_team_actions,
+    check_tensor_actions,
+    check_tensor_policy_output,
+    is_tensor,
+    reseed_opponent,
+)
+from odg_env.eval.policy import PolicySpec, accepts_tensors, check_policy_output
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG, WorldView
 from odg_env.sim.state import OUTCOMES, RUNNING, TIMEOUT
@@ -39,7 +48,12 @@ from odg_env.sim.state import OUTCOMES, RUNNING, TIMEOUT
 _OUTCOME_NAMES = np.asarray(OUTCOMES, dtype=object)
 
 
-class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+def _copy(a: Any) -> Any:
+    """A copy of a numpy array or a torch tensor (on its device)."""
+    return a.clone() if is_tensor(a) else np.array(a, copy=True)
+
+
+class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
     """``num_envs`` single-team ODG envs (see :class:`~odg_env.envs.team.ODGTeamEnv`) in one batched world.
 
     Spaces are the scalar env's batched with :func:`gymnasium.vector.utils.batch_space`: observations
@@ -63,6 +77,21 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.floa
     the scalar env's ``outcome`` (strings), ``step``, ``alive``, ``opponent_alive``, ``crashed``,
     ``hit_target`` and ``agent_rewards``.
 
+    Torch backend: with ``backend="torch"`` (``device="cpu"`` or ``"cuda[:i]"``, ``dtype="float64"`` or
+    ``"float32"``, defaults as :class:`~odg_env.BatchedODG`'s: float64 on the CPU, float32 on a GPU) the
+    worlds are simulated by torch on that device, and, as with Gymnasium's ``NumpyToTorch`` wrapper, the
+    env speaks torch: observations (float32), rewards (the simulator's float dtype), terminations and
+    truncations (bool) come back as ``torch.Tensor`` on the device, and so do the numeric ``infos``
+    values (``step``, ``alive``, ``opponent_alive``, ``crashed``, ``hit_target``, ``agent_rewards``);
+    ``outcome`` stays a numpy array of strings and the ``_key`` masks numpy bools. Actions may be a tensor
+    (on any device; checked there) or anything numpy accepts. The spaces stay Gymnasium ``Box`` es
+    (describing shapes and bounds; ``space.contains`` wants numpy). Per step, the host sees only small
+    flags: the finiteness checks of the actions, the ``(B,)`` outcome codes (done mask, ``infos``) and
+    the ``(B,)`` mask of the sub-envs being autoreset. The opponent policy gets a host numpy copy of its
+    observations and its actions are copied to the device, unless it declares ``accepts_tensors = True``
+    (:func:`odg_env.eval.policy.accepts_tensors`): then it gets tensors on the device. The scalar
+    Gymnasium env and the PettingZoo env are numpy only.
+
     Args:
         num_envs: Number of sub-envs ``B``.
         team: The learner team, ``"defender"`` or ``"attacker"``.
@@ -72,6 +101,13 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.floa
         config: An :class:`~odg_env.ODGConfig`; or its fields as keywords.
         render_mode: ``None``, ``"rgb_array"`` (``render()`` returns one frame per sub-env) or
             ``"human"`` (shows sub-env 0).
+        backend: ``"numpy"`` (default) or ``"torch"``.
+        device: For torch, ``"cpu"`` (default) or a CUDA device (``"cuda"``, ``"cuda:1"``).
+        dtype: For torch, ``"float64"`` or ``"float32"`` (``None``: the simulator's default).
+
+    Raises:
+        ValueError: a bad ``num_envs``, config field, opponent, backend, device (``"cuda"`` without
+            CUDA) or dtype.
     """
 
     # Gymnasium declares `metadata` as an instance attribute, so no ClassVar (mypy would refuse it).
@@ -88,22 +124,32 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.floa
         opponent: PolicySpec = "scripted",
         config: ODGConfig | None = None,
         render_mode: str | None = None,
+        *,
+        backend: str = "numpy",
+        device: Any = None,
+        dtype: str | None = None,
         **kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         self.num_envs = int(num_envs)
         self._set_team(team, opponent, config, render_mode, kwargs)
-        self.sim = BatchedODG(self.config, num_worlds=self.num_envs)
+        self.sim = BatchedODG(
+            self.config, num_worlds=self.num_envs, backend=backend, device=device, dtype=dtype
+        )
+        be = self.sim.backend
+        #: Whether the opponent policy is called with tensors on the device (see the class docstring).
+        self.opponent_on_device = not be.is_numpy and accepts_tensors(self.opponent)
         b, obs_dim = self.num_envs, self.config.obs_dim
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.n_team, 2), np.float32)
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
-        self._obs = np.zeros((b, self.n_team, obs_dim), dtype=np.float32)
-        self._full_obs = np.zeros((b, self.config.n_agents, obs_dim), dtype=np.float32)
-        self._actions = np.zeros((b, self.config.n_agents, 2))
-        self._prev_done = np.zeros(b, dtype=bool)
+        xp, dev = be.xp, be.device
+        self._obs = xp.zeros((b, self.n_team, obs_dim), dtype=xp.float32, device=dev)
+        self._full_obs = xp.zeros((b, self.config.n_agents, obs_dim), dtype=xp.float32, device=dev)
+        self._actions = xp.zeros((b, self.config.n_agents, 2), dtype=be.float_dtype, device=dev)
+        self._prev_done = np.zeros(b, dtype=bool)  # host: the sub-envs to autoreset on the next step
         self._started = False
         self._renderer = LazyRenderer(
             self.config, render_mode, self.metadata["render_fps"], "to gymnasium.make_vec"
@@ -115,7 +161,7 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.floa
         *,
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
-    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    ) -> tuple[Any, dict[str, Any]]:
         if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
         elif seed is not None:
@@ -124,24 +170,70 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.floa
             seed = list(seed)
         self._full_obs = self.sim.reset(seed=seed)
         reseed_opponent(self.opponent, seed)
-        self._obs = self._full_obs[:, self._mine].copy()
+        self._obs = _copy(self._full_obs[:, self._mine])
         self._prev_done[:] = False
         self._started = True
-        b = self.num_envs
+        be, shape = self.sim.backend, (self.num_envs, self.n_team)
+        no = be.xp.zeros(shape, dtype=be.xp.bool, device=be.device)
+        info = self._info(no, _copy(no), be.xp.zeros(shape, dtype=be.float_dtype, device=be.device))
+        if self.render_mode == "human":
+            self.render()
+        return _copy(self._obs), info
+
+    def step(self, actions: ArrayLike) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        be = self.sim.backend
+        if be.is_numpy:
+            return self._step_numpy(actions)
+        xp, shape = be.xp, (self.num_envs, self.n_team, 2)
+        if is_tensor(actions):
+            mine = check_tensor_actions(actions, shape, "actions", be)
+        else:
+            mine = be.asarray(check_team_actions(actions, shape, "actions"))
+        resetting = self._prev_done
+        any_resetting = bool(resetting.any())
+        if any_resetting:  # NEXT_STEP autoreset, as in _step_numpy
+            self._full_obs = self.sim.reset(mask=resetting)
+        theirs_obs = self._full_obs[:, self._theirs]
+        opp_shape = (self.num_envs, self.n_opponents, 2)
+        if self.opponent_on_device:
+            theirs = check_tensor_policy_output(
+                self.opponent.act(theirs_obs), opp_shape, "opponent policy", be
+            )
+        else:  # a numpy policy: its observations go to the host, its actions come back
+            host = check_policy_output(
+                self.opponent.act(be.to_numpy(theirs_obs)), opp_shape, "opponent policy"
+            )
+            theirs = be.asarray(host)
+        self._actions[:, self._mine] = mine
+        self._actions[:, self._theirs] = theirs
+        out = self.sim.step(self._actions, active=~resetting if any_resetting else None)
+        self._full_obs = out.obs
+
+        acted = out.acted[:, self._mine]
+        keep = ~acted
+        if any_resetting:
+            keep = keep & ~be.asarray(resetting, dtype=xp.bool)[:, None]
+        self._obs = xp.where(keep[..., None], self._obs, out.obs[:, self._mine])
+        agent_rewards = out.rewards[:, self._mine]
+        rewards = xp.where(acted, agent_rewards, 0.0).sum(1) / acted.sum(1).clip(1)
+        code = out.outcome
+        terminated = (code != RUNNING) & (code != TIMEOUT)
+        truncated = code == TIMEOUT
+        self._prev_done = self.sim.done  # host: the simulator synced the outcome codes already
         info = self._info(
-            np.zeros((b, self.n_team), bool), np.zeros((b, self.n_team), bool), np.zeros((b, self.n_team))
+            out.events.crashed[:, self._mine], out.events.hit_target[:, self._mine], agent_rewards
         )
         if self.render_mode == "human":
             self.render()
-        return self._obs.copy(), info
+        return _copy(self._obs), rewards, terminated, truncated, info
 
-    def step(
+    def _step_numpy(
         self, actions: ArrayLike
     ) -> tuple[
         NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
         mine = check_team_actions(actions, (self.num_envs, self.n_team, 2), "actions")
         resetting = self._prev_done
         any_resetting = bool(resetting.any())
@@ -181,15 +273,15 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[NDArray[np.float32], NDArray[np.floa
             self.render()
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def _info(
-        self, crashed: NDArray[np.bool_], hit: NDArray[np.bool_], agent_rewards: NDArray[np.float64]
-    ) -> dict[str, Any]:
-        alive = self.sim.alive
-        values: dict[str, NDArray[Any]] = {
-            "outcome": _OUTCOME_NAMES[self.sim.outcome],
-            "step": self.sim.steps.copy(),
-            "alive": alive[:, self._mine].copy(),
-            "opponent_alive": alive[:, self._theirs].copy(),
+    def _info(self, crashed: Any, hit: Any, agent_rewards: Any) -> dict[str, Any]:
+        """The infos of a step: numpy values on the numpy backend, device tensors (but ``outcome``) on torch."""
+        sim = self.sim
+        alive = sim.alive
+        values: dict[str, Any] = {
+            "outcome": _OUTCOME_NAMES[sim.backend.to_numpy(sim.outcome)],
+            "step": _copy(sim.steps),
+            "alive": _copy(alive[:, self._mine]),
+            "opponent_alive": _copy(alive[:, self._theirs]),
             "crashed": crashed,
             "hit_target": hit,
             "agent_rewards": agent_rewards,

@@ -12,6 +12,11 @@ actor, a wrapper around another library's model.
 Policies that keep state or randomness across steps may also implement ``reset(seed)``, called at the
 start of an evaluation or an episode batch with an int seed or ``None``.
 
+Policies take and return numpy arrays. A policy that works on torch tensors instead sets the class (or
+instance) attribute ``accepts_tensors = True`` (see :func:`accepts_tensors`): an env on the simulator's
+torch backend then calls it with the observations as tensors on the simulator's device and takes its
+actions as a tensor, with no host copy; every other policy is given a host numpy copy.
+
 Wherever the project takes a policy (the Gymnasium envs' ``opponent``, :func:`odg_env.eval.runner.evaluate`,
 the leaderboard, the GIF recorder, the SB3 baseline's opponent, the command line) it takes a
 :data:`PolicySpec` and turns it into a policy with the one :func:`resolve_policy`: a policy object, a
@@ -38,6 +43,16 @@ class Policy(Protocol):
     """Anything that maps ``(B, n_team, obs_dim)`` observations to ``(B, n_team, 2)`` actions."""
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.float32]: ...
+
+
+def accepts_tensors(policy: object) -> bool:
+    """Whether ``policy`` declares ``accepts_tensors = True``: its ``act`` takes and returns torch tensors.
+
+    Such a policy is called by the envs on the simulator's torch backend with ``(B, n_team, obs_dim)``
+    float32 tensors on the simulator's device and must return ``(B, n_team, 2)`` real tensors (any device;
+    moved to the simulator's). Anything else (the scripted anchors, trained numpy actors) gets numpy.
+    """
+    return getattr(policy, "accepts_tensors", False) is True
 
 
 def check_team(team: str) -> Team:
