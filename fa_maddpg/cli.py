@@ -10,7 +10,10 @@ Examples::
 
 ``train`` has one flag per :class:`fa_maddpg.config.TrainConfig` field (``--lr-actor``,
 ``--noise-sigma``, ``--strict-crash-transition`` ...), and ``--env KEY=VALUE`` for game parameters.
-Until the entry point is installed, run it as ``python -m fa_maddpg.cli``.
+``--device cuda`` (or ``cuda:i``) runs the whole training loop on that GPU, simulator included
+(``--sim-backend``, default ``auto``, says where the loop keeps its data; see
+:class:`fa_maddpg.config.TrainConfig`). Until the entry point is installed, run it as
+``python -m fa_maddpg.cli``.
 """
 
 from __future__ import annotations
@@ -24,7 +27,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fa_maddpg.config import ALGORITHMS, TrainConfig
+from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
+
+#: Config fields that say where a run computes, not what: a resume takes them from the command line.
+_PLACE_FIELDS = ("progress", "device", "sim_backend")
+
+
+def _fail(message: str) -> SystemExit:
+    """Print ``fa-maddpg: error: message`` on one line (argparse's style) and exit with status 2."""
+    print(f"fa-maddpg: error: {message}", file=sys.stderr)
+    return SystemExit(2)
 
 
 def _parse_env(items: list[str]) -> dict[str, Any]:
@@ -32,7 +44,7 @@ def _parse_env(items: list[str]) -> dict[str, Any]:
     env: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"expected KEY=VALUE, got {item!r}")
+            raise _fail(f"expected KEY=VALUE, got {item!r}")
         key, raw = item.split("=", 1)
         try:
             env[key] = json.loads(raw)
@@ -55,6 +67,18 @@ def _add_config_flags(p: argparse.ArgumentParser) -> None:
             )
         elif f.name == "algorithm":
             p.add_argument(flag, choices=ALGORITHMS, default=None, help=f"default {default}")
+        elif f.name == "sim_backend":
+            p.add_argument(
+                flag,
+                choices=SIM_BACKENDS,
+                default=None,
+                help="where the loop keeps its data: torch on --device, or the numpy simulator on the host "
+                "(default auto: numpy on cpu, torch elsewhere)",
+            )
+        elif f.name == "device":
+            p.add_argument(
+                flag, default=None, metavar="cpu|cuda[:i]", help="torch device of the run (default cpu)"
+            )
         elif f.name == "learning_starts":
             p.add_argument(flag, type=int, default=None, help="default batch_size * max_cycles")
         else:
@@ -74,24 +98,28 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
     try:
         return TrainConfig(**kw)
     except (TypeError, ValueError) as err:
-        raise SystemExit(f"fa-maddpg: {err}") from err
+        raise _fail(str(err)) from err
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     from fa_maddpg.common.run_dir import RunDir
-    from fa_maddpg.train import train
+    from fa_maddpg.train import check_device, train
     from fa_maddpg.trainer import evaluate_run
 
     config = _config_from_args(args)
     if args.resume and not any(
         getattr(args, f.name) is not None
         for f in dataclasses.fields(TrainConfig)
-        if f.name not in ("out_dir", "progress", "device", "env")
+        if f.name not in ("out_dir", "env", *_PLACE_FIELDS)
     ):
         run = RunDir(config.out_dir)
         if run.config.exists():  # resume with the stored config unless flags override it
             base = TrainConfig.from_dict(run.read_config())
-            config = base.replace(progress=config.progress, device=config.device)
+            config = base.replace(**{k: getattr(config, k) for k in _PLACE_FIELDS})
+    try:
+        check_device(config.device)
+    except ValueError as err:
+        raise _fail(str(err)) from err
     summary = train(config, resume=args.resume)
     print(json.dumps(summary, indent=2))
     if args.evaluate:

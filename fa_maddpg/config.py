@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -17,6 +18,9 @@ from odg_env import PRESETS, ODGConfig
 
 Algorithm = Literal["fa_maddpg", "maddpg", "masked"]
 ALGORITHMS: tuple[str, ...] = ("fa_maddpg", "maddpg", "masked")
+
+SimBackend = Literal["auto", "numpy", "torch"]
+SIM_BACKENDS: tuple[str, ...] = ("auto", "numpy", "torch")
 
 #: The crash mode each algorithm trains in. Evaluation is always in ``"freeze"``.
 TRAIN_CRASH_MODE: dict[str, str] = {"fa_maddpg": "freeze", "maddpg": "continue", "masked": "freeze"}
@@ -82,7 +86,17 @@ class TrainConfig:
             step, but episodes run concurrently).
         eval_steps: Environment steps of the execution evaluation (paper Section 4.2.2: 50,000).
         checkpoint_every: Write a resumable checkpoint every this many episodes (``0``: only at the end).
-        device: Torch device for the networks, ``"cpu"`` (default) or ``"cuda"``.
+        device: Torch device of the run, ``"cpu"`` (default), ``"cuda"`` or ``"cuda:N"`` (or ``"mps"``).
+            With the default ``sim_backend`` the CPU runs today's loop (the numpy simulator, numpy
+            rollouts, a host replay buffer), and any other device runs the whole loop there.
+        sim_backend: Where the loop keeps its data. ``"torch"``: the simulator runs on torch on
+            ``device`` (float64 on the CPU, float32 on a GPU), and observations, actions, rewards, done
+            flags, the replay buffer and the networks stay on the device; exploration noise is drawn
+            there from a torch generator (:func:`fa_maddpg.common.seeding.noise_seed`), so with noise the
+            run differs from the numpy loop's (same spawns, other noise), and with ``noise_sigma=0`` on
+            the CPU it is the numpy loop's run. ``"numpy"``: the numpy simulator on the host and, for a
+            GPU ``device``, only the networks and the updates there. ``"auto"`` (default): ``"numpy"``
+            on ``"cpu"``, ``"torch"`` elsewhere.
         torch_threads: ``torch.set_num_threads`` for the run.
         out_dir: Run directory (config.json, log.jsonl, checkpoint.pt, eval.json).
         progress: Show a tqdm progress bar.
@@ -111,6 +125,7 @@ class TrainConfig:
     eval_steps: int = 50_000
     checkpoint_every: int = 1000
     device: str = "cpu"
+    sim_backend: SimBackend = "auto"
     torch_threads: int = 1
     out_dir: str = "runs/default"
     progress: bool = True
@@ -145,10 +160,10 @@ class TrainConfig:
         for name in ("strict_crash_transition", "progress"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        if not isinstance(self.device, str) or not (
-            self.device == "cpu" or self.device.startswith("cuda") or self.device == "mps"
-        ):
+        if not isinstance(self.device, str) or not re.fullmatch(r"cpu|mps|cuda(:\d+)?", self.device):
             raise ValueError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'mps', got {self.device!r}")
+        if self.sim_backend not in SIM_BACKENDS:
+            raise ValueError(f"sim_backend must be one of {SIM_BACKENDS}, got {self.sim_backend!r}")
         if not isinstance(self.out_dir, str) or not self.out_dir:
             raise ValueError(f"out_dir must be a non-empty path string, got {self.out_dir!r}")
 
@@ -162,6 +177,13 @@ class TrainConfig:
         return ODGConfig.from_kwargs(
             preset=self.scenario, crash_mode=crash_mode or self.train_crash_mode, **self.env
         )
+
+    @property
+    def loop_backend(self) -> str:
+        """``"numpy"`` or ``"torch"``: :attr:`sim_backend` with ``"auto"`` resolved by :attr:`device`."""
+        if self.sim_backend == "auto":
+            return "numpy" if self.device == "cpu" else "torch"
+        return self.sim_backend
 
     @property
     def start_size(self) -> int:

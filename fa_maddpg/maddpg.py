@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 import torch
@@ -102,16 +103,32 @@ class MADDPG:
             critic_opt=torch.optim.Adam(critics.parameters(), lr=lr_critic),
         )
 
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+    @overload
+    def act(self, obs: Tensor) -> Tensor: ...
+    @overload
+    def act(self, obs: NDArray[np.float32]) -> NDArray[np.float32]: ...
+    def act(self, obs: NDArray[np.float32] | Tensor) -> NDArray[np.float32] | Tensor:
         """Deterministic actions ``(B, N, 2)`` of every agent for ``(B, N, obs_dim)`` observations.
 
-        On CPU this runs in numpy on views of the actor parameters (they share memory, so they follow
-        every optimiser step): for a rollout step's tiny matrices that is twice as fast as torch.
+        numpy in, numpy out; a tensor in, a tensor out (on the networks' device; a tensor on another
+        device is moved there). On CPU this runs in numpy on views of the actor parameters (they share
+        memory, so they follow every optimiser step): for a rollout step's tiny matrices that is twice as
+        fast as torch, and it gives a CPU tensor the very bits of the numpy path (zero-copy views).
         """
+        if isinstance(obs, Tensor):
+            if self.device.type == "cpu" and obs.device.type == "cpu":
+                return torch.from_numpy(self._act_numpy(obs.detach().numpy()))
+            with torch.no_grad():
+                return self._act_torch(obs.to(self.device))
         if self.device.type != "cpu":
             with torch.no_grad():
-                x = torch.from_numpy(obs).to(self.device).transpose(0, 1)
-                return torch.tanh(self.actors(x)).transpose(0, 1).cpu().numpy()
+                return self._act_torch(torch.from_numpy(obs).to(self.device)).cpu().numpy()
+        return self._act_numpy(obs)
+
+    def _act_torch(self, obs: Tensor) -> Tensor:
+        return torch.tanh(self.actors(obs.transpose(0, 1))).transpose(0, 1)
+
+    def _act_numpy(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         views = self.__dict__.get("_np_views")
         if views is None:
             views = [
@@ -123,7 +140,7 @@ class MADDPG:
         for w, b in views[:-1]:
             h = np.maximum(h @ w + b, 0.0)
         w, b = views[-1]
-        return np.tanh(h @ w + b).transpose(1, 0, 2)
+        return np.tanh(h @ w + b).transpose(1, 0, 2)  # type: ignore[no-any-return]
 
     def state_dict(self) -> dict[str, dict]:
         return {

@@ -27,6 +27,18 @@ and in ``accum`` also ``fa_open`` and the current ``obs``. While a run is in pro
 saved beside it as ``buffer.npz``; the final checkpoint of a finished run drops it. So
 ``train(config, resume=True)`` after an interruption gives the same result as an uninterrupted run with
 the same seed (on CPU).
+
+On a device (``config.loop_backend == "torch"``: ``--device cuda``, or ``--sim-backend torch``) the
+simulator runs on torch there, and observations, actions, rewards and done flags stay on the device from
+the simulator through the actors, the storage rule (:func:`~fa_maddpg.buffer.insert_step`) and the
+replay buffer (:class:`~fa_maddpg.buffer.DeviceReplayBuffer`) to the updates; the episode accumulators
+too. Exploration noise comes from a torch generator on the device (seeded with
+:func:`~fa_maddpg.common.seeding.noise_seed`, saved in the checkpoint as ``noise_rng``). What reaches
+the host, per step: the simulator's finiteness check of the actions and its ``(B,)`` outcome codes (the
+``done`` mask); when worlds end, their outcome codes and accumulator rows (for the log) and the reset's
+fresh spawns (drawn on the host by each world's generator, then copied to the device); per update, the
+buffer's fill (a device scalar) and the ``batch_size`` sampled row indices (drawn from the learner's
+numpy generator, copied to the device). Checkpoints copy everything to the host.
 """
 
 from __future__ import annotations
@@ -40,18 +52,39 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from fa_maddpg.buffer import ReplayBuffer, insert_step
+from fa_maddpg.buffer import DeviceReplayBuffer, ReplayBuffer, insert_step
 from fa_maddpg.common import checkpoint as ckpt
 from fa_maddpg.common.episodes import EpisodeStats
 from fa_maddpg.common.logs import EpisodeLog, truncate_log
 from fa_maddpg.common.run_dir import RunDir
-from fa_maddpg.common.seeding import seeds
+from fa_maddpg.common.seeding import noise_seed, seeds
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.maddpg import MADDPG, TensorBatch, update
 from odg_env import BatchedODG
+from odg_env.sim.backend import Array
 
-#: Config fields that may change when a run is resumed (they do not change its numbers).
-RESUMABLE_CHANGES = ("progress", "device")
+#: Config fields that may change when a run is resumed: where it computes, not what. (A resumed run is the
+#: uninterrupted one when they stay the same; moved to another device or simulator backend it continues
+#: with that device's rounding and, on a torch loop, a fresh noise stream when the device type changed.)
+RESUMABLE_CHANGES = ("progress", "device", "sim_backend")
+
+
+def check_device(device: str) -> torch.device:
+    """``device`` as a ``torch.device``, if this machine has it.
+
+    Raises:
+        ValueError: a CUDA device without CUDA (or beyond the devices there are), ``"mps"`` without MPS.
+    """
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device={device!r} asks for CUDA, but torch.cuda.is_available() is False")
+        count = torch.cuda.device_count()
+        if dev.index is not None and dev.index >= count:
+            raise ValueError(f"device={device!r}: this machine has {count} CUDA device(s)")
+    if dev.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device={device!r} asks for MPS, but torch.backends.mps.is_available() is False")
+    return dev
 
 
 def make_learner(config: TrainConfig, torch_seed: int) -> tuple[MADDPG, torch.Generator]:
@@ -87,23 +120,33 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
         ValueError: when resuming a checkpoint written by a different config, or one whose log is
             shorter than the episodes it covers.
     """
+    device = check_device(config.device)
     torch.set_num_threads(config.torch_threads)
     run = RunDir(config.out_dir).create()
     env_cfg = config.env_config()
     n, b_envs = env_cfg.n_agents, config.num_envs
     algorithm = config.algorithm
     masked = algorithm == "masked"
+    on_device = config.loop_backend == "torch"  # the whole loop on `device` (see the module docstring)
 
     torch_seed, rng, world_seeds = seeds(config.seed, b_envs)
     learner, gen = make_learner(config, torch_seed)
-    sim = BatchedODG(env_cfg, num_worlds=b_envs)
     capacity = min(config.buffer_size, (config.episodes + b_envs) * env_cfg.max_cycles)
-    buffer = ReplayBuffer(capacity, n, env_cfg.obs_dim)
-    stats = EpisodeStats(b_envs, n, env_cfg.n_defenders)
+    buffer: ReplayBuffer | DeviceReplayBuffer
+    noise: torch.Generator | None = None
+    if on_device:
+        sim = BatchedODG(env_cfg, num_worlds=b_envs, backend="torch", device=device)
+        buffer = DeviceReplayBuffer(capacity, n, env_cfg.obs_dim, device)
+        noise = torch.Generator(device=device).manual_seed(noise_seed(config.seed))
+    else:
+        sim = BatchedODG(env_cfg, num_worlds=b_envs)
+        buffer = ReplayBuffer(capacity, n, env_cfg.obs_dim)
+    be = sim.backend
+    stats = EpisodeStats(b_envs, n, env_cfg.n_defenders, be)
 
     episode, env_steps, updates = 0, 0, 0
     next_update_at = config.update_every
-    fa_open = np.ones(b_envs, dtype=bool)  # (B,) FA: no crash yet in the world's episode
+    fa_open = be.asarray(np.ones(b_envs, dtype=bool), dtype=be.xp.bool)  # (B,) FA: no crash yet this episode
 
     if resume and run.can_resume():
         state = ckpt.load_checkpoint(run.checkpoint)
@@ -121,6 +164,14 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
         acc = ckpt.to_arrays(state["accum"])
         stats.load_state_dict(acc)
         fa_open, obs = acc["fa_open"], acc["obs"]
+        if on_device:
+            fa_open, obs = be.asarray(fa_open, dtype=be.xp.bool), be.asarray(obs, dtype=be.xp.float32)
+            assert noise is not None
+            saved_noise = state.get("noise_rng")
+            if saved_noise is not None and saved_noise["device"] == device.type:
+                noise.set_state(saved_noise["state"])
+            else:  # written by the numpy loop or on another kind of device: a fresh stream from here
+                noise.manual_seed(noise_seed(config.seed) + episode)
         truncate_log(run.log, episode)
     else:
         obs = sim.reset(seed=world_seeds)
@@ -149,19 +200,29 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
             "torch_rng": gen.get_state(),
             "rng": rng.bit_generator.state,
             "sim": ckpt.sim_state(sim),
-            "accum": ckpt.to_tensors({**stats.state_dict(), "fa_open": fa_open, "obs": obs}),
+            "accum": ckpt.to_tensors(
+                {**stats.state_dict(), "fa_open": be.to_numpy(fa_open), "obs": be.to_numpy(obs)}
+            ),
             "complete": complete,
             "summary": summary or {},
         }
+        if noise is not None:
+            state["noise_rng"] = {"device": device.type, "state": noise.get_state()}
         ckpt.save_checkpoint(run, state, arrays=None if complete else buffer.state_dict())
 
     try:
         while episode < target:
             # 1. act (all agents in one batched call) with Gaussian exploration noise
-            actions = learner.act(obs)
+            actions: Array = learner.act(obs)
             if config.noise_sigma > 0:
-                actions = actions + rng.normal(0.0, config.noise_sigma, size=actions.shape).astype(np.float32)
-                np.clip(actions, -1.0, 1.0, out=actions)
+                if noise is not None:  # on the device
+                    eps = torch.randn(actions.shape, generator=noise, device=device)
+                    actions = torch.clamp(actions + config.noise_sigma * eps, -1.0, 1.0)
+                else:
+                    actions = actions + rng.normal(0.0, config.noise_sigma, size=actions.shape).astype(
+                        np.float32
+                    )
+                    np.clip(actions, -1.0, 1.0, out=actions)
             # 2. step
             res = sim.step(actions)
             crashed = res.events.crashed
@@ -176,21 +237,24 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                 next_update_at += config.update_every
                 if len(buffer) >= start_size:
                     tu = time.perf_counter()
-                    batch = TensorBatch.from_numpy(buffer.sample(rng, config.batch_size), dev)
+                    if isinstance(buffer, DeviceReplayBuffer):
+                        batch = TensorBatch(*buffer.sample(rng, config.batch_size))
+                    else:
+                        batch = TensorBatch.from_numpy(buffer.sample(rng, config.batch_size), dev)
                     update(
                         learner, batch, config.gamma, config.tau, config.grad_clip, config.actor_reg, masked
                     )
                     updates += 1
                     t_update += time.perf_counter() - tu
             # 5. log and reset finished worlds
-            ended = res.outcome != 0
+            ended = sim.done  # host (B,): the simulator has read the outcome codes already
             if ended.any():
                 before = episode
-                for w in np.flatnonzero(ended):
-                    if episode >= config.episodes:
-                        break  # (a stop_at_episode stop still logs every world that ended in this step)
+                # (a stop_at_episode stop still logs every world that ended in this step)
+                worlds = np.flatnonzero(ended)[: max(config.episodes - episode, 0)]
+                codes = be.to_numpy(res.outcome)[worlds]
+                for rec in stats.records(worlds, episode + 1, codes, env_steps, updates):
                     episode += 1
-                    rec = stats.record(int(w), episode, int(res.outcome[w]), env_steps, updates)
                     log.write(rec)
                     recent.append(rec["reward"])
                     bar.update(1)
@@ -198,7 +262,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                         rate = (env_steps - steps0) / max(time.perf_counter() - t0, 1e-9)
                         bar.set_postfix(reward=f"{np.mean(recent):.2f}", steps_s=f"{rate:.0f}", refresh=False)
                 stats.reset(ended)
-                fa_open[ended] = True
+                fa_open = fa_open | be.asarray(ended, dtype=be.xp.bool)
                 obs = sim.reset(mask=ended)
                 every = config.checkpoint_every
                 if every and episode // every > before // every and episode < target:

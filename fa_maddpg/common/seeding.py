@@ -2,7 +2,9 @@
 
 One run seed gives three streams: the seed of the ``torch.Generator`` that initialises the networks, the
 ``numpy.random.Generator`` of the learner (exploration noise, minibatch sampling) and one seed per
-training world (one generator per world, owned by :class:`odg_env.BatchedODG`). No global RNG is used.
+training world (one generator per world, owned by :class:`odg_env.BatchedODG`). A loop that keeps its
+data on a torch device draws its exploration noise there, from a fourth stream, :func:`noise_seed`. No
+global RNG is used.
 """
 
 from __future__ import annotations
@@ -39,3 +41,15 @@ def seeds(seed: int, num_envs: int) -> Seeds:
     torch_seed = int(s_torch.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
     world_seeds = [int(s) for s in s_env.generate_state(num_envs, dtype=np.uint32)]
     return Seeds(torch_seed, np.random.default_rng(s_learner), world_seeds)
+
+
+def noise_seed(seed: int) -> int:
+    """The seed of a device ``torch.Generator`` of exploration noise: a fourth stream of ``seed``.
+
+    ``SeedSequence(seed).spawn(4)[3]``, independent of the three of :func:`seeds` (which are the first
+    three children of the same sequence, so adding it changed none of them).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+    child = np.random.SeedSequence(seed).spawn(4)[3]
+    return int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
