@@ -289,3 +289,20 @@ def test_cli_trains_on_the_torch_simulator(tmp_path: Path, capsys: Any) -> None:
         main([*base, "--tau", "2"])
     assert exit_.value.code == 2
     assert capsys.readouterr().err.startswith("fa-maddpg: error: tau must be in")
+
+
+# ---------------------------------------------------------------- on a GPU (skipped without CUDA)
+@pytest.mark.skipif(not CUDA, reason="needs CUDA")
+def test_cuda_loop_trains_checkpoints_on_the_host_and_resumes(tmp_path: Path) -> None:
+    full = tiny(tmp_path, "full", device="cuda", num_envs=4)
+    assert full.loop_backend == "torch"
+    summary = train(full)
+    assert summary["episodes"] == 12 and summary["updates"] > 0
+    raw = torch.load(Path(full.out_dir) / "checkpoint.pt", map_location="cpu", weights_only=True)
+    assert raw["noise_rng"]["device"] == "cuda"
+    assert all(t.device.type == "cpu" for t in raw["learner"]["actors"].values())
+    part = tiny(tmp_path, "part", device="cuda", num_envs=4)
+    train(part, stop_at_episode=6)
+    train(part, resume=True)
+    assert [r["episode"] for r in read_log(part)] == list(range(1, 13))
+    assert load_policy(part.out_dir).act(np.zeros((1, 6, 14), np.float32)).shape == (1, 6, 2)

@@ -345,3 +345,25 @@ def test_opponent_gets_host_numpy_unless_it_accepts_tensors() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="opponent policy returned non-finite"):
         env.step(torch.zeros((2, 3, 2)))
+
+
+@pytest.mark.torch
+def test_cuda_backend_returns_tensors_on_the_gpu() -> None:
+    torch = pytest.importorskip("torch")
+    if not torch.cuda.is_available():
+        pytest.skip("needs CUDA")
+    ref = ODGTeamVectorEnv(num_envs=8, opponent="zero")
+    env = make_vec(IDS[0], 8, opponent="zero", backend="torch", device="cuda", dtype="float64")
+    o_ref, _ = ref.reset(seed=2)
+    obs, _ = env.reset(seed=2)
+    assert obs.device.type == "cuda"
+    np.testing.assert_allclose(_host(obs), o_ref, atol=1e-6)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        actions = rng.uniform(-1, 1, ref.action_space.shape)
+        out_ref = ref.step(actions)
+        obs, rew, term, trunc, info = env.step(torch.as_tensor(actions, device="cuda"))
+        assert all(x.device.type == "cuda" for x in (obs, rew, term, trunc, info["agent_rewards"]))
+        np.testing.assert_allclose(_host(obs), out_ref[0], atol=1e-6)
+        np.testing.assert_allclose(_host(rew), out_ref[1], atol=1e-6)
+        np.testing.assert_array_equal(_host(term), out_ref[2])
