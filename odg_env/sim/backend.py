@@ -70,6 +70,7 @@ def _numpy_namespace() -> SimpleNamespace:
     """
     ns = SimpleNamespace(**{k: getattr(np, k) for k in dir(np) if not k.startswith("_")})
     ns.any = lambda x, axis=None: np.logical_or.reduce(x, axis=axis)
+    ns.all = lambda x, axis=None: np.logical_and.reduce(x, axis=axis)
     ns.min = lambda x, axis=None: np.minimum.reduce(x, axis=axis)
     ns.reshape = lambda x, shape: x.reshape(shape)
     ns.permute_dims = lambda x, axes: x.transpose(axes)

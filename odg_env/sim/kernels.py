@@ -101,10 +101,9 @@ def softplus_where(xp: Any, x: Array, on: Array) -> Array:
     """
     need = on & (x > SOFTPLUS_CUTOFF)
     if math.prod(x.shape) <= _SPARSE_SOFTPLUS:
-        return xp.where(need, xp.logaddexp(xp.zeros_like(x), x), 0.0)
+        return xp.where(need, xp.logaddexp(0.0, x), 0.0)
     out = xp.zeros_like(x)
-    picked = x[need]
-    out[need] = xp.logaddexp(xp.zeros_like(picked), picked)
+    out[need] = xp.logaddexp(0.0, x[need])
     return out
 
 
