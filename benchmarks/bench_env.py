@@ -1,23 +1,31 @@
-"""Speed benchmark: odg_env against MPE2 (and VMAS / JaxMARL when installed), one run, same machine.
+"""Speed benchmark: odg_env against MPE2 (and VMAS / JaxMARL when available), one run, same machine.
 
-Every contender plays the 3v3 game (MPE2: ``simple_tag_v3`` with ``num_good=3, num_adversaries=3,
-num_obstacles=0, continuous_actions=True, max_cycles=25``) with uniformly random actions:
+Every contender plays the 3v3 game (MPE2: ``simple_tag_v3`` or ``simple_tag_v4``, whichever the
+installed mpe2 provides, with ``num_good=3, num_adversaries=3, num_obstacles=0,
+continuous_actions=True, max_cycles=25``) with uniformly random actions:
 
 * an *env-step* is one step of one world; a batched step of ``B`` worlds counts ``B``;
-* the random actions are pre-generated outside the timed region (a pool of 64 per contender, cycled),
-  the same for every contender; building the per-agent action dict of the PettingZoo APIs *is* timed,
+* the random actions are pre-generated outside the timed region (a pool of 64 per contender, cycled,
+  fewer where 64 would exceed 64 MiB), the same for every contender; for the torch backend the pool
+  is already on the backend; building the per-agent action dict of the PettingZoo APIs *is* timed,
   identically for odg_env and MPE2;
 * resets are included: the PettingZoo envs are reset when the episode ends, the batched core resets its
   finished worlds by mask (``sim.reset(mask=sim.done)``) inside the timed loop, ``make_vec`` autoresets;
 * each measurement runs a warm-up (excluded), then ``--repeats`` timed repeats of at least
-  ``--min-time`` seconds each; the table shows the median (and the JSON every repeat);
-* peak memory is measured separately (not timed) with :mod:`tracemalloc`, which traces the Python heap
-  and numpy's array buffers: the peak over building the simulator, one ``reset`` and 3 steps (with
-  resets) at ``B = 4096``; the step's temporaries are the same every step.
+  ``--min-time`` seconds each; the table shows the median (and the JSON every repeat) and the
+  process's CPU time over wall time during the repeats (``cpu/wall``: 1.00 is one busy core);
+* torch rows set ``torch.set_num_threads`` (recorded in the row); the "both cores" rows compare
+  torch's intra-op threads with two independent numpy processes started together (the ceiling);
+* peak memory is measured in a fresh process per row (not timed): the :mod:`tracemalloc` peak (the
+  Python heap and numpy's array buffers; it does not see torch's allocator) and the growth of the
+  process's peak RSS, over building the simulator, one ``reset`` and 3 steps (with resets);
+* JaxMARL runs in its own environment: ``--jaxmarl-python PATH`` runs ``bench_jaxmarl.py`` with that
+  interpreter and adds its rows (or JaxMARL is measured in-process when ``jax`` imports here).
 
 Usage::
 
-    python benchmarks/bench_env.py --out benchmarks/results/2026-12-13.json
+    python benchmarks/bench_env.py --out benchmarks/results/2026-12-14.json \\
+        --jaxmarl-python /tmp/venv-jax/bin/python
     python benchmarks/bench_env.py --quick          # a smoke run: fewer, shorter repeats
 """
 
@@ -27,9 +35,12 @@ import argparse
 import datetime as dt
 import importlib.metadata
 import json
+import multiprocessing as mp
 import os
 import platform
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -44,10 +55,19 @@ import numpy as np
 import odg_env
 from odg_env import BatchedODG, ODGConfig
 
-BATCH_SIZES = (1, 32, 1024, 4096)
-AGENT_SIZES = ((3, 3), (10, 10), (50, 50))
-MEMORY_BATCH = 4096
+BATCH_SIZES = (1, 32, 1024, 4096, 65536)
+MAKE_VEC_SIZES = (1, 32, 1024, 4096)
+TORCH_SIZES = (4096, 65536)
+TORCH_DTYPES = ("float64", "float32")
+CORES_SIZES = (8192, 65536)
+SCALING_AGENTS = ((3, 3), (10, 10), (20, 20), (50, 50))
+SCALING_BATCH = 1024
+MEMORY_AGENTS = ((3, 3), (10, 10))
+MEMORY_BATCH = 65536
+JAXMARL_SIZES = (4096,)
 ACTION_POOL = 64
+POOL_BYTES = 64 << 20
+MPE2_VERSIONS = ("simple_tag_v3", "simple_tag_v4")
 MPE2_KWARGS: dict[str, Any] = {
     "num_good": 3,
     "num_adversaries": 3,
@@ -55,6 +75,7 @@ MPE2_KWARGS: dict[str, Any] = {
     "continuous_actions": True,
     "max_cycles": 25,
 }
+HERE = Path(__file__).resolve().parent
 
 
 @dataclass
@@ -70,30 +91,47 @@ class Row:
     ratio_to_mpe2: float | None = None
     peak_mib: float | None = None
     note: str = ""
+    backend: str = ""
+    dtype: str = ""
+    threads: int | None = None
+    processes: int = 1
+    cpu_per_wall: float | None = None
+    ns_per_pair_step: float | None = None
+    rss_mib: float | None = None
 
 
 # ---------------------------------------------------------------------------------------- timing
-def measure(run: Callable[[int], int], repeats: int, min_time: float) -> list[float]:
-    """Env-steps per second of ``repeats`` timed repeats of ``run`` after a warm-up.
-
-    ``run(k)`` performs ``k`` loop iterations and returns the number of env-steps they made. The
-    warm-up (excluded) also calibrates ``k`` so that each repeat lasts about ``min_time`` seconds.
-    """
+def calibrate(run: Callable[[int], int], min_time: float) -> int:
+    """Warm up ``run`` (excluded) and return the loop count ``k`` that lasts about ``min_time`` s."""
     k = 1
-    while True:  # warm-up and calibration
+    while True:
         t0 = time.perf_counter()
         run(k)
         elapsed = time.perf_counter() - t0
         if elapsed >= min(0.2, min_time / 2) or k >= 1 << 20:
             break
         k *= 2
-    k = max(1, round(k * min_time / max(elapsed, 1e-9)))
+    return max(1, round(k * min_time / max(elapsed, 1e-9)))
+
+
+def timed(run: Callable[[int], int], k: int, repeats: int) -> tuple[list[float], float]:
+    """Env-steps/s of ``repeats`` repeats of ``run(k)`` and the process's CPU time / wall time over them."""
     rates = []
+    cpu0, wall0 = time.process_time(), time.perf_counter()
     for _ in range(repeats):
         t0 = time.perf_counter()
         steps = run(k)
         rates.append(steps / (time.perf_counter() - t0))
-    return rates
+    return rates, (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+
+
+def measure(run: Callable[[int], int], repeats: int, min_time: float) -> tuple[list[float], float]:
+    """Env-steps per second of ``repeats`` timed repeats of ``run`` after a warm-up, and cpu/wall.
+
+    ``run(k)`` performs ``k`` loop iterations and returns the number of env-steps they made. The
+    warm-up (excluded) also calibrates ``k`` so that each repeat lasts about ``min_time`` seconds.
+    """
+    return timed(run, calibrate(run, min_time), repeats)
 
 
 def _box_pool(rng: np.random.Generator, spaces: dict[str, Any], count: int) -> list[dict[str, np.ndarray]]:
@@ -124,12 +162,15 @@ def parallel_env_loop(env: Any, seed: int) -> Callable[[int], int]:
     return run
 
 
-def core_loop(config: ODGConfig, num_worlds: int, seed: int) -> Callable[[int], int]:
+def core_loop(
+    config: ODGConfig, num_worlds: int, seed: int, backend: str = "numpy", dtype: str | None = None
+) -> Callable[[int], int]:
     """The batched core: ``step`` then ``reset(mask=done)`` of the finished worlds."""
-    sim = BatchedODG(config, num_worlds=num_worlds)
+    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
     rng = np.random.default_rng(seed)
-    pool_size = min(ACTION_POOL, max(2, (64 << 20) // (num_worlds * config.n_agents * 16)))
-    pool = rng.uniform(-1.0, 1.0, (pool_size, num_worlds, config.n_agents, 2))
+    pool_size = min(ACTION_POOL, max(2, POOL_BYTES // (num_worlds * config.n_agents * 16)))
+    host = rng.uniform(-1.0, 1.0, (pool_size, num_worlds, config.n_agents, 2))
+    pool = [sim.backend.asarray(a) for a in host]  # on the backend, in its dtype, before timing
     sim.reset(seed=seed)
     t = 0
 
@@ -164,47 +205,201 @@ def vector_env_loop(envs: Any, num_envs: int, seed: int) -> Callable[[int], int]
     return run
 
 
-def peak_memory_mib(config: ODGConfig, num_worlds: int, seed: int) -> float:
-    """Peak traced memory (MiB) of building a simulator, one reset and 3 steps with resets."""
-    rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1.0, 1.0, (num_worlds, config.n_agents, 2))
+def _rss_now_kib() -> int:
+    with open("/proc/self/statm", encoding="ascii") as f:
+        return int(f.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
+
+
+def _memory_worker(nd: int, na: int, num_worlds: int, backend: str, dtype: str | None, queue: Any) -> None:
+    """In a fresh process: tracemalloc peak and peak-RSS growth (MiB) of a simulator's first steps."""
+    if backend == "torch":
+        import torch
+
+        torch.set_num_threads(1)
+    config = ODGConfig(n_defenders=nd, n_attackers=na)
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (num_worlds, config.n_agents, 2))
+    BatchedODG(config, num_worlds=1, backend=backend, dtype=dtype).reset(seed=0)  # import-time costs
+    base_kib = _rss_now_kib()
     tracemalloc.start()
-    try:
-        sim = BatchedODG(config, num_worlds=num_worlds)
-        sim.reset(seed=seed)
-        for _ in range(3):
-            sim.step(actions)
-            done = sim.done
-            if done.any():
-                sim.reset(mask=done)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    return peak / 2**20
+    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
+    sim.reset(seed=0)
+    acts = sim.backend.asarray(actions)
+    for _ in range(3):
+        sim.step(acts)
+        done = sim.done
+        if done.any():
+            sim.reset(mask=done)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    queue.put((peak / 2**20, (peak_kib - base_kib) / 1024))
+
+
+def peak_memory_mib(
+    config: ODGConfig, num_worlds: int, backend: str = "numpy", dtype: str | None = None
+) -> tuple[float, float]:
+    """(tracemalloc peak, peak-RSS growth) in MiB of building a simulator, one reset and 3 steps.
+
+    Measured in a fresh process so that the RSS high-water mark is this simulator's alone.
+    """
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    args = (config.n_defenders, config.n_attackers, num_worlds, backend, dtype, queue)
+    proc = ctx.Process(target=_memory_worker, args=args)
+    proc.start()
+    result = queue.get()
+    proc.join()
+    return result  # type: ignore[no-any-return]
+
+
+def _torch_threads(n: int | None) -> int | None:
+    """Set torch's intra-op threads to ``n`` (when given) and return the previous count."""
+    import torch
+
+    previous = torch.get_num_threads()
+    if n is not None:
+        torch.set_num_threads(n)
+    return previous
 
 
 # ---------------------------------------------------------------------------------------- contenders
+def mpe2_tag() -> tuple[Any, str] | str:
+    """The installed mpe2's simple_tag module and its name, or why there is none."""
+    import importlib
+
+    errors = []
+    for name in MPE2_VERSIONS:
+        try:
+            return importlib.import_module(f"mpe2.{name}"), name
+        except ImportError as err:
+            errors.append(str(err))
+    return "; ".join(errors)
+
+
 def bench_pettingzoo(repeats: int, min_time: float) -> list[Row]:
     rows = []
     odg = odg_env.parallel_env()
-    rates = measure(parallel_env_loop(odg, seed=0), repeats, min_time)
-    rows.append(Row("ParallelEnv", "odg_env parallel_env (3v3)", 1, 6, statistics.median(rates), rates))
-    try:
-        from mpe2 import simple_tag_v3
-    except ImportError as err:
-        rows.append(Row("ParallelEnv", "MPE2 simple_tag_v3", 1, 6, note=f"skipped: {err}"))
+    rates, cpu = measure(parallel_env_loop(odg, seed=0), repeats, min_time)
+    rows.append(
+        Row("ParallelEnv", "odg_env parallel_env (3v3)", 1, 6, statistics.median(rates), rates,
+            backend="numpy", cpu_per_wall=cpu)
+    )  # fmt: skip
+    found = mpe2_tag()
+    if isinstance(found, str):
+        rows.append(Row("ParallelEnv", "MPE2 simple_tag", 1, 6, note=f"skipped: {found}"))
         return rows
-    mpe = simple_tag_v3.parallel_env(**MPE2_KWARGS)
-    rates = measure(parallel_env_loop(mpe, seed=0), repeats, min_time)
-    rows.append(Row("ParallelEnv", "MPE2 simple_tag_v3", 1, 6, statistics.median(rates), rates))
+    module, name = found
+    mpe = module.parallel_env(**MPE2_KWARGS)
+    rates, cpu = measure(parallel_env_loop(mpe, seed=0), repeats, min_time)
+    rows.append(
+        Row("ParallelEnv", f"MPE2 {name} (mpe2 {_version('mpe2')})", 1, 6, statistics.median(rates), rates,
+            cpu_per_wall=cpu)
+    )  # fmt: skip
     return rows
 
 
+def core_row(
+    group: str,
+    config: ODGConfig,
+    b: int,
+    repeats: int,
+    min_time: float,
+    backend: str = "numpy",
+    dtype: str | None = None,
+    threads: int | None = None,
+) -> Row:
+    """One ``BatchedODG`` row; torch rows run with ``threads`` intra-op threads."""
+    previous = _torch_threads(threads) if backend == "torch" else None
+    try:
+        rates, cpu = measure(core_loop(config, b, 0, backend, dtype), repeats, min_time)
+    finally:
+        if previous is not None:
+            _torch_threads(previous)
+    n = config.n_agents
+    label = "numpy" if backend == "numpy" else f"torch cpu {dtype}, {threads} thread{'s' * (threads != 1)}"
+    rate = statistics.median(rates)
+    return Row(
+        group,
+        f"odg_env BatchedODG {config.n_defenders}v{config.n_attackers}, {label}",
+        b,
+        n,
+        rate,
+        rates,
+        backend=backend,
+        dtype=dtype or "float64",
+        threads=threads if backend == "torch" else 1,
+        cpu_per_wall=cpu,
+        ns_per_pair_step=1e9 / (rate * n * (n - 1)),
+    )
+
+
 def bench_core(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Row]:
+    return [core_row("batched core", ODGConfig(), b, repeats, min_time) for b in sizes]
+
+
+def bench_torch(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Row]:
+    try:
+        import torch  # noqa: F401
+    except ImportError as err:
+        return [Row("torch backend", "odg_env BatchedODG, torch cpu", 0, 6, note=f"skipped: {err}")]
     rows = []
-    for b in sizes:
-        rates = measure(core_loop(ODGConfig(), b, seed=0), repeats, min_time)
-        rows.append(Row("batched core", "odg_env BatchedODG (3v3)", b, 6, statistics.median(rates), rates))
+    for dtype in TORCH_DTYPES:
+        for b in sizes:
+            rows.append(core_row("torch backend", ODGConfig(), b, repeats, min_time, "torch", dtype, 1))
+    return rows
+
+
+def _process_worker(num_worlds: int, repeats: int, min_time: float, barrier: Any, queue: Any) -> None:
+    """One of the independent numpy processes: calibrate, wait for the others, time."""
+    run = core_loop(ODGConfig(), num_worlds, seed=os.getpid())
+    k = calibrate(run, min_time)
+    barrier.wait()
+    queue.put(timed(run, k, repeats))
+
+
+def independent_processes(num_worlds: int, processes: int, repeats: int, min_time: float) -> Row:
+    """``processes`` independent numpy simulators of ``num_worlds`` worlds each, timed together."""
+    ctx = mp.get_context("spawn")
+    barrier, queue = ctx.Barrier(processes), ctx.Queue()
+    procs = [
+        ctx.Process(target=_process_worker, args=(num_worlds, repeats, min_time, barrier, queue))
+        for _ in range(processes)
+    ]
+    for p in procs:
+        p.start()
+    results = [queue.get() for _ in procs]
+    for p in procs:
+        p.join()
+    # Repeat i of every process overlaps in time: the aggregate of repeat i is the sum over processes.
+    total = [sum(r[0][i] for r in results) for i in range(repeats)]
+    return Row(
+        "both cores",
+        f"{processes} independent numpy processes of {num_worlds} worlds (3v3), summed",
+        processes * num_worlds,
+        6,
+        statistics.median(total),
+        total,
+        backend="numpy",
+        dtype="float64",
+        threads=1,
+        processes=processes,
+        cpu_per_wall=sum(r[1] for r in results),
+        note="per process: " + ", ".join(f"{statistics.median(r[0]):,.0f}" for r in results),
+    )
+
+
+def bench_cores(repeats: int, min_time: float, sizes: tuple[int, ...], half: int) -> list[Row]:
+    cores = os.cpu_count() or 1
+    rows = [core_row("both cores", ODGConfig(), sizes[0], repeats, min_time)]
+    try:
+        import torch  # noqa: F401
+    except ImportError as err:
+        rows.append(Row("both cores", "odg_env BatchedODG, torch cpu", 0, 6, note=f"skipped: {err}"))
+    else:
+        for dtype in TORCH_DTYPES:
+            for b in sizes:
+                rows.append(core_row("both cores", ODGConfig(), b, repeats, min_time, "torch", dtype, cores))
+    rows.append(independent_processes(half, cores, repeats, min_time))
     return rows
 
 
@@ -219,7 +414,7 @@ def bench_make_vec(repeats: int, min_time: float, sizes: tuple[int, ...]) -> lis
         envs = gymnasium.make_vec(
             env_id, num_envs=b, vectorization_mode="vector_entry_point", opponent="random"
         )
-        rates = measure(vector_env_loop(envs, b, seed=0), repeats, min_time)
+        rates, cpu = measure(vector_env_loop(envs, b, seed=0), repeats, min_time)
         envs.close()
         rows.append(
             Row(
@@ -229,6 +424,8 @@ def bench_make_vec(repeats: int, min_time: float, sizes: tuple[int, ...]) -> lis
                 6,
                 statistics.median(rates),
                 rates,
+                backend="numpy",
+                cpu_per_wall=cpu,
             )
         )
     return rows
@@ -264,85 +461,117 @@ def bench_vmas(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Ro
                     env.reset_at(i)
             return k * b
 
-        rates = measure(run, repeats, min_time)
-        rows.append(Row("VMAS", "vmas simple_tag (torch, cpu)", b, 6, statistics.median(rates), rates))
+        rates, cpu = measure(run, repeats, min_time)
+        rows.append(
+            Row("VMAS", "vmas simple_tag (torch, cpu)", b, 6, statistics.median(rates), rates,
+                threads=torch.get_num_threads(), cpu_per_wall=cpu)
+        )  # fmt: skip
     return rows
 
 
-def bench_jaxmarl(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Row]:
+def bench_jaxmarl(
+    repeats: int, min_time: float, sizes: tuple[int, ...], python: str | None
+) -> tuple[list[Row], dict[str, Any]]:
+    """JaxMARL rows: from ``bench_jaxmarl.py`` run by ``python``, or in-process when jax imports here."""
+    args = ["--sizes", *map(str, sizes), "--repeats", str(repeats), "--min-time", str(min_time), "--json"]
+    if python is not None:
+        proc = subprocess.run(
+            [python, str(HERE / "bench_jaxmarl.py"), *args], capture_output=True, text=True, check=False
+        )
+        if proc.returncode != 0:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+            return [Row("JaxMARL", "MPE_simple_tag_v3", 0, 6, note=f"failed: {tail[0]}")], {}
+        payload = json.loads(proc.stdout.strip().splitlines()[-1])
+    else:
+        try:
+            import jax  # noqa: F401
+            import jaxmarl  # noqa: F401
+        except ImportError as err:
+            note = f"skipped: JaxMARL is not installed ({err}); see --jaxmarl-python"
+            return [Row("JaxMARL", "MPE_simple_tag_v3", 0, 6, note=note)], {}
+        sys.path.insert(0, str(HERE))
+        import bench_jaxmarl
+
+        payload = {"rows": [bench_jaxmarl.bench(b, repeats, min_time) for b in sizes]}
+        payload["versions"] = bench_jaxmarl.versions()
+    known = set(Row.__dataclass_fields__)
+    rows = []
+    for r in payload["rows"]:
+        extra = {k: v for k, v in r.items() if k not in known}
+        row = Row(**{k: v for k, v in r.items() if k in known})
+        row.backend = "jax cpu"
+        row.note = "; ".join([row.note, *(f"{k} {v:.1f} s" for k, v in extra.items() if k == "compile_s")])
+        rows.append(row)
+    return rows, {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
+
+
+def bench_scaling(repeats: int, min_time: float) -> list[Row]:
+    return [
+        core_row("agents", ODGConfig(n_defenders=nd, n_attackers=na), SCALING_BATCH, repeats, min_time)
+        for nd, na in SCALING_AGENTS
+    ]
+
+
+def bench_memory(num_worlds: int) -> list[Row]:
+    cases: list[tuple[str, str | None]] = [("numpy", None)]
     try:
-        import jax
-        from jaxmarl import make
-    except ImportError as err:
-        return [Row("JaxMARL", "MPE_simple_tag_v3", 0, 6, note=f"skipped: JaxMARL is not installed ({err})")]
-    # SimpleMPE's default max_steps is 25, the MPE2 max_cycles.
-    env = make("MPE_simple_tag_v3", num_good_agents=3, num_adversaries=3, num_obs=0, action_type="Continuous")
+        import torch  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        cases += [("torch", d) for d in TORCH_DTYPES]
     rows = []
-    for b in sizes:
-        keys = jax.random.split(jax.random.PRNGKey(0), b)
-        _, state = jax.vmap(env.reset)(keys)
-
-        def one(key: Any, state: Any) -> Any:
-            k_act, k_step = jax.random.split(key)
-            acts = {
-                a: env.action_space(a).sample(kk)
-                for a, kk in zip(env.agents, jax.random.split(k_act, env.num_agents), strict=True)
-            }
-            _, new_state, _, _, _ = env.step(k_step, state, acts)  # auto-resets finished episodes
-            return new_state
-
-        step = jax.jit(jax.vmap(one))
-        holder = {"state": state, "keys": keys}
-
-        def run(k: int, step: Any = step, holder: Any = holder, b: int = b) -> int:
-            for _ in range(k):
-                holder["keys"] = jax.vmap(lambda kk: jax.random.split(kk)[0])(holder["keys"])
-                holder["state"] = step(holder["keys"], holder["state"])
-            jax.block_until_ready(holder["state"])
-            return k * b
-
-        rates = measure(run, repeats, min_time)
-        rows.append(
-            Row(
-                "JaxMARL",
-                "MPE_simple_tag_v3 jit(vmap), random actions in-graph",
-                b,
-                6,
-                statistics.median(rates),
-                rates,
-            )
-        )
-    return rows
-
-
-def bench_agents(repeats: int, min_time: float) -> list[Row]:
-    rows = []
-    for nd, na in AGENT_SIZES:
+    for nd, na in MEMORY_AGENTS:
         config = ODGConfig(n_defenders=nd, n_attackers=na)
-        rates = measure(core_loop(config, MEMORY_BATCH, seed=0), repeats, min_time)
-        peak = peak_memory_mib(config, MEMORY_BATCH, seed=0)
-        rows.append(
-            Row(
-                "agents",
-                f"odg_env BatchedODG ({nd}v{na})",
-                MEMORY_BATCH,
-                nd + na,
-                statistics.median(rates),
-                rates,
-                peak_mib=peak,
+        for backend, dtype in cases:
+            traced, rss = peak_memory_mib(config, num_worlds, backend, dtype)
+            label = "numpy" if backend == "numpy" else f"torch cpu {dtype}"
+            rows.append(
+                Row(
+                    "memory",
+                    f"odg_env BatchedODG {nd}v{na}, {label}",
+                    num_worlds,
+                    nd + na,
+                    peak_mib=traced if backend == "numpy" else None,
+                    rss_mib=rss,
+                    backend=backend,
+                    dtype=dtype or "float64",
+                    note="peak over construction, reset and 3 steps; fresh process",
+                )
             )
-        )
     return rows
 
 
 # ---------------------------------------------------------------------------------------- output
-def machine() -> dict[str, Any]:
-    def version(dist: str) -> str | None:
-        try:
-            return importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            return None
+def _version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
 
+
+def kernels_commit() -> str | None:
+    """The commit of the odg_env being measured (with ``+dirty`` for uncommitted changes to it)."""
+    root = Path(odg_env.__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "odg_env"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return f"{head}+dirty" if dirty else head
+
+
+def machine() -> dict[str, Any]:
     cpu = platform.processor()
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:
@@ -356,29 +585,81 @@ def machine() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "odg_env": version("odg-env"),
-        "mpe2": version("mpe2"),
-        "pettingzoo": version("pettingzoo"),
-        "gymnasium": version("gymnasium"),
+        "torch": _version("torch"),
+        "odg_env": _version("odg-env"),
+        "odg_env_path": str(Path(odg_env.__file__).resolve().parent),
+        "odg_env_commit": kernels_commit(),
+        "mpe2": _version("mpe2"),
+        "pettingzoo": _version("pettingzoo"),
+        "gymnasium": _version("gymnasium"),
     }
+
+
+def _fmt(v: float | None, spec: str) -> str:
+    return "" if v is None else format(v, spec)
 
 
 def table(rows: list[Row]) -> str:
     lines = [
-        "| group | contender | B | agents | env-steps/s | x MPE2 single env | peak MiB |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "| group | contender | B | agents | env-steps/s | x MPE2 single env | cpu/wall | ns/pair-step "
+        "| peak MiB (tracemalloc) | peak RSS growth MiB |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        if r.env_steps_per_s is None:
-            lines.append(f"| {r.group} | {r.contender} | | | {r.note} | | |")
+        if r.env_steps_per_s is None and r.rss_mib is None and r.peak_mib is None:
+            lines.append(f"| {r.group} | {r.contender} | | | {r.note} | | | | | |")
             continue
-        ratio = "" if r.ratio_to_mpe2 is None else f"{r.ratio_to_mpe2:,.1f}"
-        peak = "" if r.peak_mib is None else f"{r.peak_mib:,.0f}"
         lines.append(
-            f"| {r.group} | {r.contender} | {r.num_envs} | {r.n_agents} | {r.env_steps_per_s:,.0f} "
-            f"| {ratio} | {peak} |"
+            f"| {r.group} | {r.contender} | {r.num_envs} | {r.n_agents} | {_fmt(r.env_steps_per_s, ',.0f')} "
+            f"| {_fmt(r.ratio_to_mpe2, ',.1f')} | {_fmt(r.cpu_per_wall, '.2f')} "
+            f"| {_fmt(r.ns_per_pair_step, ',.1f')} | {_fmt(r.peak_mib, ',.0f')} | {_fmt(r.rss_mib, ',.0f')} |"
         )
     return "\n".join(lines)
+
+
+def goals(rows: list[Row]) -> list[dict[str, Any]]:
+    """The issue's speed goals, each with the measured value and whether it is met."""
+
+    def rate(group: str, b: int, starts: str) -> float | None:
+        for r in rows:
+            if r.group == group and r.num_envs == b and r.contender.startswith(starts) and r.env_steps_per_s:
+                return r.env_steps_per_s
+        return None
+
+    def pair(group: str, agents: int) -> float | None:
+        for r in rows:
+            if r.group == group and r.n_agents == agents and r.ns_per_pair_step:
+                return r.ns_per_pair_step
+        return None
+
+    out: list[dict[str, Any]] = []
+
+    def goal(name: str, value: float | None, target: float, higher: bool = True) -> None:
+        met = None if value is None else (value >= target if higher else value <= target)
+        out.append({"goal": name, "value": value, "target": target, "met": met})
+
+    numpy_4096 = rate("batched core", 4096, "odg_env BatchedODG 3v3, numpy")
+    mpe = next(
+        (r.env_steps_per_s for r in rows if r.group == "ParallelEnv" and r.contender.startswith("MPE2")), None
+    )
+    jax_4096 = rate("JaxMARL", 4096, "JaxMARL")
+    goal("numpy B=4096 / MPE2 single env >= 500", numpy_4096 / mpe if numpy_4096 and mpe else None, 500)
+    goal("numpy B=4096 / JaxMARL B=4096 >= 2", numpy_4096 / jax_4096 if numpy_4096 and jax_4096 else None, 2)
+    numpy_big = rate("batched core", 65536, "odg_env BatchedODG 3v3, numpy")
+    for dtype in TORCH_DTYPES:
+        t = rate("torch backend", 65536, f"odg_env BatchedODG 3v3, torch cpu {dtype}")
+        goal(f"torch {dtype} 1 thread / numpy at B=65536 > 1", t / numpy_big if t and numpy_big else None, 1)
+    both = [
+        r.env_steps_per_s
+        for r in rows
+        if r.group == "both cores" and r.num_envs == 8192 and r.env_steps_per_s
+    ]
+    goal("best one-batch way to use every core at B=8192 >= 1.5M env-steps/s",
+         max((r.env_steps_per_s or 0) for r in rows if r.group == "both cores" and r.num_envs == 8192
+             and r.processes == 1 and r.env_steps_per_s) if both else None, 1.5e6)  # fmt: skip
+    p20, p50 = pair("agents", 40), pair("agents", 100)
+    goal("ns/pair-step 50v50 / 20v20 <= 1 (B=1024)", p50 / p20 if p20 and p50 else None, 1, higher=False)
+    return out
 
 
 def write_json(path: Path, payload: dict[str, Any]) -> None:
@@ -400,33 +681,53 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=None, help="timed repeats per row (default 7)")
     parser.add_argument("--min-time", type=float, default=None, help="seconds per repeat (default 1.0)")
     parser.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
+    parser.add_argument(
+        "--jaxmarl-python", default=None, help="a Python with jaxmarl and jax installed: run bench_jaxmarl.py"
+    )
     args = parser.parse_args(argv)
     repeats = args.repeats if args.repeats is not None else (3 if args.quick else 7)
     min_time = args.min_time if args.min_time is not None else (0.2 if args.quick else 1.0)
     if repeats < 1 or min_time <= 0:
         parser.error(f"--repeats must be >= 1 and --min-time > 0, got {repeats} and {min_time}")
-    sizes = (1, 32) if args.quick else BATCH_SIZES
+    quick = args.quick
+    sizes = (1, 32) if quick else BATCH_SIZES
+    vec_sizes = (1, 32) if quick else MAKE_VEC_SIZES
+    torch_sizes = (32,) if quick else TORCH_SIZES
+    cores_sizes = (64,) if quick else CORES_SIZES
+    jax_sizes = (32,) if quick else JAXMARL_SIZES
 
     started = dt.datetime.now(dt.UTC)
+    load_start = os.getloadavg()
     rows: list[Row] = []
+    extra: dict[str, Any] = {}
+
+    def jaxmarl() -> list[Row]:
+        new, info = bench_jaxmarl(repeats, min_time, jax_sizes, args.jaxmarl_python)
+        extra.update(info)
+        return new
+
     sections: list[Callable[[], list[Row]]] = [
         lambda: bench_pettingzoo(repeats, min_time),
         lambda: bench_core(repeats, min_time, sizes),
-        lambda: bench_make_vec(repeats, min_time, sizes),
-        lambda: bench_vmas(repeats, min_time, sizes),
-        lambda: bench_jaxmarl(repeats, min_time, sizes),
+        lambda: bench_torch(repeats, min_time, torch_sizes),
+        lambda: bench_cores(repeats, min_time, cores_sizes, cores_sizes[0] // 2),
+        lambda: bench_make_vec(repeats, min_time, vec_sizes),
+        lambda: bench_vmas(repeats, min_time, vec_sizes),
+        jaxmarl,
     ]
-    if not args.quick:
-        sections.append(lambda: bench_agents(repeats, min_time))
+    if not quick:
+        sections += [lambda: bench_scaling(repeats, min_time), lambda: bench_memory(MEMORY_BATCH)]
     for section in sections:
         new = section()
         for r in new:
-            print(f"  {r.group:12s} {r.contender:55s} B={r.num_envs:<5d} "
-                  + (f"{r.env_steps_per_s:12,.0f} env-steps/s" if r.env_steps_per_s else r.note),
-                  flush=True)  # fmt: skip
+            what = (
+                f"{r.env_steps_per_s:12,.0f} env-steps/s" if r.env_steps_per_s
+                else f"rss +{r.rss_mib:,.0f} MiB" if r.rss_mib is not None else r.note
+            )  # fmt: skip
+            print(f"  {r.group:13s} {r.contender:62s} B={r.num_envs:<6d} {what}", flush=True)
         rows += new
 
-    mpe = next((r for r in rows if r.contender == "MPE2 simple_tag_v3" and r.env_steps_per_s), None)
+    mpe = next((r for r in rows if r.group == "ParallelEnv" and r.contender.startswith("MPE2")), None)
     if mpe is not None and mpe.env_steps_per_s:
         for r in rows:
             if r.env_steps_per_s is not None:
@@ -436,24 +737,38 @@ def main(argv: list[str] | None = None) -> int:
         [Path(sys.argv[0]).as_posix(), *(argv if argv is not None else sys.argv[1:])]
     )
     info = machine()
+    load = {"start": load_start, "end": os.getloadavg()}
+    met = goals(rows)
     print()
-    print(f"{started:%Y-%m-%d %H:%M} UTC, {info['cpu']} x{info['cpu_count']}, numpy {info['numpy']}")
+    print(f"{started:%Y-%m-%d %H:%M} UTC, {info['cpu']} x{info['cpu_count']}, numpy {info['numpy']}, "
+          f"torch {info['torch']}, odg_env at {info['odg_env_commit']} ({info['odg_env_path']})")  # fmt: skip
+    print(f"load average (1, 5, 15 min) at start {load['start']}, at end {load['end']}")
     print(f"command: {command}")
     print(f"medians of {repeats} repeats of >= {min_time:g} s, warm-up excluded, resets included")
     print(table(rows))
+    print()
+    for g in met:
+        value = "n/a" if g["value"] is None else f"{g['value']:,.3g}"
+        print(
+            f"  goal: {g['goal']}: {value} -> {'n/a' if g['met'] is None else 'met' if g['met'] else 'NOT met'}"
+        )
     if args.out is not None:
         payload = {
             "date": started.isoformat(timespec="seconds"),
             "command": command,
             "machine": info,
+            "load_average": load,
             "settings": {
                 "repeats": repeats,
                 "min_time_s": min_time,
                 "actions": f"uniform random, pre-generated outside the timed region (pool of {ACTION_POOL})",
                 "resets": "included (PettingZoo: reset at episode end; core: reset(mask=done); make_vec: autoreset)",
-                "peak_memory": f"tracemalloc peak over construction, reset and 3 steps at B={MEMORY_BATCH}",
+                "peak_memory": "fresh process: tracemalloc peak and peak-RSS growth over construction, reset "
+                "and 3 steps",
                 "mpe2_kwargs": MPE2_KWARGS,
+                **extra,
             },
+            "goals": met,
             "rows": [asdict(r) for r in rows],
         }
         write_json(args.out, payload)
