@@ -220,7 +220,9 @@ def _memory_worker(nd: int, na: int, num_worlds: int, backend: str, dtype: str |
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, (num_worlds, config.n_agents, 2))
     BatchedODG(config, num_worlds=1, backend=backend, dtype=dtype).reset(seed=0)  # import-time costs
     base_kib = _rss_now_kib()
-    tracemalloc.start()
+    trace = backend == "numpy"  # tracemalloc does not see torch's allocator; it would only slow it down
+    if trace:
+        tracemalloc.start()
     sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
     sim.reset(seed=0)
     acts = sim.backend.asarray(actions)
@@ -229,8 +231,9 @@ def _memory_worker(nd: int, na: int, num_worlds: int, backend: str, dtype: str |
         done = sim.done
         if done.any():
             sim.reset(mask=done)
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
+    peak = tracemalloc.get_traced_memory()[1] if trace else float("nan")
+    if trace:
+        tracemalloc.stop()
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     queue.put((peak / 2**20, (peak_kib - base_kib) / 1024))
 
