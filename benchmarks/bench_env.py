@@ -76,6 +76,7 @@ MPE2_KWARGS: dict[str, Any] = {
     "max_cycles": 25,
 }
 HERE = Path(__file__).resolve().parent
+SECTIONS = ("pettingzoo", "core", "torch", "cores", "make_vec", "vmas", "jaxmarl", "agents", "memory")
 
 
 @dataclass
@@ -210,8 +211,10 @@ def _rss_now_kib() -> int:
         return int(f.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
 
 
-def _memory_worker(nd: int, na: int, num_worlds: int, backend: str, dtype: str | None, queue: Any) -> None:
-    """In a fresh process: tracemalloc peak and peak-RSS growth (MiB) of a simulator's first steps."""
+def _memory_worker(
+    nd: int, na: int, num_worlds: int, backend: str, dtype: str | None, trace: bool, queue: Any
+) -> None:
+    """In a fresh process: tracemalloc peak (or NaN) and peak-RSS growth (MiB) of a simulator's first steps."""
     if backend == "torch":
         import torch
 
@@ -220,7 +223,6 @@ def _memory_worker(nd: int, na: int, num_worlds: int, backend: str, dtype: str |
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, (num_worlds, config.n_agents, 2))
     BatchedODG(config, num_worlds=1, backend=backend, dtype=dtype).reset(seed=0)  # import-time costs
     base_kib = _rss_now_kib()
-    trace = backend == "numpy"  # tracemalloc does not see torch's allocator; it would only slow it down
     if trace:
         tracemalloc.start()
     sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
@@ -238,21 +240,31 @@ def _memory_worker(nd: int, na: int, num_worlds: int, backend: str, dtype: str |
     queue.put((peak / 2**20, (peak_kib - base_kib) / 1024))
 
 
-def peak_memory_mib(
-    config: ODGConfig, num_worlds: int, backend: str = "numpy", dtype: str | None = None
-) -> tuple[float, float]:
-    """(tracemalloc peak, peak-RSS growth) in MiB of building a simulator, one reset and 3 steps.
-
-    Measured in a fresh process so that the RSS high-water mark is this simulator's alone.
-    """
+def _in_fresh_process(
+    config: ODGConfig, num_worlds: int, backend: str, dtype: str | None, trace: bool
+) -> Any:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    args = (config.n_defenders, config.n_attackers, num_worlds, backend, dtype, queue)
+    args = (config.n_defenders, config.n_attackers, num_worlds, backend, dtype, trace, queue)
     proc = ctx.Process(target=_memory_worker, args=args)
     proc.start()
     result = queue.get()
     proc.join()
-    return result  # type: ignore[no-any-return]
+    return result
+
+
+def peak_memory_mib(
+    config: ODGConfig, num_worlds: int, backend: str = "numpy", dtype: str | None = None
+) -> tuple[float | None, float]:
+    """(tracemalloc peak, peak-RSS growth) in MiB of building a simulator, one reset and 3 steps.
+
+    Each in its own fresh process, so that the RSS high-water mark is this simulator's alone and does
+    not include tracemalloc's own bookkeeping. tracemalloc does not see torch's allocator: ``None``
+    for torch.
+    """
+    traced = _in_fresh_process(config, num_worlds, backend, dtype, True)[0] if backend == "numpy" else None
+    rss = _in_fresh_process(config, num_worlds, backend, dtype, False)[1]
+    return traced, rss
 
 
 def _torch_threads(n: int | None) -> int | None:
@@ -535,7 +547,7 @@ def bench_memory(num_worlds: int) -> list[Row]:
                     f"odg_env BatchedODG {nd}v{na}, {label}",
                     num_worlds,
                     nd + na,
-                    peak_mib=traced if backend == "numpy" else None,
+                    peak_mib=traced,
                     rss_mib=rss,
                     backend=backend,
                     dtype=dtype or "float64",
@@ -685,6 +697,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--min-time", type=float, default=None, help="seconds per repeat (default 1.0)")
     parser.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=SECTIONS,
+        default=None,
+        help="run only these sections (default: all; --quick leaves out agents and memory)",
+    )
+    parser.add_argument(
         "--jaxmarl-python", default=None, help="a Python with jaxmarl and jax installed: run bench_jaxmarl.py"
     )
     args = parser.parse_args(argv)
@@ -709,18 +728,22 @@ def main(argv: list[str] | None = None) -> int:
         extra.update(info)
         return new
 
-    sections: list[Callable[[], list[Row]]] = [
-        lambda: bench_pettingzoo(repeats, min_time),
-        lambda: bench_core(repeats, min_time, sizes),
-        lambda: bench_torch(repeats, min_time, torch_sizes),
-        lambda: bench_cores(repeats, min_time, cores_sizes, cores_sizes[0] // 2),
-        lambda: bench_make_vec(repeats, min_time, vec_sizes),
-        lambda: bench_vmas(repeats, min_time, vec_sizes),
-        jaxmarl,
-    ]
-    if not quick:
-        sections += [lambda: bench_scaling(repeats, min_time), lambda: bench_memory(MEMORY_BATCH)]
-    for section in sections:
+    sections: dict[str, Callable[[], list[Row]]] = {
+        "pettingzoo": lambda: bench_pettingzoo(repeats, min_time),
+        "core": lambda: bench_core(repeats, min_time, sizes),
+        "torch": lambda: bench_torch(repeats, min_time, torch_sizes),
+        "cores": lambda: bench_cores(repeats, min_time, cores_sizes, cores_sizes[0] // 2),
+        "make_vec": lambda: bench_make_vec(repeats, min_time, vec_sizes),
+        "vmas": lambda: bench_vmas(repeats, min_time, vec_sizes),
+        "jaxmarl": jaxmarl,
+        "agents": lambda: bench_scaling(repeats, min_time),
+        "memory": lambda: bench_memory(MEMORY_BATCH),
+    }
+    chosen = args.only or [s for s in SECTIONS if not (quick and s in ("agents", "memory"))]
+    for name in SECTIONS:
+        if name not in chosen:
+            continue
+        section = sections[name]
         new = section()
         for r in new:
             what = (
