@@ -7,6 +7,13 @@ adapters and the trainers can share one instance safely.
 Per-team physics parameters (``agent_radius``, ``mass``, ``max_force``, ``max_speed``) accept either
 one number for both teams or a ``(defenders, attackers)`` pair, so heterogeneous teams need no code
 change.
+
+Every number must lie in a documented range (:data:`RANGES`, :data:`COUNT_RANGES`; listed in the
+:class:`ODGConfig` docstring), chosen so that every derived quantity of the game (``dt / mass``, contact
+forces, distances, float32 observations, rewards summed over an episode) stays finite on either backend
+and in float32. A value outside its range raises a ``ValueError`` naming the field, a value of the
+wrong type a ``TypeError`` naming it, an unknown keyword a ``TypeError`` (Python's convention for an
+unexpected keyword argument).
 """
 
 from __future__ import annotations
@@ -34,60 +41,110 @@ PRESETS: dict[str, tuple[int, int]] = {
 
 TeamValue = float | tuple[float, float]
 
+#: ``field -> (low, high)``, inclusive, of every real-valued field (a coordinate's absolute value for
+#: ``target_position`` and ``sentinel``; each entry of a per-team pair). The game's natural unit is the
+#: default canvas half-width 1; the ranges leave several orders of magnitude either side of every default
+#: while keeping the worst case (the largest force over the smallest mass, the longest episode at the
+#: highest speed) finite in float32.
+RANGES: dict[str, tuple[float, float]] = {
+    "agent_radius": (1e-4, 1e3),
+    "target_radius": (1e-4, 1e3),
+    "canvas": (1e-3, 1e4),
+    "mass": (1e-3, 1e3),
+    "max_force": (1e-6, 1e4),
+    "max_speed": (1e-6, 1e4),
+    "dt": (1e-4, 10.0),
+    "contact_force": (1e-6, 1e6),
+    "contact_margin": (1e-6, 1e2),
+    "target_position": (0.0, 1e4),
+    "sentinel": (0.0, 1e4),
+    "target_hit_reward": (-1e6, 1e6),
+    "intercept_penalty": (-1e6, 1e6),
+    "defender_target_penalty": (-1e6, 1e6),
+    "defender_collision_penalty": (-1e6, 1e6),
+}
+
+#: ``field -> (low, high)``, inclusive, of the integer fields. Steps cost ``O(N^2)`` in the number of
+#: agents ``N``: a few hundred agents per world are slow (see the env docs), and the simulator refuses a
+#: batch whose memory estimate exceeds the memory available.
+COUNT_RANGES: dict[str, tuple[int, int]] = {
+    "n_defenders": (1, 1000),
+    "n_attackers": (1, 1000),
+    "max_cycles": (1, 1_000_000),
+}
+
+
+def _real(name: str, value: Any, what: str, shown: Any) -> float:
+    """``value`` as a finite float, or a ``TypeError``/``ValueError`` naming ``name`` and ``shown``."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be {what}, got {shown!r}")
+    try:
+        v = float(value)
+    except OverflowError:  # an int too large for a float
+        raise ValueError(f"{name} must be finite, got {shown!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {shown!r}")
+    return v
+
+
+def _in_range(name: str, v: float, shown: Any, *, magnitude: bool = False) -> float:
+    lo, hi = RANGES[name]
+    x = abs(v) if magnitude else v
+    if not lo <= x <= hi:
+        where = f"|{name}| entries" if magnitude else name
+        raise ValueError(f"{where} must be in [{lo:g}, {hi:g}], got {shown!r}")
+    return v
+
 
 def _team_pair(name: str, value: Any) -> tuple[float, float]:
-    """Normalise a per-team parameter to a ``(defenders, attackers)`` pair of finite floats."""
+    """Normalise a per-team parameter to a ``(defenders, attackers)`` pair of floats in range."""
+    what = "a number or a (defenders, attackers) pair"
     if isinstance(value, bool):
-        raise TypeError(f"{name} must be a number or a (defenders, attackers) pair, got {value!r}")
+        raise TypeError(f"{name} must be {what}, got {value!r}")
     if isinstance(value, int | float | np.integer | np.floating):
         pair: tuple[Any, ...] = (value, value)
     elif isinstance(value, tuple | list) and len(value) == 2:
         pair = tuple(value)
     else:
-        raise TypeError(f"{name} must be a number or a (defenders, attackers) pair, got {value!r}")
+        raise TypeError(f"{name} must be {what}, got {value!r}")
     out = []
     for v in pair:
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-            raise TypeError(f"{name} must contain numbers, got {value!r}")
-        if not math.isfinite(float(v)):
-            raise ValueError(f"{name} must be finite, got {value!r}")
-        if float(v) <= 0.0:
+        x = _real(name, v, "a number or a pair of numbers", value)
+        if x <= 0.0:
             raise ValueError(f"{name} must be positive, got {value!r}")
-        out.append(float(v))
+        out.append(_in_range(name, x, value))
     return out[0], out[1]
 
 
-def _finite(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise TypeError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+def _finite(name: str, value: Any, *, positive: bool = False) -> float:
+    v = _real(name, value, "a number", value)
     if positive and v <= 0.0:
         raise ValueError(f"{name} must be positive, got {value!r}")
-    if nonneg and v < 0.0:
-        raise ValueError(f"{name} must be non-negative, got {value!r}")
-    return v
+    return _in_range(name, v, value) if name in RANGES else v
 
 
-def _count(name: str, value: Any, minimum: int = 1) -> int:
+def _count(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise TypeError(f"{name} must be an integer, got {value!r}")
-    if int(value) < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+    lo, hi = COUNT_RANGES[name]
+    if int(value) < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {value!r}")
+    if int(value) > hi:
+        raise ValueError(f"{name} must be <= {hi}, got {value!r}")
     return int(value)
 
 
 def _point(name: str, value: Any) -> tuple[float, float]:
-    if not isinstance(value, tuple | list | np.ndarray) or len(value) != 2:
+    if (
+        not isinstance(value, tuple | list | np.ndarray)
+        or (isinstance(value, np.ndarray) and value.ndim != 1)
+        or len(value) != 2
+    ):
         raise TypeError(f"{name} must be a pair of numbers, got {value!r}")
     out = []
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-            raise TypeError(f"{name} must be a pair of numbers, got {value!r}")
-        if not math.isfinite(float(v)):
-            raise ValueError(f"{name} must be finite, got {tuple(value)!r}")
-        out.append(float(v))
+        x = _real(name, v, "a pair of numbers", tuple(value))
+        out.append(_in_range(name, x, tuple(value), magnitude=True))
     return out[0], out[1]
 
 
@@ -128,6 +185,34 @@ class ODGConfig:
         intercept_penalty: Attacker penalty when intercepted by a defender (paper: 5, applied as -5).
         defender_target_penalty: Defender penalty when an attacker hits the target (paper: 5).
         defender_collision_penalty: Defender penalty for hitting an attacker (paper: 1).
+
+    Ranges (inclusive; :data:`RANGES` and :data:`COUNT_RANGES`), chosen so that every derived quantity
+    (``dt / mass``, contact forces, distances, float32 observations, rewards summed over an episode)
+    stays finite:
+
+    ======================================  ===========================
+    ``n_defenders``, ``n_attackers``        1 to 1000 each
+    ``max_cycles``                          1 to 1,000,000
+    ``agent_radius``, ``target_radius``     1e-4 to 1e3
+    ``canvas``                              1e-3 to 1e4
+    ``mass``                                1e-3 to 1e3
+    ``max_force``, ``max_speed``            1e-6 to 1e4
+    ``dt``                                  1e-4 to 10
+    ``damping``                             0 to 1 (1 excluded)
+    ``contact_force``                       1e-6 to 1e6
+    ``contact_margin``                      1e-6 to 1e2
+    ``target_position``, ``sentinel``       each coordinate in [-1e4, 1e4]
+    ``target_hit_reward``,                  -1e6 to 1e6
+    ``intercept_penalty``,
+    ``defender_target_penalty``,
+    ``defender_collision_penalty``
+    ======================================  ===========================
+
+    Besides, the agents and the target may cover at most 40% of the canvas (else they cannot be
+    spawned without overlap). A step costs ``O(N^2)`` in the number of agents ``N``: past a few hundred
+    agents a world steps slowly, and :class:`~odg_env.BatchedODG` refuses a batch whose memory estimate
+    exceeds the memory available. A value out of range raises a ``ValueError`` naming the field, a value
+    of the wrong type (a string, a bool for a number, a list for a preset) a ``TypeError`` naming it.
     """
 
     n_defenders: int = 3
@@ -161,6 +246,8 @@ class ODGConfig:
         s(self, "n_defenders", _count("n_defenders", self.n_defenders))
         s(self, "n_attackers", _count("n_attackers", self.n_attackers))
         s(self, "max_cycles", _count("max_cycles", self.max_cycles))
+        if not isinstance(self.crash_mode, str):
+            raise TypeError(f"crash_mode must be a string, one of {CRASH_MODES}, got {self.crash_mode!r}")
         if self.crash_mode not in CRASH_MODES:
             raise ValueError(f"crash_mode must be one of {CRASH_MODES}, got {self.crash_mode!r}")
         pairs = self.crash_pairs
@@ -169,6 +256,10 @@ class ODGConfig:
         if not isinstance(pairs, tuple | list | frozenset | set):
             raise TypeError(f"crash_pairs must be a tuple of pair kinds, got {self.crash_pairs!r}")
         for p in pairs:
+            if not isinstance(p, str):
+                raise TypeError(
+                    f"crash_pairs entries must be strings in {PAIR_KINDS}, got {p!r} in {self.crash_pairs!r}"
+                )
             if p not in PAIR_KINDS:
                 raise ValueError(
                     f"crash_pairs entries must be in {PAIR_KINDS}, got {p!r} in {self.crash_pairs!r}"
@@ -213,13 +304,20 @@ class ODGConfig:
     # ------------------------------------------------------------------ constructors
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> ODGConfig:
-        """Build a config from keyword arguments, rejecting unknown names with a ``ValueError``.
+        """Build a config from keyword arguments.
 
         ``preset="3v4"`` sets ``n_defenders`` and ``n_attackers`` from :data:`PRESETS`.
+
+        Raises:
+            TypeError: for an unknown keyword (Python's ``got an unexpected keyword argument 'name'``,
+                which wrappers such as TorchRL's ``GymEnv`` rely on) or a value of the wrong type.
+            ValueError: for a bad value, an unknown preset or one that contradicts the team sizes.
         """
         kwargs = dict(kwargs)
         preset = kwargs.pop("preset", None)
         if preset is not None:
+            if not isinstance(preset, str):
+                raise TypeError(f"preset must be a string, one of {sorted(PRESETS)}, got {preset!r}")
             if preset not in PRESETS:
                 raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
             nd, na = PRESETS[preset]
@@ -230,7 +328,12 @@ class ODGConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(kwargs) - names)
         if unknown:
-            raise ValueError(f"unknown ODGConfig fields: {unknown}; valid fields are {sorted(names)}")
+            args = ", ".join(repr(u) for u in unknown)
+            plural = "s" if len(unknown) > 1 else ""
+            raise TypeError(
+                f"ODGConfig got an unexpected keyword argument{plural} {args}; "
+                f"valid fields are {sorted(names)} and 'preset'"
+            )
         return cls(**kwargs)
 
     def replace(self, **changes: Any) -> ODGConfig:

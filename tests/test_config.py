@@ -74,11 +74,80 @@ def test_wrong_types_raise_type_error(field, value):
         ODGConfig(**{field: value})
 
 
-def test_unknown_keyword_is_a_value_error_listing_it():
-    with pytest.raises(ValueError, match="n_defender"):
+def test_unknown_keyword_is_a_type_error_listing_it():
+    # Python's convention for an unexpected keyword, which wrappers (TorchRL's GymEnv retrying without
+    # frameskip) match on.
+    with pytest.raises(TypeError, match="unexpected keyword argument 'n_defender'"):
         ODGConfig.from_kwargs(n_defender=3)
-    with pytest.raises(ValueError, match="wind"):
+    with pytest.raises(TypeError, match="wind"):
         odg_env.parallel_env(wind=1.0)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'"):
+        odg_env.ODGTeamEnv(frameskip=4)
+    with pytest.raises(TypeError, match="'a', 'b'"):
+        ODGConfig.from_kwargs(b=1, a=2)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("agent_radius", 1e300),  # used to overflow squaring the radius
+        ("canvas", 1e-300),  # used to divide by a zero canvas area
+        ("mass", 5e-324),  # dt / mass is infinite: NaN observations
+        ("dt", 1e300),
+        ("target_position", (1e39, 0.0)),  # infinite in float32
+        ("sentinel", (0.0, -1e39)),
+        ("target_hit_reward", 1e308),  # reward terms summed to infinity
+        ("defender_collision_penalty", -1e308),
+        ("max_speed", (1.0, 1e30)),
+        ("contact_margin", 1e-300),
+        ("contact_force", 1e300),
+        ("max_force", 1e-300),
+        ("n_defenders", 10**6),
+        ("max_cycles", 10**12),
+        ("mass", 10**400),  # an int no float can hold
+    ],
+)
+def test_values_outside_the_documented_ranges_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        ODGConfig(**{field: value})
+
+
+def test_the_range_bounds_themselves_are_accepted_and_documented():
+    from odg_env.config import COUNT_RANGES, RANGES
+
+    doc = ODGConfig.__doc__ or ""
+    # Room for the largest radii, and small agents for the smallest canvas.
+    room = {"agent_radius": {"canvas": 1e4}, "target_radius": {"canvas": 1e4}}
+    room["canvas"] = {"agent_radius": 1e-4, "target_radius": 1e-4}
+    for field, (lo, hi) in RANGES.items():
+        assert f"``{field}``" in doc
+        values = [(hi, -hi), (lo, lo)] if field in ("target_position", "sentinel") else [lo, hi]
+        for v in values:
+            assert getattr(ODGConfig(**{field: v}, **room.get(field, {})), field) in (v, (v, v))
+    for field, (lo, hi) in COUNT_RANGES.items():
+        assert f"``{field}``" in doc
+        assert getattr(ODGConfig(**{field: lo}), field) == lo
+    assert ODGConfig(max_cycles=COUNT_RANGES["max_cycles"][1]).max_cycles == 1_000_000
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"preset": ["3v3"]}, "preset"),
+        ({"preset": 3}, "preset"),
+        ({"crash_mode": 1}, "crash_mode"),
+        ({"crash_pairs": [["defender-attacker"]]}, "crash_pairs"),
+        ({"crash_pairs": 5}, "crash_pairs"),
+        ({"sentinel": "ab"}, "sentinel"),
+        ({"target_position": (1.0, "0")}, "target_position"),
+        ({"mass": (1.0, None)}, "mass"),
+        ({"dt": None}, "dt"),
+        ({"max_cycles": 2.0}, "max_cycles"),
+    ],
+)
+def test_wrong_types_through_from_kwargs_raise_type_error_naming_the_field(kwargs, field):
+    with pytest.raises(TypeError, match=field):
+        ODGConfig.from_kwargs(**kwargs)
 
 
 def test_unknown_preset_and_conflicting_preset():
@@ -136,7 +205,7 @@ def test_make_config_is_the_one_merge_of_a_base_and_overrides():
     assert make_config(base) is base  # nothing to override: the base itself
     merged = make_config(base, max_cycles=40)
     assert (merged.n_defenders, merged.crash_mode, merged.max_cycles) == (4, "continue", 40)
-    with pytest.raises(ValueError, match="max_cyclez"):
+    with pytest.raises(TypeError, match="max_cyclez"):
         make_config(base, max_cyclez=40)
     with pytest.raises(TypeError, match="dict"):
         make_config({"n_defenders": 4})  # type: ignore[arg-type]
