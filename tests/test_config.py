@@ -125,6 +125,7 @@ def test_the_range_bounds_themselves_are_accepted_and_documented():
         for v in values:
             assert getattr(ODGConfig(**{field: v}, **room.get(field, {})), field) in (v, (v, v))
     for field, (lo, hi) in COUNT_RANGES.items():
+        assert lo <= hi
         assert f"``{field}``" in doc
         assert getattr(ODGConfig(**{field: lo}), field) == lo
     assert ODGConfig(max_cycles=COUNT_RANGES["max_cycles"][1]).max_cycles == 1_000_000

@@ -97,7 +97,6 @@ def test_make_with_module_prefix() -> None:
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"n_defendrs": 4}, "n_defendrs"),
         ({"preset": "9v9"}, "9v9"),
         ({"crash_mode": "explode"}, "explode"),
         ({"opponent": "smart"}, "smart"),
@@ -109,6 +108,12 @@ def test_make_with_module_prefix() -> None:
 def test_bad_keywords_raise_value_error(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         gymnasium.make(IDS[0], **kwargs)
+
+
+def test_unknown_keyword_is_a_type_error() -> None:
+    # Python's convention, which wrappers such as TorchRL's GymEnv rely on to retry without frameskip.
+    with pytest.raises(TypeError, match="unexpected keyword argument 'n_defendrs'"):
+        gymnasium.make(IDS[0], n_defendrs=4)
 
 
 def test_opponent_without_act_is_a_type_error() -> None:
@@ -154,8 +159,39 @@ def test_non_finite_action_raises(value: float) -> None:
 def test_non_numeric_action_raises_type_error() -> None:
     env = ODGTeamEnv()
     env.reset(seed=0)
-    with pytest.raises(TypeError, match="numeric"):
+    with pytest.raises(TypeError, match=r"real numbers.*defender_0"):
         env.step([["a", "b"]] * 3)
+
+
+@pytest.mark.parametrize(
+    ("action", "agent"),
+    [
+        (np.zeros((3, 2), dtype=bool), "defender_0"),
+        (np.zeros((3, 2), dtype=complex), "defender_0"),
+        (np.zeros((3, 2), dtype=object), "defender_0"),
+        ([[0.0, 0.0], [0.0, 0.0], [0.0, "1"]], "defender_2"),
+        ([[0.0, 0.0], [None, 0.0], [0.0, 0.0]], "defender_1"),
+        ([[0.0, 0.0], [0.0, 0.0], [0.0, 1j]], "defender_2"),
+    ],
+)
+def test_bools_strings_complex_and_objects_are_refused_naming_the_agent(action: Any, agent: str) -> None:
+    env = ODGTeamEnv()
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match=agent) as err:
+        env.step(action)
+    assert err.value.__cause__ is None and err.value.__context__ is None  # one error, no chain
+
+
+@pytest.mark.parametrize("seed", [1.5, [0], "0", True, np.float64(2.0)])
+def test_seeds_other_than_ints_or_none_are_a_type_error_naming_seed(seed: Any) -> None:
+    env = ODGTeamEnv()
+    with pytest.raises(TypeError, match="seed"):
+        env.reset(seed=seed)
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=-1)
+    obs_np, _ = env.reset(seed=np.int64(5))
+    obs_int, _ = env.reset(seed=5)
+    np.testing.assert_array_equal(obs_np, obs_int)
 
 
 def test_step_before_reset_or_after_the_end_raises() -> None:

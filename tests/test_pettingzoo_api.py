@@ -263,3 +263,50 @@ def test_aec_env_roundtrip_runs_to_completion():
         steps += 1
     assert steps > 0
     assert env.agents == []
+
+
+@pytest.mark.parametrize("seed", [1.5, [0], (1,), "0", True, np.float32(1.0)])
+def test_reset_seed_must_be_an_int_or_none_in_both_apis(seed):
+    for env in (odg_env.parallel_env(), odg_env.env()):
+        with pytest.raises(TypeError, match="seed"):
+            env.reset(seed=seed)
+        with pytest.raises(ValueError, match="seed"):
+            env.reset(seed=-3)
+        env.reset(seed=np.int64(3))  # numpy ints are ints
+        env.reset(seed=None)
+
+
+@pytest.mark.parametrize(
+    ("action", "error"),
+    [
+        (np.array([True, False]), TypeError),
+        ("ab", TypeError),
+        (np.array([1j, 0.0]), TypeError),
+        (np.array([0.0, 1.0], dtype=object), TypeError),
+        (None, TypeError),
+        ([0.0, np.nan], ValueError),
+        (np.zeros(3), ValueError),
+    ],
+)
+def test_aec_step_refuses_a_bad_action_at_once_naming_the_agent(action, error):
+    env = odg_env.env(preset="3v3")
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))  # defender_0
+    assert env.agent_selection == "defender_1"
+    with pytest.raises(error, match="defender_1") as err:
+        env.step(action)  # refused at defender_1's own step, not at the last agent's
+    assert err.value.__cause__ is None and err.value.__context__ is None
+    env.step(np.zeros(2))  # the env is still usable
+    assert env.agent_selection == "defender_2"
+
+
+def test_aec_done_agent_must_be_given_none():
+    env = odg_env.env(preset="3v3", max_cycles=1)
+    env.reset(seed=0)
+    for _ in range(6):
+        env.step(np.zeros(2))
+    agent = env.agent_selection
+    assert env.terminations[agent] or env.truncations[agent]
+    with pytest.raises(ValueError, match=agent):
+        env.step(np.zeros(2))
+    env.step(None)

@@ -41,9 +41,25 @@ def test_make_vec_returns_the_native_vector_env() -> None:
     assert isinstance(gymnasium.make_vec(IDS[1], num_envs=2), ODGTeamVectorEnv)
 
 
+def test_unknown_keyword_is_a_type_error() -> None:
+    with pytest.raises(TypeError, match="unexpected keyword argument 'n_defendrs'"):
+        make_vec(IDS[0], 2, n_defendrs=2)
+
+
+def test_non_real_actions_are_a_type_error_naming_the_agent_and_sub_env() -> None:
+    envs = make_vec(IDS[0], 2)
+    envs.reset(seed=0)
+    bad = np.zeros((2, 3, 2), dtype=object)
+    bad[1, 2, 0] = "x"
+    with pytest.raises(TypeError, match="agent 2 in sub-env 1"):
+        envs.step(bad)
+    with pytest.raises(TypeError, match="real numbers"):
+        envs.step(np.zeros((2, 3, 2), dtype=bool))
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"n_defendrs": 2}, "n_defendrs"), ({"opponent": "smart"}, "smart"), ({"num_envs": 0}, "num_envs")],
+    [({"opponent": "smart"}, "smart"), ({"num_envs": 0}, "num_envs")],
 )
 def test_bad_keywords_raise_value_error(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):

@@ -51,33 +51,92 @@ def opponent_seed(seed: int | Sequence[int | None] | None) -> int | None:
     return int(state[0] >> 1)
 
 
-def check_team_actions(actions: object, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
-    """Validate the learner team's actions: numeric, of ``shape`` (``(..., n_team, 2)``), finite.
+def check_seed(seed: object) -> int | None:
+    """Validate a one-world env's reset seed: ``None`` or a non-negative int (numpy ints included).
+
+    Raises:
+        TypeError: for anything else (a float, a bool, a string, a list), naming ``seed``.
+        ValueError: for a negative int.
+    """
+    if seed is None:
+        return None
+    if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer):
+        raise TypeError(f"seed must be a non-negative int or None, got {seed!r}")
+    if seed < 0:
+        raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+    return int(seed)
+
+
+#: Array kinds accepted as actions: floats, signed and unsigned ints (not bools, complex, strings,
+#: bytes or objects).
+REAL_KINDS = "fiu"
+
+
+def check_team_actions(
+    actions: object, shape: tuple[int, ...], name: str, agents: Sequence[str] | None = None
+) -> NDArray[np.float64]:
+    """Validate the learner team's actions: real numbers, of ``shape`` (``(..., n_team, 2)``), finite.
 
     Args:
         actions: What the user passed to ``step``.
         shape: The expected shape: ``(n_team, 2)``, or ``(num_envs, n_team, 2)`` for the vector env.
         name: The argument's name in the messages (``"action"``, ``"actions"``).
+        agents: The team's agent names, for the messages (default: the agent's index in the team).
 
     Raises:
-        TypeError: for non-numeric actions.
-        ValueError: for a wrong shape, or a NaN or infinite action (naming the agent and the sub-env).
+        TypeError: for actions that are not real numbers (bools, strings, complex numbers, objects),
+            naming the agent (and the sub-env).
+        ValueError: for a ragged or wrong shape, or a NaN or infinite action (naming the agent and the
+            sub-env).
     """
     try:
-        a = np.asarray(actions, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+        raw = np.asarray(actions)
+    except (TypeError, ValueError):  # ragged nested sequences
+        raw = None
+    if raw is None:
+        raise ValueError(f"{name} must be an array of shape {shape}, got a ragged {type(actions).__name__}")
+    if raw.dtype.kind not in REAL_KINDS:
+        if raw.shape != shape:
+            raise TypeError(
+                f"{name} must be an array of real numbers of shape {shape}, got {raw.dtype} of shape "
+                f"{raw.shape}"
+            )
+        bad = np.zeros(shape, dtype=bool)
+        # Find the first entry that is not a real number (a list mixing numbers and strings became a
+        # string array: look at its entries as they were given).
+        obj = raw if raw.dtype.kind == "O" or isinstance(actions, np.ndarray) else None
+        if obj is None:
+            try:
+                obj = np.asarray(actions, dtype=object)
+            except (TypeError, ValueError):
+                obj = None
+        if obj is not None and obj.dtype.kind == "O" and obj.shape == shape:
+            bad = np.vectorize(_not_real, otypes=[bool])(obj)
+        if not bad.any():
+            bad = np.ones(shape, dtype=bool)
+        *env, agent = (int(i) for i in np.argwhere(bad.any(axis=-1))[0])
         raise TypeError(
-            f"{name} must be a numeric array of shape {shape}, got {type(actions).__name__}"
-        ) from err
-    if a.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got shape {a.shape}")
+            f"{name} must be real numbers: the action of {_who(agent, env, agents)} is "
+            f"{raw[(*env, agent)].tolist()!r} ({raw.dtype})"
+        )
+    if raw.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got shape {raw.shape}")
+    a = raw.astype(np.float64, copy=False)
     if not np.isfinite(a).all():
         *env, agent = (int(i) for i in np.argwhere(~np.isfinite(a).all(axis=-1))[0])
-        where = f" in sub-env {env[0]}" if env else ""
         raise ValueError(
-            f"{name} must be finite: the action of agent {agent}{where} is {a[(*env, agent)].tolist()}"
+            f"{name} must be finite: the action of {_who(agent, env, agents)} is {a[(*env, agent)].tolist()}"
         )
     return a
+
+
+def _not_real(x: object) -> bool:
+    return isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating)
+
+
+def _who(agent: int, env: list[int], agents: Sequence[str] | None) -> str:
+    who = agents[agent] if agents is not None else f"agent {agent}"
+    return who + (f" in sub-env {env[0]}" if env else "")
 
 
 def reseed_opponent(opponent: Policy, seed: int | Sequence[int | None] | None) -> None:

@@ -32,7 +32,13 @@ order of `possible_agents`, of the global state and of every batched array.
 
 `Box(-1, 1, (2,), float32)`: the force `(F_x, F_y)` of the paper's equation (1), as a fraction of
 `max_force` on each axis. Actions outside `[-1, 1]` are clipped (the MPE2 and Gymnasium `ClipAction`
-convention); NaN or infinite actions raise a `ValueError` naming the agent.
+convention); NaN or infinite actions and a shape other than `(2,)` raise a `ValueError` naming the
+agent, actions that are not real numbers (bools, strings, complex numbers, object arrays, `None`) a
+`TypeError` naming it. The AEC env checks each action at its agent's `step`; an agent that is done
+takes `None`.
+
+Seeds: `reset(seed=...)` takes a non-negative int (numpy ints too) or `None`; anything else raises a
+`TypeError` naming `seed` (a negative int a `ValueError`).
 
 ### Observation space
 
@@ -135,8 +141,32 @@ odg_v0.parallel_env(n_defenders=3, n_attackers=3, max_cycles=25, crash_mode="fre
                     defender_collision_penalty=1.0, preset=None, render_mode=None)
 ```
 
-Every keyword is a field of `odg_env.ODGConfig` (or pass `config=ODGConfig(...)`); unknown names and
-bad values raise a `ValueError` naming them. `agent_radius`, `mass`, `max_force` and `max_speed` take one
+Every keyword is a field of `odg_env.ODGConfig` (or pass `config=ODGConfig(...)`); a bad value raises a
+`ValueError` naming the field, a value of the wrong type a `TypeError` naming it, and an unknown name a
+`TypeError` (`got an unexpected keyword argument 'name'`, Python's convention).
+
+Every number has a documented range, chosen so that everything derived from it stays finite in
+float32 (the `ODGConfig` docstring and `odg_env.config.RANGES`):
+
+| parameter                                   | range                          |
+|---------------------------------------------|--------------------------------|
+| `n_defenders`, `n_attackers`                | 1 to 1000 each                 |
+| `max_cycles`                                | 1 to 1,000,000                 |
+| `agent_radius`, `target_radius`             | 1e-4 to 1e3                    |
+| `canvas`                                    | 1e-3 to 1e4                    |
+| `mass`                                      | 1e-3 to 1e3                    |
+| `max_force`, `max_speed`                    | 1e-6 to 1e4                    |
+| `dt`                                        | 1e-4 to 10                     |
+| `damping`                                   | 0 to 1 (1 excluded)            |
+| `contact_force`                             | 1e-6 to 1e6                    |
+| `contact_margin`                            | 1e-6 to 1e2                    |
+| `target_position`, `sentinel`               | each coordinate in [-1e4, 1e4] |
+| the four reward and penalty magnitudes      | -1e6 to 1e6                    |
+
+The agents and the target may cover at most 40% of the canvas. Team sizes: a step costs `O(N^2)` in
+the number of agents `N` (pairwise contacts): one 3v3 step takes well under a millisecond, a 100v100
+step several milliseconds and a 300v300 step tens of milliseconds on one CPU core; the batched core refuses a batch whose memory estimate exceeds the memory
+available (`odg_env.sim.estimate_memory`), with the estimate. `agent_radius`, `mass`, `max_force` and `max_speed` take one
 number or a `(defenders, attackers)` pair. Defaults the paper fixes: the reward terms, the sentinel, the
 shared defender reward, equal radii and masses. Defaults from MPE (`simple_tag`) where the paper is silent:
 `dt`, `damping`, contact constants, `max_cycles`, radius `0.05`; our choices: `target_radius=0.1`,
@@ -156,9 +186,10 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from odg_env.config import ODGConfig, make_config
-from odg_env.envs._common import OneWorldShell, check_render_mode
+from odg_env.envs._common import REAL_KINDS, OneWorldShell, check_render_mode, check_seed
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG
 from odg_env.sim.state import OUTCOMES, RUNNING
@@ -217,7 +248,7 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[AgentID, NDArray[np.float32]], dict[AgentID, dict[str, Any]]]:
-        obs = self.sim.reset(seed=seed)[0]
+        obs = self.sim.reset(seed=check_seed(seed))[0]
         self.agents = self.possible_agents[:]
         infos = {a: {"team": self._team[a], "step": 0} for a in self.agents}
         if self.render_mode == "human":
@@ -308,18 +339,27 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             why = f" ({gone} already terminated or truncated)" if gone else ""
             raise ValueError(f"actions given for agents that are not live: {extra}{why}")
         for a in self.agents:
-            try:
-                act = np.asarray(actions[a])
-            except (TypeError, ValueError):
-                act = np.asarray(None)
-            if act.dtype.kind not in "fiu":  # bools, strings, complex, objects
-                raise TypeError(f"action of {a} must be real numbers, got {actions[a]!r}")
-            act = act.astype(np.float64)
-            if act.shape != (2,):
-                raise ValueError(f"action of {a} must have shape (2,), got shape {act.shape}")
-            if not np.isfinite(act).all():
-                raise ValueError(f"action of {a} is not finite: {act.tolist()}")
-            self._actions[0, self._index[a]] = act
+            self._actions[0, self._index[a]] = self.check_action(a, actions[a])
+
+    def check_action(self, agent: AgentID, action: Any) -> NDArray[np.float64]:
+        """One agent's action as a ``(2,)`` float64 array, or the error that names the agent.
+
+        Raises:
+            TypeError: for an action that is not real numbers (bools, strings, complex, objects).
+            ValueError: for a shape other than ``(2,)`` or a NaN or infinite action.
+        """
+        try:
+            act = np.asarray(action)
+        except (TypeError, ValueError):
+            act = np.asarray(None)
+        if act.dtype.kind not in REAL_KINDS:  # bools, strings, complex, objects
+            raise TypeError(f"action of {agent} must be real numbers, got {action!r}")
+        act = act.astype(np.float64)
+        if act.shape != (2,):
+            raise ValueError(f"action of {agent} must have shape (2,), got shape {act.shape}")
+        if not np.isfinite(act).all():
+            raise ValueError(f"action of {agent} is not finite: {act.tolist()}")
+        return act
 
     def state(self) -> NDArray[np.float32]:
         return self.sim.state()[0]
@@ -336,18 +376,39 @@ def parallel_env(
     return ODGParallelEnv(config=config, render_mode=render_mode, **kwargs)
 
 
-def raw_env(config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any) -> Any:
-    """The ODG as an AEC env without the order-enforcing wrapper."""
-    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+class ODGAECEnv(parallel_to_aec_wrapper):  # type: ignore[misc]
+    """PettingZoo's ``parallel_to_aec`` conversion of :class:`ODGParallelEnv`, checking each action as
+    it is given: a bad action raises at the ``step`` of the agent it belongs to (a ``TypeError`` or
+    ``ValueError`` naming that agent), not at the last agent's step, and an agent that is done must be
+    given ``None`` (a ``ValueError`` naming it otherwise, where PettingZoo asserts).
+    """
 
-    return parallel_to_aec_wrapper(parallel_env(config, render_mode, **kwargs))
+    env: ODGParallelEnv
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if agent is not None and agent in self.terminations:
+            if self.terminations[agent] or self.truncations[agent]:
+                if action is not None:
+                    raise ValueError(
+                        f"{agent} is terminated or truncated: its action must be None, got {action!r}"
+                    )
+            else:
+                action = self.env.check_action(agent, action)
+        super().step(action)
+
+
+def raw_env(config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any) -> ODGAECEnv:
+    """The ODG as an AEC env without the order-enforcing wrapper."""
+    return ODGAECEnv(parallel_env(config, render_mode, **kwargs))
 
 
 def env(config: ODGConfig | None = None, render_mode: str | None = None, **kwargs: Any) -> Any:
-    """The ODG as a PettingZoo AEC env (``parallel_to_aec`` of :func:`parallel_env`)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    """The ODG as a PettingZoo AEC env (``parallel_to_aec`` of :func:`parallel_env`, in PettingZoo's
+    order-enforcing wrapper), checking every action at its agent's ``step``."""
+    from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-    return parallel_to_aec(parallel_env(config, render_mode, **kwargs))
+    return OrderEnforcingWrapper(raw_env(config, render_mode, **kwargs))
 
 
 # ``odg_env.env`` is this function (the PettingZoo convention), so ``help(odg_env.env)`` shows its

@@ -27,7 +27,13 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.envs._common import OneWorldShell, TeamShell, check_team_actions, reseed_opponent
+from odg_env.envs._common import (
+    OneWorldShell,
+    TeamShell,
+    check_seed,
+    check_team_actions,
+    reseed_opponent,
+)
 from odg_env.eval.policy import PolicySpec, check_policy_output
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG
@@ -51,8 +57,10 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
 
     ``Box(-1, 1, (n_team, 2), float32)``: row ``i`` is the force ``(F_x, F_y)``, as a fraction of
     ``max_force``, of the learner team's ``i``-th agent (team order: ``defender_0 ...`` or
-    ``attacker_0 ...``). Values outside ``[-1, 1]`` are clipped; a wrong shape, a non-numeric or a
-    non-finite action raises a ``ValueError``/``TypeError``. Rows of frozen (crashed) agents are ignored.
+    ``attacker_0 ...``). Values outside ``[-1, 1]`` are clipped; actions that are not real numbers
+    (bools, strings, complex numbers, object arrays) raise a ``TypeError`` naming the agent, a wrong
+    shape or a NaN or infinite action a ``ValueError`` (naming the agent). Rows of frozen (crashed)
+    agents are ignored.
 
     ## Observation Space
 
@@ -104,10 +112,12 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
       randomness is seeded from ``reset(seed)``, so one seed gives one episode.
     * ``config``: an :class:`~odg_env.ODGConfig`; any :class:`~odg_env.ODGConfig` field (``preset``,
       ``n_defenders``, ``n_attackers``, ``crash_mode``, ``max_cycles``, ...) as a keyword, validated
-      (unknown names raise a ``ValueError``).
+      against the documented ranges of :class:`~odg_env.ODGConfig` (a bad value raises a ``ValueError``
+      naming the field; a wrong type or an unknown name a ``TypeError``).
     * ``render_mode``: ``None``, ``"human"`` or ``"rgb_array"`` (needs the ``render`` extra).
 
-    Seeding only through ``reset(seed=...)``: it seeds ``self.np_random``, which is the world's generator
+    Seeding only through ``reset(seed=...)``, with a non-negative int (numpy ints too) or ``None``
+    (anything else raises a ``TypeError`` naming ``seed``, a negative int a ``ValueError``): it seeds ``self.np_random``, which is the world's generator
     itself (spawns draw from it), and reseeds the opponent (when it has ``reset``) with
     :func:`odg_env.envs._common.opponent_seed` of it, a stream independent of the world's.
 
@@ -133,6 +143,7 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.n_team, obs_dim), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (self.n_team, 2), np.float32)
         self._obs = np.zeros((self.n_team, obs_dim), dtype=np.float32)
+        self._agent_names = self.config.agent_names[self._mine]
         self._full_obs = np.zeros((1, self.config.n_agents, obs_dim), dtype=np.float32)
         self._actions = np.zeros((1, self.config.n_agents, 2))
         self._renderer = LazyRenderer(
@@ -143,6 +154,7 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        seed = check_seed(seed)  # before Gymnasium's own check, whose error is not a TypeError
         super().reset(seed=seed)
         # The world draws its spawns from the env's own generator: one stream per env.
         self._full_obs = self.sim.reset(generators=[self.np_random])
@@ -155,7 +167,7 @@ class ODGTeamEnv(OneWorldShell, TeamShell, gymnasium.Env[NDArray[np.float32], ND
     def step(self, action: ArrayLike) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self.sim.done[0]:
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
-        mine = check_team_actions(action, (self.n_team, 2), "action")
+        mine = check_team_actions(action, (self.n_team, 2), "action", self._agent_names)
         theirs = check_policy_output(
             self.opponent.act(self._full_obs[:, self._theirs]), (1, self.n_opponents, 2), "opponent policy"
         )
