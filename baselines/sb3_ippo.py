@@ -9,13 +9,21 @@ ends for everyone (see :mod:`odg_env.envs.fixed_roster`).
 >>> from baselines.sb3_ippo import train_team, load_team_policy
 >>> policy = train_team("attacker", timesteps=20_000, seed=0, opponent="scripted")  # doctest: +SKIP
 >>> policy.save("runs/ippo_attacker.zip")  # doctest: +SKIP
->>> policy = load_team_policy("runs/ippo_attacker.zip")  # doctest: +SKIP
+>>> policy.save_weights("runs/ippo_attacker.npz")  # pickle-free, for sharing  # doctest: +SKIP
+>>> policy = load_team_policy("runs/ippo_attacker.zip", trust=True)  # your own file  # doctest: +SKIP
 >>> policy.act(obs)  # (B, n_team, obs_dim) -> (B, n_team, 2)  # doctest: +SKIP
 
-From the shell (trains, saves the SB3 zip with a JSON record beside it, evaluates against the opponent
-next to a random policy of the same team)::
+Loading an SB3 zip unpickles it, which can run any code its author put in it (SB3's own docs say to
+load only trusted files): :func:`load_team_policy` refuses unless given ``trust=True``. To hand a
+policy to someone else, or to submit it to the leaderboard, share the pickle-free weights instead
+(:meth:`SB3TeamPolicy.save_weights`, a numpy ``.npz`` of :mod:`odg_env.eval.weights`, read with
+``allow_pickle=False``): ``odg-env leaderboard --submit mine=runs/ippo_attacker.npz``.
+
+From the shell (trains, saves the SB3 zip with a JSON record and the pickle-free ``.npz`` weights beside
+it, evaluates against the opponent next to a random policy of the same team)::
 
     python -m baselines.sb3_ippo --team attacker --timesteps 20000 --opponent scripted
+    python -m baselines.sb3_ippo --export-weights runs/model.zip --trust-pickle  # zip -> .npz
 """
 
 from __future__ import annotations
@@ -24,7 +32,6 @@ import argparse
 import dataclasses
 import json
 import os
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +43,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from baselines.team_env import make_team_vec_env
+from odg_env._argparse import OneLineParser, check_out_path, fail, int_range
 from odg_env.config import PRESETS, ODGConfig, make_config
-from odg_env.eval.policy import Policy, Team, check_team, team_rows
-from odg_env.eval.runner import evaluate
+from odg_env.eval.policy import Policy, Team, UntrustedFileError, check_team, team_rows
+from odg_env.eval.runner import check_record_memory, evaluate
 from odg_env.io import atomic_path, write_json_atomic
 
 #: ``format`` of the JSON record saved beside every model.
@@ -179,6 +187,48 @@ class SB3TeamPolicy:
         write_json_atomic(record_path(out), record)
         return out
 
+    def mlp_weights(self) -> tuple[list[tuple[NDArray[np.float32], NDArray[np.float32]]], str]:
+        """The actor's layers ``[(W, b), ...]`` (``W`` of shape ``(out, in)``) and hidden activation.
+
+        Raises:
+            ValueError: for a model that is not SB3's plain ``MlpPolicy`` actor (a custom features
+                extractor, or activations other than tanh or ReLU).
+        """
+        import torch
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+
+        policy = self.model.policy
+        if not isinstance(policy.pi_features_extractor, FlattenExtractor):
+            raise ValueError(f"cannot export a {type(policy.pi_features_extractor).__name__} extractor")
+        names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}
+        if policy.activation_fn not in names:
+            raise ValueError(f"cannot export the activation {policy.activation_fn.__name__}")
+        layers = []
+        for module in [*policy.mlp_extractor.policy_net, policy.action_net]:
+            if isinstance(module, torch.nn.Linear):
+                w = module.weight.detach().cpu().numpy().astype(np.float32)
+                b = module.bias.detach().cpu().numpy().astype(np.float32)
+                layers.append((w, b))
+            elif not isinstance(module, policy.activation_fn):
+                raise ValueError(f"cannot export a {type(module).__name__} layer")
+        return layers, names[policy.activation_fn]
+
+    def save_weights(self, path: str | os.PathLike[str]) -> Path:
+        """Save the deterministic actor as pickle-free ``.npz`` weights (:mod:`odg_env.eval.weights`).
+
+        ``odg_env.eval.weights.load_mlp_policy(path)`` (or the spec ``path`` in ``odg-env evaluate``
+        and ``leaderboard``) plays the same actions as this policy with ``deterministic=True``, with
+        numpy alone and without unpickling anything. Returns the path (``.npz`` appended if missing).
+        """
+        from odg_env.eval.weights import save_mlp_policy
+
+        layers, activation = self.mlp_weights()
+        meta = {k: v for k, v in self.record.items() if k in ("timesteps", "seed", "opponent", "versions")}
+        meta["algorithm"] = type(self.model).__name__
+        return save_mlp_policy(
+            path, layers, activation=activation, team=self.team, config=self.config, meta=meta
+        )
+
 
 def record_path(model_path: str | os.PathLike[str]) -> Path:
     """The JSON record saved beside a model: ``runs/x.zip`` -> ``runs/x.json``."""
@@ -186,9 +236,20 @@ def record_path(model_path: str | os.PathLike[str]) -> Path:
 
 
 def load_team_policy(
-    path: str | os.PathLike[str], *, deterministic: bool = True, device: str = "cpu"
+    path: str | os.PathLike[str], *, trust: bool = False, deterministic: bool = True, device: str = "cpu"
 ) -> SB3TeamPolicy:
-    """Load a policy saved by :meth:`SB3TeamPolicy.save` (the SB3 zip and its JSON record)."""
+    """Load a policy saved by :meth:`SB3TeamPolicy.save` (the SB3 zip and its JSON record).
+
+    An SB3 zip is unpickled on load, and unpickling a file can run any code its author put in it, so
+    this refuses unless ``trust=True``: pass it only for files you made or otherwise trust. To use
+    someone else's policy, ask for its pickle-free weights (:meth:`SB3TeamPolicy.save_weights`,
+    loaded by :func:`odg_env.eval.weights.load_mlp_policy`).
+
+    Raises:
+        FileNotFoundError: when the zip or its JSON record is missing.
+        odg_env.eval.policy.UntrustedFileError: (a ``ValueError``) without ``trust=True``, before the
+            file is opened.
+    """
     model_path = Path(path)
     if model_path.suffix != ".zip":
         model_path = model_path.with_name(model_path.name + ".zip")
@@ -197,6 +258,12 @@ def load_team_policy(
         raise FileNotFoundError(f"no model at {model_path}")
     if not rec_path.is_file():
         raise FileNotFoundError(f"no JSON record beside the model: {rec_path}")
+    if trust is not True:
+        raise UntrustedFileError(
+            f"refusing to load {model_path}: an SB3 zip is unpickled on load, which can run arbitrary "
+            "code; pass trust=True (--trust-pickle on the command line) only for a file you made or "
+            "trust, or use its pickle-free weights (.npz, SB3TeamPolicy.save_weights)"
+        )
     record = json.loads(rec_path.read_text())
     if record.get("format") != RECORD_FORMAT:
         raise ValueError(f"{rec_path} is not an {RECORD_FORMAT} record (format {record.get('format')!r})")
@@ -338,26 +405,55 @@ def _versions() -> dict[str, str]:
     return out
 
 
+class _Parser(OneLineParser):
+    name = "sb3_ippo"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m baselines.sb3_ippo", description=__doc__.splitlines()[0])
+    p = _Parser(prog="python -m baselines.sb3_ippo", description=__doc__.splitlines()[0])
     p.add_argument("--team", default="attacker", choices=["attacker", "defender"])
-    p.add_argument("--timesteps", type=int, default=20_000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timesteps", type=int_range(1), default=20_000)
+    p.add_argument("--seed", type=int_range(0), default=0)
     p.add_argument("--opponent", default="scripted", help="random, scripted, zero or module:attr")
     p.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
     p.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
-    p.add_argument("--num-copies", type=int, default=PPOSettings.num_copies)
+    p.add_argument("--num-copies", type=int_range(1, 4096), default=PPOSettings.num_copies)
     p.add_argument(
-        "--out", default=None, help="model path (default runs/sb3_ippo_<team>_<preset>_s<seed>.zip)"
+        "--out",
+        default=None,
+        help="model path (default runs/sb3_ippo_<team>_<preset>_s<seed>.zip); the JSON record and the "
+        "pickle-free .npz weights are written beside it",
     )
-    p.add_argument("--eval-episodes", type=int, default=1000, help="0 skips the evaluation")
+    p.add_argument("--eval-episodes", type=int_range(0), default=1000, help="0 skips the evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--export-weights",
+        default=None,
+        metavar="MODEL.zip",
+        help="train nothing: write the pickle-free .npz weights of this saved model beside it "
+        "(needs --trust-pickle: loading the zip unpickles it)",
+    )
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="allow loading an SB3 zip, which is unpickled and can run arbitrary code: only for files "
+        "you made or trust",
+    )
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.export_weights is not None:
+            policy = load_team_policy(args.export_weights, trust=args.trust_pickle)
+            path = policy.save_weights(Path(args.export_weights).with_suffix(".npz"))
+            print(json.dumps({"weights": str(path)}, indent=2))
+            return 0
+        out = args.out or f"runs/sb3_ippo_{args.team}_{args.preset}_s{args.seed}.zip"
+        check_out_path(out)
+        if args.eval_episodes > 0:
+            check_record_memory(args.eval_episodes)
         policy = train_team(
             args.team,
             args.timesteps,
@@ -368,19 +464,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             preset=args.preset,
             crash_mode=args.crash_mode,
         )
-    except (ValueError, TypeError) as err:
-        print(f"sb3_ippo: error: {err}", file=sys.stderr)
-        return 2
-    out = args.out or f"runs/sb3_ippo_{args.team}_{args.preset}_s{args.seed}.zip"
-    extra: dict[str, Any] = {}
-    if args.eval_episodes > 0:
-        extra["evaluation"] = {
-            "episodes": args.eval_episodes,
-            "opponent": args.opponent,
-            **compare_with_random(policy, args.opponent, episodes=args.eval_episodes),
-        }
-    path = policy.save(out, extra=extra)
-    print(json.dumps({"model": str(path), "record": str(record_path(path)), **extra}, indent=2))
+        extra: dict[str, Any] = {}
+        if args.eval_episodes > 0:
+            extra["evaluation"] = {
+                "episodes": args.eval_episodes,
+                "opponent": args.opponent,
+                **compare_with_random(policy, args.opponent, episodes=args.eval_episodes),
+            }
+        path = policy.save(out, extra=extra)
+        weights = policy.save_weights(path.with_suffix(".npz"))
+    except (ValueError, TypeError, OSError) as err:
+        fail("sb3_ippo", str(err))
+    summary = {"model": str(path), "record": str(record_path(path)), "weights": str(weights), **extra}
+    print(json.dumps(summary, indent=2))
     return 0
 
 

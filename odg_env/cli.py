@@ -4,13 +4,22 @@
 random actions for both teams and prints an outcome table.
 
 ``odg-env gif --out episode.gif`` saves one episode as an animated GIF (needs the ``render`` extra).
+
+``odg-env evaluate`` and ``odg-env leaderboard`` play team policies given as specs of
+:func:`odg_env.eval.policy.resolve_policy`. Only the module a ``module:attr`` spec names is imported,
+from the usual ``sys.path``; the current folder is not searched unless given as ``--path .``. A
+``*.npz`` spec is pickle-free weights (:mod:`odg_env.eval.weights`, the preferred format for
+submissions); a ``*.zip`` spec, an SB3 model, is unpickled on load and is refused without
+``--trust-pickle``.
+
+Every mistake (a bad flag value, an output path that cannot be written, a missing extra) ends in one
+line ``odg-env: error: ...`` and exit status 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections import Counter
 from collections.abc import Sequence
@@ -18,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from odg_env.config import PRESETS
+from odg_env._argparse import OneLineParser, check_out_path, existing_dir, fail, float_range, int_range
+from odg_env.config import COUNT_RANGES, PRESETS
 from odg_env.envs.parallel import parallel_env
 from odg_env.sim.state import OUTCOMES
 
@@ -35,8 +45,9 @@ def play(
     env = parallel_env(preset=preset, crash_mode=crash_mode)
     rng = np.random.default_rng(seed)
     outcomes: Counter[str] = Counter()
-    lengths, crashes = [], []
-    team_return: dict[str, list[float]] = {"defender": [], "attacker": []}
+    # Running sums, so that memory does not grow with the number of episodes.
+    total_length = total_crashes = 0
+    team_return = {"defender": 0.0, "attacker": 0.0}
     for ep in range(episodes):
         env.reset(seed=seed + ep)
         totals = {"defender": 0.0, "attacker": 0.0}
@@ -50,11 +61,11 @@ def play(
                 n_crash += infos[a]["crashed"]
                 outcome = infos[a].get("outcome", outcome)
         outcomes[outcome] += 1
-        lengths.append(env.world.step)
-        crashes.append(n_crash)
+        total_length += env.world.step
+        total_crashes += n_crash
         c = env.config
-        team_return["defender"].append(totals["defender"] / c.n_defenders)
-        team_return["attacker"].append(totals["attacker"] / c.n_attackers)
+        team_return["defender"] += totals["defender"] / c.n_defenders
+        team_return["attacker"] += totals["attacker"] / c.n_attackers
     env.close()
     return {
         "preset": preset,
@@ -62,10 +73,10 @@ def play(
         "episodes": episodes,
         "seed": seed,
         "outcomes": {k: outcomes.get(k, 0) for k in OUTCOMES[1:]},
-        "mean_length": float(np.mean(lengths)),
-        "mean_crashes": float(np.mean(crashes)),
-        "mean_defender_return": float(np.mean(team_return["defender"])),
-        "mean_attacker_return": float(np.mean(team_return["attacker"])),
+        "mean_length": total_length / episodes,
+        "mean_crashes": total_crashes / episodes,
+        "mean_defender_return": team_return["defender"] / episodes,
+        "mean_attacker_return": team_return["attacker"] / episodes,
     }
 
 
@@ -87,32 +98,40 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="odg-env", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="odg-env", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command")
+    seed = int_range(0)
+    positive = int_range(1)
     p = sub.add_parser("play", help="run episodes and print an outcome table (default)")
     p.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=positive, default=100)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
     g = sub.add_parser("gif", help="save one episode as an animated GIF")
     g.add_argument("--out", default="episode.gif", help="path of the GIF (default: episode.gif)")
     g.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=seed, default=0)
     g.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
     g.add_argument(
-        "--max-cycles", type=int, default=None, help="episode length limit (default: the config's)"
+        "--max-cycles",
+        type=int_range(1, COUNT_RANGES["max_cycles"][1]),
+        default=None,
+        help="episode length limit (default: the config's)",
     )
     g.add_argument("--defender", default="scripted", choices=["scripted", "random", "zero"])
     g.add_argument("--attacker", default="scripted", choices=["scripted", "random", "zero"])
-    g.add_argument("--fps", type=float, default=10.0)
-    g.add_argument("--size", type=int, default=480, help="frame width and height in pixels")
-    policy_help = "an anchor (random, zero, scripted) or module:attr (a policy, or a factory(config, team))"
+    g.add_argument("--fps", type=float_range(0.0, 100.0, lo_open=True), default=10.0)
+    g.add_argument("--size", type=int_range(64, 4096), default=480, help="frame width and height in pixels")
+    policy_help = (
+        "an anchor (random, zero, scripted), module:attr (a policy, or a factory(config, team)), "
+        "pickle-free weights FILE.npz, or an SB3 FILE.zip (with --trust-pickle)"
+    )
     e = sub.add_parser("evaluate", help="evaluate a defender policy against an attacker policy")
     e.add_argument("--defenders", default="scripted", help=policy_help)
     e.add_argument("--attackers", default="scripted", help=policy_help)
     _game_args(e)
-    e.add_argument("--num-worlds", type=int, default=256, help="episodes played at once")
+    e.add_argument("--num-worlds", type=positive, default=256, help="episodes played at once")
     l_ = sub.add_parser("leaderboard", help="rank team policies against the anchor opponents")
     l_.add_argument("--team", default="defender", choices=["defender", "attacker"])
     l_.add_argument(
@@ -129,9 +148,24 @@ def build_parser() -> argparse.ArgumentParser:
 def _game_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
     p.add_argument("--crash-mode", default="freeze", choices=["freeze", "continue"])
-    p.add_argument("--episodes", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int_range(1), default=1000)
+    p.add_argument("--seed", type=int_range(0), default=0)
     p.add_argument("--out", default=None, help="also write the result as JSON to this path (atomically)")
+    p.add_argument(
+        "--path",
+        action="append",
+        default=[],
+        type=existing_dir,
+        metavar="DIR",
+        help="also import module:attr policies from this folder (repeatable; '--path .' for the current "
+        "folder, which is not searched otherwise)",
+    )
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="allow SB3 .zip policies, which are unpickled and can run arbitrary code: only for files you "
+        "trust (prefer pickle-free .npz weights)",
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -139,20 +173,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
         argv = ["play", *argv]
     args = build_parser().parse_args(argv)
-    if args.command == "play":
-        if args.episodes < 1:
-            print(f"odg-env: error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
-            return 2
-        summary = play(args.preset, args.episodes, args.seed, args.crash_mode)
-        print(json.dumps(summary, indent=2) if args.json else format_table(summary))
-    elif args.command == "gif":
-        return gif(args)
-    elif args.command in ("evaluate", "leaderboard"):
-        try:
+    try:
+        if getattr(args, "out", None) is not None:
+            check_out_path(args.out)  # before any work
+        if args.command == "play":
+            summary = play(args.preset, args.episodes, args.seed, args.crash_mode)
+            print(json.dumps(summary, indent=2) if args.json else format_table(summary))
+        elif args.command == "gif":
+            return gif(args)
+        elif args.command in ("evaluate", "leaderboard"):
             return evaluate_command(args)
-        except (ValueError, TypeError) as err:
-            print(f"odg-env: error: {err}", file=sys.stderr)
-            return 2
+    except (ValueError, TypeError, OSError) as err:
+        fail("odg-env", str(err))
     return 0
 
 
@@ -162,9 +194,9 @@ def evaluate_command(args: argparse.Namespace) -> int:
     from odg_env.eval.runner import evaluate
     from odg_env.io import write_json_atomic
 
-    # Like ``python -m``: "module:attr" policies are importable from the current directory.
-    if os.getcwd() not in sys.path:
-        sys.path.insert(0, os.getcwd())
+    # Only the folders the user named are searched for "module:attr" policies, besides sys.path.
+    for folder in reversed(args.path):
+        sys.path.insert(0, folder)
 
     game = {"preset": args.preset, "crash_mode": args.crash_mode}
     record: dict[str, Any]
@@ -175,6 +207,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
             episodes=args.episodes,
             num_worlds=args.num_worlds,
             seed=args.seed,
+            trust_pickle=args.trust_pickle,
             **game,
         )
         print(res.table())
@@ -186,7 +219,14 @@ def evaluate_command(args: argparse.Namespace) -> int:
             if not sep or not name or not spec:
                 raise ValueError(f"--submit takes NAME=SPEC, got {item!r}")
             submissions[name] = spec
-        record = leaderboard(args.team, submissions, episodes=args.episodes, seed=args.seed, **game)
+        record = leaderboard(
+            args.team,
+            submissions,
+            episodes=args.episodes,
+            seed=args.seed,
+            trust_pickle=args.trust_pickle,
+            **game,
+        )
         print(format_leaderboard(record))
     if args.out:
         print(f"wrote {write_json_atomic(args.out, record)}")
@@ -195,6 +235,8 @@ def evaluate_command(args: argparse.Namespace) -> int:
 
 def gif(args: argparse.Namespace) -> int:
     """The ``gif`` subcommand: save one episode and print where it went."""
+    from gymnasium.error import DependencyNotInstalled
+
     from odg_env.render.gif import save_episode_gif
 
     extra: dict[str, Any] = {"crash_mode": args.crash_mode}
@@ -211,9 +253,10 @@ def gif(args: argparse.Namespace) -> int:
             size=args.size,
             **extra,
         )
-    except (ValueError, TypeError) as err:
-        print(f"odg-env: error: {err}", file=sys.stderr)
-        return 2
+    except DependencyNotInstalled as err:
+        fail("odg-env", f"odg-env gif: {err}")
+    except ImportError as err:
+        fail("odg-env", f'odg-env gif needs the render extra (pip install "odg-env[render]"): {err}')
     print(f"wrote {path}")
     return 0
 

@@ -96,7 +96,7 @@ def test_save_load_round_trip(tiny_attackers: SB3TeamPolicy, tmp_path: Path) -> 
     record = json.loads((tmp_path / "runs" / "att.json").read_text())
     assert record["team"] == "attacker" and record["config"]["n_attackers"] == 4
     assert record["seed"] == 0 and record["opponent"] == "random"
-    loaded = load_team_policy(path)
+    loaded = load_team_policy(path, trust=True)
     assert loaded.config == tiny_attackers.config
     obs = np.random.default_rng(2).normal(size=(16, 4, loaded.config.obs_dim)).astype(np.float32)
     np.testing.assert_array_equal(loaded.act(obs), tiny_attackers.act(obs))
@@ -154,7 +154,7 @@ def test_cli_trains_saves_and_evaluates(tmp_path: Path) -> None:
     assert record["team"] == "defender"
     assert record["evaluation"]["episodes"] == 20
     assert set(record["evaluation"]) >= {"trained", "random"}
-    loaded = load_team_policy(out)
+    loaded = load_team_policy(out, trust=True)
     assert loaded.act(np.zeros((1, 3, loaded.config.obs_dim), np.float32)).shape == (1, 3, 2)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from odg_env.config import ODGConfig, make_config
 from odg_env.eval.policy import PolicySpec, Team, check_team, resolve_policy
-from odg_env.eval.runner import evaluate
+from odg_env.eval.runner import check_record_memory, evaluate
 from odg_env.eval.stats import Estimate
 
 ANCHORS: tuple[str, ...] = ("random", "zero", "scripted")
@@ -32,6 +32,7 @@ def leaderboard(
     seed: int = 0,
     opponents: Sequence[str] = ANCHORS,
     progress: Callable[[str], None] | None = None,
+    trust_pickle: bool = False,
     **config_kwargs: Any,
 ) -> dict[str, Any]:
     """Rank policies for ``team`` by their score against each anchor opponent.
@@ -39,12 +40,17 @@ def leaderboard(
     The score of a defender policy is the defence rate (episodes the attackers do not win); of an attacker
     policy, the attackers' win rate. The anchor policies are ranked beside the submissions.
 
+    A submission is any spec of :func:`~odg_env.eval.policy.resolve_policy`. The preferred format for
+    trained weights is the pickle-free ``*.npz`` of :mod:`odg_env.eval.weights`; SB3 ``*.zip`` files are
+    unpickled on load and refused unless ``trust_pickle=True``.
+
     Returns:
         A JSON-friendly record: ``{"team", "config", "episodes", "seed", "versions", "rows"}``, rows sorted
         by mean score, each with per-opponent estimates.
     """
     check_team(team)
     config = make_config(config, **config_kwargs)
+    check_record_memory(episodes)
     entries: dict[str, PolicySpec] = {f"anchor:{a}": a for a in ANCHORS}
     entries.update(submissions or {})
     rows: list[dict[str, Any]] = []
@@ -53,7 +59,7 @@ def leaderboard(
         for opp in opponents:
             if progress is not None:
                 progress(f"{name} vs {opp}")
-            policy = resolve_policy(spec, config, team, seed=seed)
+            policy = resolve_policy(spec, config, team, seed=seed, trust_pickle=trust_pickle)
             if team == "defender":
                 res = evaluate(policy, opp, config, episodes=episodes, seed=seed)
             else:

@@ -15,8 +15,12 @@ start of an evaluation or an episode batch with an int seed or ``None``.
 Wherever the project takes a policy (the Gymnasium envs' ``opponent``, :func:`odg_env.eval.runner.evaluate`,
 the leaderboard, the GIF recorder, the SB3 baseline's opponent, the command line) it takes a
 :data:`PolicySpec` and turns it into a policy with the one :func:`resolve_policy`: a policy object, a
-scripted anchor name of :mod:`odg_env.eval.scripted` (``"random"``, ``"scripted"``, ``"zero"``), or
-``"module:attr"`` where ``attr`` is a policy object or a factory ``attr(config, team) -> Policy``.
+scripted anchor name of :mod:`odg_env.eval.scripted` (``"random"``, ``"scripted"``, ``"zero"``),
+``"module:attr"`` where ``attr`` is a policy object or a factory ``attr(config, team) -> Policy``, or the
+path of a weights file: ``*.npz`` in the pickle-free format of :mod:`odg_env.eval.weights` (the safe,
+preferred way to hand over trained weights), or ``*.zip``, an SB3 model of :mod:`baselines.sb3_ippo`,
+which is unpickled on load and therefore refused unless ``trust_pickle=True`` (``--trust-pickle``).
+Only the module a ``"module:attr"`` spec names is imported.
 """
 
 from __future__ import annotations
@@ -77,8 +81,18 @@ def check_policy_output(
 PolicySpec = str | Policy
 
 
+class UntrustedFileError(ValueError):
+    """Refusal to load a file that is unpickled on load (it could run arbitrary code) without consent."""
+
+
 def resolve_policy(
-    spec: PolicySpec, config: ODGConfig, team: Team, seed: int | None = None, *, who: str = "policy"
+    spec: PolicySpec,
+    config: ODGConfig,
+    team: Team,
+    seed: int | None = None,
+    *,
+    who: str = "policy",
+    trust_pickle: bool = False,
 ) -> Policy:
     """Turn a policy spec into a policy for ``team`` of ``config``.
 
@@ -86,13 +100,17 @@ def resolve_policy(
         spec: A policy object (returned as is), a scripted anchor name (``"random"``, ``"scripted"``,
             ``"zero"``; see :func:`odg_env.eval.scripted.make_policy`) or ``"module:attr"``, where
             ``attr`` (dotted for nested attributes) is a policy object or a factory
-            ``attr(config, team) -> Policy``.
+            ``attr(config, team) -> Policy``; or a file: ``*.npz`` weights of :mod:`odg_env.eval.weights`
+            (no pickle), or ``*.zip``, an SB3 model saved by :mod:`baselines.sb3_ippo` (a pickle: only
+            with ``trust_pickle``).
         config: The game the policy plays (given to the anchors and factories).
         team: The team it plays, ``"defender"`` or ``"attacker"``.
         seed: Seed of a random anchor's generator (``None``: fresh entropy until ``reset(seed)``).
         who: How error messages name the argument, e.g. ``"opponent"`` or ``"defender_policy"``.
+        trust_pickle: Allow ``*.zip`` specs, which unpickle the file (run only files you trust).
 
     Raises:
+        UntrustedFileError: (a ``ValueError``) for a ``*.zip`` spec without ``trust_pickle``.
         ValueError: for an unknown team or anchor name, a module that does not import or a missing
             attribute (the message quotes the spec).
         TypeError: for an object without an ``act`` method, or a ``module:attr`` that gives none.
@@ -109,6 +127,8 @@ def resolve_policy(
         return spec
     if spec in POLICY_NAMES:
         return make_policy(spec, config, team, seed=seed)
+    if spec.lower().endswith((".npz", ".zip")):
+        return _load_policy_file(spec, config, team, who, trust_pickle)
     if ":" not in spec:
         raise ValueError(
             f"{who} must be one of {POLICY_NAMES}, 'module:attr' or a policy object, got {spec!r}"
@@ -129,3 +149,33 @@ def resolve_policy(
     if not callable(getattr(obj, "act", None)):
         raise TypeError(f"{who} {spec!r} did not give a policy with an act(obs) method")
     return obj  # type: ignore[no-any-return]
+
+
+def _load_policy_file(path: str, config: ODGConfig, team: Team, who: str, trust_pickle: bool) -> Policy:
+    """A ``*.npz`` (pickle-free weights) or ``*.zip`` (SB3, pickled) policy spec."""
+    if path.lower().endswith(".npz"):
+        from odg_env.eval.weights import load_mlp_policy
+
+        try:
+            return load_mlp_policy(path, config, team)
+        except FileNotFoundError as err:
+            raise ValueError(f"{who} {path!r}: {err}") from None
+    try:
+        from baselines.sb3_ippo import load_team_policy
+    except ImportError as err:
+        raise ValueError(
+            f"{who} {path!r} is an SB3 model, which needs the baselines extra "
+            f'(pip install "odg-env[baselines]"): {err}'
+        ) from None
+    try:
+        policy = load_team_policy(path, trust=trust_pickle)
+    except FileNotFoundError as err:
+        raise ValueError(f"{who} {path!r}: {err}") from None
+    if policy.team != team:
+        raise ValueError(f"{who} {path!r} is a {policy.team} policy, asked to play the {team}s")
+    if policy.config.obs_dim != config.obs_dim:
+        raise ValueError(
+            f"{who} {path!r} was trained on observations of size {policy.config.obs_dim}; "
+            f"this game gives {config.obs_dim}"
+        )
+    return policy

@@ -21,7 +21,8 @@ import numpy as np
 from odg_env.config import ODGConfig, make_config
 from odg_env.eval.policy import PolicySpec, check_policy_output, resolve_policy
 from odg_env.eval.stats import Estimate
-from odg_env.sim import BatchedODG
+from odg_env.sim import BatchedODG, make_backend
+from odg_env.sim.batched import available_memory
 from odg_env.sim.state import OUTCOMES
 
 
@@ -64,6 +65,22 @@ class EvalResult:
         return "\n".join(rows)
 
 
+#: Bytes an evaluated episode holds at the peak: its five records as Python objects, their copies in a
+#: JSON result, and the bootstrap's share (generous: measured at about 400).
+RECORD_BYTES = 1024
+
+
+def check_record_memory(episodes: int) -> None:
+    """Refuse ``episodes`` whose records would exceed the memory available, with the estimate."""
+    need = int(episodes) * RECORD_BYTES
+    free = available_memory(make_backend("numpy"))
+    if free is not None and need > free:
+        raise ValueError(
+            f"episodes={episodes} needs about {need / 2**30:.2f} GiB for its per-episode records, more "
+            f"than the {free / 2**30:.2f} GiB available"
+        )
+
+
 def _name(spec: PolicySpec) -> str:
     return spec if isinstance(spec, str) else type(spec).__name__
 
@@ -76,6 +93,7 @@ def evaluate(
     episodes: int = 1000,
     num_worlds: int = 256,
     seed: int = 0,
+    trust_pickle: bool = False,
     **config_kwargs: Any,
 ) -> EvalResult:
     """Play ``episodes`` episodes between two team policies and summarise them.
@@ -87,6 +105,12 @@ def evaluate(
         episodes: Episodes to play.
         num_worlds: Episodes played at once.
         seed: World ``k`` starts from ``seed + k``; the policies get ``reset(seed)``.
+        trust_pickle: Allow SB3 ``*.zip`` policy specs, which are unpickled (see
+            :func:`~odg_env.eval.policy.resolve_policy`).
+
+    Raises:
+        ValueError: for bad counts or seeds, or ``episodes`` whose per-episode records would not fit in
+            the memory available (the message gives the estimate), before anything is played.
 
     Per-episode returns are per agent: the sum over the episode of the team's rewards divided by the team size.
     """
@@ -97,10 +121,11 @@ def evaluate(
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     config = make_config(config, **config_kwargs)
+    check_record_memory(episodes)
     b = min(num_worlds, episodes)
     nd, na = config.n_defenders, config.n_attackers
-    pol_d = resolve_policy(defenders, config, "defender", seed=seed)
-    pol_a = resolve_policy(attackers, config, "attacker", seed=seed + 1)
+    pol_d = resolve_policy(defenders, config, "defender", seed=seed, trust_pickle=trust_pickle)
+    pol_a = resolve_policy(attackers, config, "attacker", seed=seed + 1, trust_pickle=trust_pickle)
     for pol, s in ((pol_d, seed), (pol_a, seed + 1)):
         reset = getattr(pol, "reset", None)
         if callable(reset):

@@ -12,6 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+#: Resampled indices drawn at once (a 128 MiB int64 array); a larger bootstrap runs in blocks.
+_ONE_DRAW = 2**24
+
 
 def bootstrap_ci(
     values: NDArray[np.float64] | Sequence[float],
@@ -38,7 +41,16 @@ def bootstrap_ci(
     if len(x) == 1:
         return float(x[0]), float(x[0])
     rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, len(x), size=(reps, len(x)))].mean(axis=1)
+    if reps * len(x) <= _ONE_DRAW:
+        means = x[rng.integers(0, len(x), size=(reps, len(x)))].mean(axis=1)
+    else:  # in blocks of resamples, so that memory stays bounded for long evaluations
+        block = max(1, _ONE_DRAW // len(x))
+        means = np.concatenate(
+            [
+                x[rng.integers(0, len(x), size=(min(block, reps - start), len(x)))].mean(axis=1)
+                for start in range(0, reps, block)
+            ]
+        )
     tail = 100.0 * (1.0 - confidence) / 2.0
     lo, hi = np.percentile(means, [tail, 100.0 - tail])
     return float(lo), float(hi)

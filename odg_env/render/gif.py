@@ -50,6 +50,9 @@ def record_episode(
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
         raise TypeError(f"seed must be an int, got {seed!r}")
     cfg = make_config(config, **config_kwargs)
+    if isinstance(size, bool) or not isinstance(size, int | np.integer) or not 64 <= size <= 4096:
+        raise ValueError(f"size must be an int in [64, 4096] pixels, got {size!r}")
+    check_frames_memory(cfg.max_cycles + 1, int(size))
     policies = {
         "defender": resolve_policy(defender_policy, cfg, "defender", int(seed), who="defender_policy"),
         "attacker": resolve_policy(attacker_policy, cfg, "attacker", int(seed) + 1, who="attacker_policy"),
@@ -80,6 +83,20 @@ def record_episode(
         renderer.close()
         env.close()
     return frames, outcome
+
+
+def check_frames_memory(frames: int, size: int) -> None:
+    """Refuse an episode whose frames (held twice while the GIF is encoded) exceed the memory available."""
+    from odg_env.sim import make_backend
+    from odg_env.sim.batched import available_memory
+
+    need = 2 * frames * size * size * 3
+    free = available_memory(make_backend("numpy"))
+    if free is not None and need > free:
+        raise ValueError(
+            f"a GIF of up to {frames} frames of {size}x{size} pixels needs about {need / 2**30:.2f} GiB, "
+            f"more than the {free / 2**30:.2f} GiB available; lower max_cycles or size"
+        )
 
 
 def _frame(renderer: Any, env: Any) -> NDArray[np.uint8]:
@@ -114,7 +131,8 @@ def save_episode_gif(
         hold_s: How long the last frame (with the outcome) stays before the GIF loops.
 
     Raises:
-        ValueError: for a bad ``fps``, ``hold_s``, policy name or config field.
+        ValueError: for a bad ``fps``, ``hold_s``, ``size``, policy name or config field, or an episode
+            whose frames would not fit in memory (the message gives the estimate).
     """
     if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps <= 100:
         raise ValueError(f"fps must be a number in (0, 100], got {fps!r}")
