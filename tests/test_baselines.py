@@ -18,6 +18,9 @@ from pettingzoo.test import parallel_api_test
 from baselines.sb3_ippo import PPOSettings, SB3TeamPolicy, compare_with_random, load_team_policy, train_team
 from baselines.team_env import make_team_vec_env, team_parallel_env
 from odg_env.config import ODGConfig
+from odg_env.eval.policy import UntrustedFileError
+from odg_env.eval.runner import evaluate
+from odg_env.eval.weights import load_mlp_policy, save_mlp_policy
 
 TINY = PPOSettings(num_copies=2, n_steps=64, batch_size=128, n_epochs=2)
 ROOT = Path(__file__).resolve().parents[1]
@@ -166,3 +169,75 @@ def test_trained_attackers_beat_random_attackers() -> None:
     # Separate confidence intervals, and a clear margin in the win rate.
     assert trained["team_return_ci"][0] > rand["team_return_ci"][1]
     assert trained["win_rate"] > rand["win_rate"] + 0.2
+
+
+def test_an_untrusted_sb3_zip_is_refused_before_it_is_unpickled(tmp_path: Path) -> None:
+    # A zip whose "data" would run code when unpickled: the refusal must come before any reading.
+    import pickle
+    import zipfile
+
+    marker = tmp_path / "ran"
+
+    class Exploit:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    evil = tmp_path / "evil.zip"
+    with zipfile.ZipFile(evil, "w") as zf:
+        zf.writestr("data", pickle.dumps(Exploit()))
+    evil.with_suffix(".json").write_text(json.dumps({"format": "odg-sb3-ippo-v1", "team": "attacker"}))
+    with pytest.raises(ValueError, match="trust") as err:
+        load_team_policy(evil)
+    assert isinstance(err.value, UntrustedFileError)
+    assert not marker.exists()
+    # The same refusal through every policy spec (evaluate, leaderboard, the Gymnasium opponent).
+    with pytest.raises(UntrustedFileError, match="--trust-pickle"):
+        evaluate("scripted", str(evil), episodes=2)
+    cmd = [sys.executable, "-m", "odg_env.cli", "evaluate", "--attackers", str(evil), "--episodes", "2"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.startswith("odg-env: error: refusing to load") and not marker.exists()
+
+
+def test_pickle_free_weights_play_the_same_actions(tiny_attackers: SB3TeamPolicy, tmp_path: Path) -> None:
+    path = tiny_attackers.save_weights(tmp_path / "att")
+    assert path == tmp_path / "att.npz"
+    with np.load(path, allow_pickle=False) as npz:  # numbers and a JSON text, nothing pickled
+        arch = json.loads(str(npz["architecture"]))
+        assert all(npz[k].dtype.kind in "fU" for k in npz.files)
+    assert arch["format"] == "odg-mlp-policy-v1" and arch["hidden"] == list(TINY.hidden)
+    policy = load_mlp_policy(path)
+    assert policy.team == "attacker" and policy.config == tiny_attackers.config
+    obs = np.random.default_rng(3).normal(size=(16, 4, policy.config.obs_dim)).astype(np.float32)
+    np.testing.assert_allclose(policy.act(obs), tiny_attackers.act(obs), atol=1e-5)
+    # The leaderboard and evaluate take the file as a spec, with no flag.
+    res = evaluate("scripted", str(path), tiny_attackers.config, episodes=4)
+    assert res.attackers == str(path)
+    with pytest.raises(ValueError, match="attacker policy"):
+        evaluate(str(path), "scripted", tiny_attackers.config, episodes=4)  # wrong team
+    with pytest.raises(ValueError, match="observations of size"):
+        evaluate("scripted", str(path), episodes=4)  # a 3v3 game: another observation size
+
+
+def test_malformed_weights_files_are_value_errors(tmp_path: Path) -> None:
+    cfg = ODGConfig()
+    good = [(np.zeros((8, cfg.obs_dim)), np.zeros(8)), (np.zeros((2, 8)), np.zeros(2))]
+    path = save_mlp_policy(tmp_path / "p.npz", good, activation="tanh", team="defender", config=cfg)
+    assert load_mlp_policy(path).act(np.zeros((1, 3, cfg.obs_dim))).shape == (1, 3, 2)
+    with np.load(path) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    cases = {
+        "huge": {**arrays, "w0": np.zeros((8, cfg.obs_dim + 1))},
+        "objects": {**arrays, "b0": np.array([None] * 8, dtype=object)},
+        "nan": {**arrays, "b1": np.array([np.nan, 0.0])},
+        "arch": {**arrays, "architecture": np.array("{not json")},
+        "extra": {**arrays, "payload": np.zeros(3)},
+    }
+    for name, content in cases.items():
+        bad = tmp_path / f"{name}.npz"
+        np.savez(bad, **content)
+        with pytest.raises(ValueError):
+            load_mlp_policy(bad)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="junk"):
+        load_mlp_policy(tmp_path / "junk.npz")

@@ -167,6 +167,14 @@ class TeamShell:
     _mine: slice  # the learner team's rows in the global agent order
     _theirs: slice  # the other team's rows
 
+    def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None) -> Any:
+        """Gymnasium's ``reset`` (next in the method order of both envs), after :func:`check_seed`.
+
+        Both envs hand an int seed on to Gymnasium's seeding, whose error for a negative or non-int
+        seed is neither a ``ValueError`` nor a ``TypeError``; this check comes first.
+        """
+        return super().reset(seed=check_seed(seed), options=options)  # type: ignore[misc]
+
     def _set_team(
         self,
         team: str,
