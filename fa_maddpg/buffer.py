@@ -41,13 +41,18 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numpy as np
-import torch
 from array_api_compat import array_namespace
 from array_api_compat import device as array_device
 from numpy.typing import NDArray
-from torch import Tensor
 
+from odg_env._extras import raise_missing_extra
 from odg_env.sim.backend import Array
+
+try:  # the train extra
+    import torch
+    from torch import Tensor
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "train", "fa_maddpg")
 
 #: Fill value of a frozen agent's whole observation in the ``"masked"`` variant (the env's sentinel).
 DEAD_OBS = -1.0

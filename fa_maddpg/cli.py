@@ -14,6 +14,9 @@ Examples::
 (``--sim-backend``, default ``auto``, says where the loop keeps its data; see
 :class:`fa_maddpg.config.TrainConfig`). Until the entry point is installed, run it as
 ``python -m fa_maddpg.cli``.
+
+Every command needs the ``train`` extra (torch, tqdm, matplotlib); without it the command prints one
+``fa-maddpg: error: ...`` line naming the extra and exits with status 2 (``--help`` works without it).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
+from odg_env._extras import MissingExtraError
 
 #: Config fields that say where a run computes, not what: a resume takes them from the command line.
 _PLACE_FIELDS = ("progress", "device", "sim_backend")
@@ -185,7 +189,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="fa-maddpg", description="FA-MADDPG, MADDPG and masked MADDPG on the ODG game"
+        prog="fa-maddpg",
+        description="FA-MADDPG, MADDPG and masked MADDPG on the ODG game",
+        epilog='every command needs the train extra: pip install "odg-env[train]"',
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -223,13 +229,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    if args.command == "train":
-        return cmd_train(args)
-    if args.command == "evaluate":
-        return cmd_evaluate(args)
-    if args.command == "reproduce":
-        return cmd_reproduce(args, argv)
-    return cmd_plot(args)
+    try:  # each command imports what it needs before it starts
+        if args.command == "train":
+            return cmd_train(args)
+        if args.command == "evaluate":
+            return cmd_evaluate(args)
+        if args.command == "reproduce":
+            return cmd_reproduce(args, argv)
+        return cmd_plot(args)
+    except MissingExtraError as err:
+        raise _fail(str(err)) from None
 
 
 if __name__ == "__main__":

@@ -29,12 +29,17 @@ from dataclasses import dataclass
 from typing import overload
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
-from torch import Tensor
 
 from fa_maddpg.buffer import Batch
 from fa_maddpg.networks import StackedMLP, actor_critic_dims
+from odg_env._extras import raise_missing_extra
+
+try:  # the train extra
+    import torch
+    from torch import Tensor
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "train", "fa_maddpg")
 
 
 @dataclass

@@ -16,8 +16,13 @@ from __future__ import annotations
 import itertools
 import math
 
-import torch
-from torch import Tensor, nn
+from odg_env._extras import raise_missing_extra
+
+try:  # the train extra
+    import torch
+    from torch import Tensor, nn
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "train", "fa_maddpg")
 
 
 class StackedMLP(nn.Module):

@@ -49,8 +49,6 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-import torch
-from tqdm.auto import tqdm
 
 from fa_maddpg.buffer import DeviceReplayBuffer, ReplayBuffer, insert_step
 from fa_maddpg.common import checkpoint as ckpt
@@ -61,7 +59,14 @@ from fa_maddpg.common.seeding import noise_seed, seeds
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.maddpg import MADDPG, TensorBatch, update
 from odg_env import BatchedODG
+from odg_env._extras import raise_missing_extra
 from odg_env.sim.backend import Array
+
+try:  # the train extra
+    import torch
+    from tqdm.auto import tqdm
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "train", "fa_maddpg")
 
 #: Config fields that may change when a run is resumed: where it computes, not what. (A resumed run is the
 #: uninterrupted one when they stay the same; moved to another device or simulator backend it continues

@@ -31,12 +31,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
 from fa_maddpg.common.run_dir import CHECKPOINT, RunDir
 from odg_env import BatchedODG
+from odg_env._extras import raise_missing_extra
 from odg_env.io import atomic_path, write_json_atomic, write_text_atomic
+
+try:  # the train extra
+    import torch
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "train", "fa_maddpg")
 
 FORMAT = 1
 

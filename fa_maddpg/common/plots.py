@@ -20,16 +20,21 @@ import os
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
 from fa_maddpg.common.logs import has_log, read_log
 from fa_maddpg.common.run_dir import find_runs
+from odg_env._extras import raise_missing_extra
 from odg_env.io import atomic_path
+
+try:  # the train extra
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "train", "fa_maddpg")
 
 #: Display names and colours of the project's algorithms, in the order the figures list them.
 LABELS = {"fa_maddpg": "FA-MADDPG", "maddpg": "MADDPG", "masked": "masked MADDPG"}
