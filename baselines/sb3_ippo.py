@@ -1,12 +1,12 @@
 """IPPO baseline: one team's agents as independent PPO learners sharing one Stable-Baselines3 policy.
 
-The learner team plays the fixed-roster ODG against a fixed opponent policy (:mod:`baselines.team_env`);
+The learner team plays the fixed-roster ODG against a fixed opponent policy (:mod:`odg_baselines.team_env`);
 SuperSuit makes every learner agent one slot of an SB3 ``VecEnv``, so one PPO actor-critic, fed each
 agent's own observation, is trained on the experience of the whole team (independent learners with
 parameter sharing). Crashed agents keep their slot with a zero observation and reward 0 until the episode
 ends for everyone (see :mod:`odg_env.envs.fixed_roster`).
 
->>> from baselines.sb3_ippo import train_team, load_team_policy
+>>> from odg_baselines.sb3_ippo import train_team, load_team_policy
 >>> policy = train_team("attacker", timesteps=20_000, seed=0, opponent="scripted")  # doctest: +SKIP
 >>> policy.save("runs/ippo_attacker.zip")  # doctest: +SKIP
 >>> policy = load_team_policy("runs/ippo_attacker.zip")  # doctest: +SKIP
@@ -15,7 +15,9 @@ ends for everyone (see :mod:`odg_env.envs.fixed_roster`).
 From the shell (trains, saves the SB3 zip with a JSON record beside it, evaluates against the opponent
 next to a random policy of the same team)::
 
-    python -m baselines.sb3_ippo --team attacker --timesteps 20000 --opponent scripted
+    odg-baselines --team attacker --timesteps 20000 --opponent scripted
+
+(``python -m odg_baselines`` is the same command.)
 """
 
 from __future__ import annotations
@@ -32,14 +34,20 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 
-from baselines.team_env import make_team_vec_env
+from odg_env._extras import raise_missing_extra
 from odg_env.config import PRESETS, ODGConfig, make_config
 from odg_env.eval.policy import Policy, Team, check_team, team_rows
 from odg_env.eval.runner import evaluate
 from odg_env.io import atomic_path, write_json_atomic
+
+from .team_env import make_team_vec_env  # relative: the folder baselines/ installs as odg_baselines
+
+try:  # the baselines extra
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "baselines", "odg_baselines")
 
 #: ``format`` of the JSON record saved beside every model.
 RECORD_FORMAT = "odg-sb3-ippo-v1"
@@ -339,7 +347,7 @@ def _versions() -> dict[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m baselines.sb3_ippo", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="odg-baselines", description=__doc__.splitlines()[0])
     p.add_argument("--team", default="attacker", choices=["attacker", "defender"])
     p.add_argument("--timesteps", type=int, default=20_000)
     p.add_argument("--seed", type=int, default=0)
@@ -369,7 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             crash_mode=args.crash_mode,
         )
     except (ValueError, TypeError) as err:
-        print(f"sb3_ippo: error: {err}", file=sys.stderr)
+        print(f"odg-baselines: error: {err}", file=sys.stderr)
         return 2
     out = args.out or f"runs/sb3_ippo_{args.team}_{args.preset}_s{args.seed}.zip"
     extra: dict[str, Any] = {}

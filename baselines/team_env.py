@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
-from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
+from odg_env._extras import raise_missing_extra
 from odg_env.config import ODGConfig, make_config
 from odg_env.envs._common import reseed_opponent
 from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
@@ -37,6 +37,12 @@ from odg_env.eval.policy import (
     resolve_policy,
     team_rows,
 )
+
+try:  # the baselines extra
+    import supersuit as ss
+    from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
+except ModuleNotFoundError as err:
+    raise_missing_extra(err, "baselines", "odg_baselines")
 
 
 class TeamParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], NDArray[np.float32]]):
@@ -179,8 +185,6 @@ def make_team_vec_env(
         seed: Seed of the first reset (game ``i`` gets ``seed + i``); ``None`` for fresh entropy.
         monitor: Wrap in SB3's ``VecMonitor`` (episode statistics in ``infos``).
     """
-    import supersuit as ss
-
     if isinstance(num_copies, bool) or not isinstance(num_copies, int) or num_copies < 1:
         raise ValueError(f"num_copies must be a positive int, got {num_copies!r}")
     par = team_parallel_env(team, opponent, config=config, seed=seed, **config_kwargs)

@@ -15,8 +15,14 @@ pytest.importorskip("supersuit")
 
 from pettingzoo.test import parallel_api_test
 
-from baselines.sb3_ippo import PPOSettings, SB3TeamPolicy, compare_with_random, load_team_policy, train_team
-from baselines.team_env import make_team_vec_env, team_parallel_env
+from odg_baselines.sb3_ippo import (
+    PPOSettings,
+    SB3TeamPolicy,
+    compare_with_random,
+    load_team_policy,
+    train_team,
+)
+from odg_baselines.team_env import make_team_vec_env, team_parallel_env
 from odg_env.config import ODGConfig
 
 TINY = PPOSettings(num_copies=2, n_steps=64, batch_size=128, n_epochs=2)
@@ -144,7 +150,7 @@ def test_bad_training_arguments(tmp_path: Path) -> None:
 
 def test_cli_trains_saves_and_evaluates(tmp_path: Path) -> None:
     out = tmp_path / "cli_model.zip"
-    cmd = [sys.executable, "-m", "baselines.sb3_ippo", "--team", "defender", "--timesteps", "600"]
+    cmd = [sys.executable, "-m", "odg_baselines", "--team", "defender", "--timesteps", "600"]
     cmd += ["--num-copies", "1", "--eval-episodes", "20", "--out", str(out), "--no-progress"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode == 0, res.stderr
