@@ -428,17 +428,17 @@ def test_gif_without_the_render_extra_is_one_error_line(tmp_path):
 )
 def test_sb3_cli_mistakes_are_one_error_line(argv, capsys):
     pytest.importorskip("stable_baselines3")
-    from baselines.sb3_ippo import main
+    from odg_baselines.sb3_ippo import main
 
     with pytest.raises(SystemExit) as stop:
         main(argv)
     err = capsys.readouterr().err
-    assert stop.value.code == 2 and len(err.splitlines()) == 1 and err.startswith("sb3_ippo: error: ")
+    assert stop.value.code == 2 and len(err.splitlines()) == 1 and err.startswith("odg-baselines: error: ")
 
 
 def test_sb3_cli_refuses_an_unwritable_out_and_an_untrusted_export(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
-    from baselines.sb3_ippo import main
+    from odg_baselines.sb3_ippo import main
 
     with pytest.raises(SystemExit) as stop:
         main(["--out", str(tmp_path), "--timesteps", "10"])  # refused before training

@@ -23,7 +23,7 @@ the leaderboard, the GIF recorder, the SB3 baseline's opponent, the command line
 scripted anchor name of :mod:`odg_env.eval.scripted` (``"random"``, ``"scripted"``, ``"zero"``),
 ``"module:attr"`` where ``attr`` is a policy object or a factory ``attr(config, team) -> Policy``, or the
 path of a weights file: ``*.npz`` in the pickle-free format of :mod:`odg_env.eval.weights` (the safe,
-preferred way to hand over trained weights), or ``*.zip``, an SB3 model of :mod:`baselines.sb3_ippo`,
+preferred way to hand over trained weights), or ``*.zip``, an SB3 model of :mod:`odg_baselines.sb3_ippo`,
 which is unpickled on load and therefore refused unless ``trust_pickle=True`` (``--trust-pickle``).
 Only the module a ``"module:attr"`` spec names is imported.
 """
@@ -116,7 +116,7 @@ def resolve_policy(
             ``"zero"``; see :func:`odg_env.eval.scripted.make_policy`) or ``"module:attr"``, where
             ``attr`` (dotted for nested attributes) is a policy object or a factory
             ``attr(config, team) -> Policy``; or a file: ``*.npz`` weights of :mod:`odg_env.eval.weights`
-            (no pickle), or ``*.zip``, an SB3 model saved by :mod:`baselines.sb3_ippo` (a pickle: only
+            (no pickle), or ``*.zip``, an SB3 model saved by :mod:`odg_baselines.sb3_ippo` (a pickle: only
             with ``trust_pickle``).
         config: The game the policy plays (given to the anchors and factories).
         team: The team it plays, ``"defender"`` or ``"attacker"``.
@@ -176,7 +176,7 @@ def _load_policy_file(path: str, config: ODGConfig, team: Team, who: str, trust_
         except FileNotFoundError as err:
             raise ValueError(f"{who} {path!r}: {err}") from None
     try:
-        from baselines.sb3_ippo import load_team_policy
+        from odg_baselines.sb3_ippo import load_team_policy
     except ImportError as err:
         raise ValueError(
             f"{who} {path!r} is an SB3 model, which needs the baselines extra "

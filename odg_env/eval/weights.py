@@ -12,7 +12,7 @@ which holds only numbers and a JSON text:
 
 The policy computes, for every agent's observation row, ``a = clip(W_K f(... f(W_0 o + b_0) ...) + b_K,
 -1, 1)`` with ``f`` the activation: the deterministic action of an SB3 ``MlpPolicy`` actor, for
-instance (:meth:`baselines.sb3_ippo.SB3TeamPolicy.save_weights` writes one). The file is read with
+instance (:meth:`odg_baselines.sb3_ippo.SB3TeamPolicy.save_weights` writes one). The file is read with
 ``numpy.load(..., allow_pickle=False)``, and every array's declared shape and dtype is checked against
 the architecture before its data is read, so a malformed file is a ``ValueError``, not a huge
 allocation.
