@@ -216,7 +216,7 @@ def test_gif_bad_arguments(tmp_path: Path) -> None:
         save_episode_gif(tmp_path / "x.gif", attacker_policy=42)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="fps"):
         save_episode_gif(tmp_path / "x.gif", fps=0)
-    with pytest.raises(ValueError, match="max_cyclez"):
+    with pytest.raises(TypeError, match="max_cyclez"):
         save_episode_gif(tmp_path / "x.gif", max_cyclez=3)
     assert list(tmp_path.iterdir()) == []
 
