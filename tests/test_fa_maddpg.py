@@ -67,13 +67,18 @@ def random_batch(
         ({"noise_sigma": float("nan")}, "noise_sigma"),
         ({"env": {"crash_mode": "continue"}}, "crash_mode"),
         ({"env": {"max_cycles": 0}}, "max_cycles"),
-        ({"env": {"no_such_field": 1}}, "no_such_field"),
         ({"device": "tpu"}, "device"),
     ],
 )
 def test_config_rejects_bad_values_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         TrainConfig(**kwargs)
+
+
+def test_config_rejects_an_unknown_env_field_naming_it():
+    # ODGConfig's convention for an unknown keyword: a TypeError, as Python's own.
+    with pytest.raises(TypeError, match="no_such_field"):
+        TrainConfig(env={"no_such_field": 1})
 
 
 def test_config_defaults_are_the_papers_and_round_trip():
