@@ -71,8 +71,7 @@ def random_batch(
     ],
 )
 def test_config_rejects_bad_values_naming_the_field(kwargs, field):
-    # An unknown game field is a TypeError (Python's error for an unexpected keyword), the rest ValueErrors.
-    with pytest.raises(TypeError if field == "no_such_field" else ValueError, match=field):
+    with pytest.raises(ValueError, match=field):
         TrainConfig(**kwargs)
 
 
