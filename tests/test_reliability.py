@@ -228,7 +228,7 @@ FLAG_VALUES = ["-1", "0", "1", "2", "3", "x", "1.5", "nan", "inf", "1e3", "99999
 def command_lines(draw: Any, tmp: Path) -> list[str]:
     command = draw(st.sampled_from(["play", "gif", "evaluate", "leaderboard", "bogus", "-h"]))
     if command == "-h":
-        return ["play", "--episodes", draw(st.sampled_from(FLAG_VALUES))]
+        return [draw(st.sampled_from(["play", "gif", "evaluate", "leaderboard"])), "-h"]
     argv = [command]
     flags = {
         "play": ["--episodes", "--seed", "--preset", "--crash-mode"],
@@ -461,7 +461,9 @@ def _console(tmp_path: Path, cwd: Path, *args: str) -> subprocess.CompletedProce
     bin_dir.mkdir(exist_ok=True)
     script = bin_dir / "odg-env"
     script.write_text(CONSOLE_SCRIPT)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    # (An empty PYTHONPATH entry would mean the current folder: join only what is set.)
+    paths = [str(ROOT), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
     return subprocess.run(
         [sys.executable, str(script), *args], cwd=cwd, capture_output=True, text=True, timeout=300, env=env
     )

@@ -68,7 +68,8 @@ def _numpy_namespace() -> SimpleNamespace:
     of a single world (``B = 1``) that overhead is much of a step. Each override computes exactly what
     the standard function does; every other name is numpy's own (copied once, so a lookup is cheap).
     """
-    ns = SimpleNamespace(**{k: getattr(np, k) for k in dir(np) if not k.startswith("_")})
+    # vars(), not dir() + getattr(): the latter would import numpy's lazily loaded submodules.
+    ns = SimpleNamespace(**{k: v for k, v in vars(np).items() if not k.startswith("_")})
     ns.any = lambda x, axis=None: np.logical_or.reduce(x, axis=axis)
     ns.all = lambda x, axis=None: np.logical_and.reduce(x, axis=axis)
     ns.min = lambda x, axis=None: np.minimum.reduce(x, axis=axis)
