@@ -47,6 +47,7 @@ def play(
     outcomes: Counter[str] = Counter()
     # Running sums, so that memory does not grow with the number of episodes.
     total_length = total_crashes = 0
+    total_return = 0.0
     team_return = {"defender": 0.0, "attacker": 0.0}
     for ep in range(episodes):
         env.reset(seed=seed + ep)
@@ -66,6 +67,7 @@ def play(
         c = env.config
         team_return["defender"] += totals["defender"] / c.n_defenders
         team_return["attacker"] += totals["attacker"] / c.n_attackers
+        total_return += totals["defender"] + totals["attacker"]
     env.close()
     return {
         "preset": preset,
@@ -77,6 +79,8 @@ def play(
         "mean_crashes": total_crashes / episodes,
         "mean_defender_return": team_return["defender"] / episodes,
         "mean_attacker_return": team_return["attacker"] / episodes,
+        "completion_rate": (outcomes["attackers_win"] + outcomes["defenders_win"]) / episodes,
+        "average_reward": total_return / (episodes * (env.config.n_defenders + env.config.n_attackers)),
     }
 
 
@@ -89,10 +93,12 @@ def format_table(summary: dict[str, Any]) -> str:
     for k, v in summary["outcomes"].items():
         lines.append(f"{k:<16}{v:>10}{v / n:>9.1%}")
     lines += [
-        f"{'mean length':<16}{summary['mean_length']:>10.2f}",
-        f"{'mean crashes':<16}{summary['mean_crashes']:>10.2f}",
-        f"{'defender return':<16}{summary['mean_defender_return']:>10.2f}  (per agent, per episode)",
-        f"{'attacker return':<16}{summary['mean_attacker_return']:>10.2f}  (per agent, per episode)",
+        f"{'completion rate':<16}{summary['completion_rate']:>19.1%}  (a hit or a full interception, Fig. 7)",
+        f"{'average reward':<16}{summary['average_reward']:>19.2f}  (per agent, per episode, all agents; Table 3)",
+        f"{'mean length':<16}{summary['mean_length']:>19.2f}  (steps per episode)",
+        f"{'crashed agents':<16}{summary['mean_crashes']:>19.2f}  (per episode)",
+        f"{'defender return':<16}{summary['mean_defender_return']:>19.2f}  (per defender, per episode)",
+        f"{'attacker return':<16}{summary['mean_attacker_return']:>19.2f}  (per attacker, per episode)",
     ]
     return "\n".join(lines)
 
