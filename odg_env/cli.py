@@ -49,19 +49,21 @@ def play(
     total_length = total_crashes = 0
     total_return = 0.0
     team_return = {"defender": 0.0, "attacker": 0.0}
+    n_def = env.config.n_defenders
+    team_of = {a: "defender" if i < n_def else "attacker" for i, a in enumerate(env.possible_agents)}
     for ep in range(episodes):
         env.reset(seed=seed + ep)
         totals = {"defender": 0.0, "attacker": 0.0}
         n_crash = 0
-        outcome = "running"
+        code = 0
         while env.agents:
             actions = {a: rng.uniform(-1.0, 1.0, 2).astype(np.float32) for a in env.agents}
             _, rewards, _, _, infos = env.step(actions)
             for a, r in rewards.items():
-                totals[infos[a]["team"]] += r
+                totals[team_of[a]] += r
                 n_crash += infos[a]["crashed"]
-                outcome = infos[a].get("outcome", outcome)
-        outcomes[outcome] += 1
+                code = infos[a]["outcome"]
+        outcomes[OUTCOMES[code]] += 1
         total_length += env.world.step
         total_crashes += n_crash
         c = env.config

@@ -10,6 +10,7 @@ from pettingzoo.test import parallel_api_test
 
 import odg_env
 from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
+from odg_env.envs.parallel import INFO_KEYS
 
 ss = pytest.importorskip("supersuit")
 
@@ -40,6 +41,10 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
     raw.reset(seed=1)
     assert env.agents == env.possible_agents
     assert all(info["down"] is False for info in infos.values())
+    keys = (*INFO_KEYS, "down", "crash_observation")
+    for info in infos.values():
+        assert tuple(info) == keys
+        np.testing.assert_array_equal(info["crash_observation"], np.zeros(env.config.obs_dim, np.float32))
     pair = [("defender_0", "attacker_0")]
     crash_step = None
     for t in range(1, max_cycles + 1):
@@ -50,6 +55,7 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
         obs, rew, term, trunc, infos = env.step(actions)
         r_obs, r_rew, _, _, r_infos = raw.step({a: actions[a] for a in raw.agents})
         assert set(obs) == set(rew) == set(term) == set(trunc) == set(infos) == set(env.possible_agents)
+        assert all(sorted(info) == sorted(keys) for info in infos.values())
         for a in env.possible_agents:
             if a in r_rew:  # live at the start of the step: the real reward
                 assert rew[a] == r_rew[a]
@@ -60,7 +66,9 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
         if crash_step is None and infos["defender_0"]["crashed"]:
             crash_step = t
             assert infos["attacker_0"]["crashed"]
-            np.testing.assert_array_equal(infos["defender_0"]["crash_observation"], r_obs["defender_0"])
+            crash_obs = r_obs["defender_0"]
+        if crash_step is not None:  # kept until the episode ends
+            np.testing.assert_array_equal(infos["defender_0"]["crash_observation"], crash_obs)
         for a in ("defender_0", "attacker_0"):
             down = crash_step is not None
             assert infos[a]["down"] is down
@@ -72,11 +80,11 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
         if t < max_cycles:
             assert env.agents == env.possible_agents
             assert not any(term.values()) and not any(trunc.values())
-            assert "outcome" not in infos["defender_1"]
+            assert infos["defender_1"]["outcome"] == 0
     assert crash_step is not None and crash_step < max_cycles
     # Ended by timeout: every slot, down or not, is truncated together.
     assert all(trunc.values()) and not any(term.values())
-    assert {info["outcome"] for info in infos.values()} == {"timeout"}
+    assert {odg_env.OUTCOMES[info["outcome"]] for info in infos.values()} == {"timeout"}
     assert env.agents == [] and raw.agents == []
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
@@ -92,7 +100,7 @@ def test_win_terminates_every_slot() -> None:
             break
         assert env.agents == env.possible_agents
         assert not any(term.values())
-    assert {info["outcome"] for info in infos.values()} == {"defenders_win"}
+    assert {odg_env.OUTCOMES[info["outcome"]] for info in infos.values()} == {"defenders_win"}
     assert all(term.values()) and not any(trunc.values())
     assert env.down == env.possible_agents
 
@@ -168,9 +176,10 @@ def test_supersuit_vec_env_reports_truncation_at_max_cycles(crash_mode: str) -> 
         if dones.any():
             assert dones.all(), "every slot of every sub-env ends together"
             done_steps.append(t)
-            assert all(info["outcome"] == "timeout" for info in infos)
             assert all("terminal_observation" in info for info in infos)
-            # SB3 needs TimeLimit.truncated-like information: truncated, not terminated.
+            # SuperSuit resets on the spot and merges the reset infos over the last step's, which have the
+            # same keys (the step contract): the infos are those of the new episode.
+            assert all(info["step"] == 0 and info["outcome"] == 0 for info in infos)
             assert all(info["down"] is False for info in infos)
             # The vec env has reset: the new observations are the first of a new episode.
             assert not np.array_equal(obs, np.stack([info["terminal_observation"] for info in infos]))
@@ -201,8 +210,10 @@ def test_supersuit_vec_env_with_crashes_then_truncation() -> None:
                 np.testing.assert_array_equal(obs[slot], 0.0)
         assert dones.all() == (t == max_cycles)
         assert not dones.any() or t == max_cycles
+        if t == max_cycles - 1:
+            assert all(info["outcome"] == 0 and info["step"] == t for info in infos)
     assert down_seen
-    assert all(info["outcome"] == "timeout" for info in infos)
+    assert all(info["step"] == 0 and not info["down"] for info in infos)  # the new episode's reset infos
     vec.close()
 
 

@@ -19,6 +19,7 @@ import pytest
 from numpy.typing import NDArray
 
 from odg_env import OUTCOMES, BatchedODG, ODGConfig, ODGParallelEnv
+from odg_env.envs.parallel import INFO_KEYS
 
 sys.path.insert(0, str(Path(__file__).parent))
 from reference import ReferenceWorld, RefStep
@@ -431,8 +432,14 @@ def test_parallel_env_matches_reference(kwargs: dict[str, Any]) -> None:
         assert env.agents == names
         for i, a in enumerate(names):
             _close(f"reset obs {a}", ref.observe_agent(i), obs[a], OBS_ATOL, f"seed={seed} reset")
-            assert infos[a]["team"] == ("defender" if i < config.n_defenders else "attacker")
-            assert infos[a]["step"] == 0
+            assert infos[a] == {
+                "step": 0,
+                "crashed": False,
+                "hit_target": False,
+                "collisions": 0,
+                "outcome": 0,
+            }
+        assert env.collided_with == {a: [] for a in names}
         while env.agents:
             live = list(env.agents)
             actions = {a: rng.uniform(-1.5, 1.5, 2).astype(np.float32) for a in live}
@@ -456,16 +463,23 @@ def test_parallel_env_matches_reference(kwargs: dict[str, Any]) -> None:
                 _close(f"obs {a}", obs_i, obs[a], OBS_ATOL, where)
                 _close(f"reward {a}", r.rewards[i], rewards[a], STATE_ATOL, where)
                 assert terms[a] == r.terminated[i], f"termination of {a} at {where}"
-                assert truncs[a] == r.truncated[i], f"truncation of {a} at {where}"
+                # The step contract: at the timeout every agent present is truncated, one that crashed
+                # on that step (terminated in the reference) too.
+                timeout = ref.outcome == "timeout"
+                assert truncs[a] == (r.truncated[i] or timeout), f"truncation of {a} at {where}"
                 info = infos[a]
+                assert set(info) == set(INFO_KEYS), where
                 assert info["step"] == ref.steps
                 assert info["crashed"] == r.crashed[i] and info["hit_target"] == r.hit_target[i], where
                 touched = [names[j] for j in range(len(names)) if r.contacts[i][j]]
-                assert info["collided_with"] == touched, f"collided_with of {a} at {where}"
-                if ref.done:
-                    assert info["outcome"] == ref.outcome, where
-                else:
-                    assert "outcome" not in info, where
+                assert env.collided_with[a] == touched, f"collided_with of {a} at {where}"
+                assert info["collisions"] == len(touched), where
+                assert OUTCOMES[info["outcome"]] == ref.outcome, where
+            assert sorted(env.collided_with) == sorted(live), where
+            if ref.done:  # the episode ends for everyone present in one sense (RLlib's __all__)
+                assert all(terms.values()) or all(truncs.values()), where
+            else:
+                assert not all(terms.values()) and not all(truncs.values()), where
             expected_agents = [] if ref.done else [a for a in names if ref.alive[names.index(a)]]
             assert env.agents == expected_agents, f"agents {env.agents} != {expected_agents} at {where}"
             _close("state", ref.state(), env.state(), OBS_ATOL, where)

@@ -96,7 +96,7 @@ def test_timeout_truncates_everyone_exactly_at_max_cycles():
         assert not any(term.values())
         assert all(trunc.values()) == (t == 7)
     assert env.agents == []
-    assert {i["outcome"] for i in infos.values()} == {"timeout"}
+    assert {odg_env.OUTCOMES[i["outcome"]] for i in infos.values()} == {"timeout"}
 
 
 def rollout(env, seed, steps_seed, n_steps=400):
@@ -243,7 +243,13 @@ def test_spaces_and_state_layout():
         assert env.action_space(a).shape == (2,)
         assert obs[a].dtype == np.float32
         assert obs[a] in env.observation_space(a)
-    assert infos["attacker_0"]["team"] == "attacker"
+    assert infos["attacker_0"] == {
+        "step": 0,
+        "crashed": False,
+        "hit_target": False,
+        "collisions": 0,
+        "outcome": 0,
+    }
     assert env.state().shape == env.state_space.shape == (5 * n + 2,)
     w = env.world
     s = env.state()
@@ -310,3 +316,88 @@ def test_aec_done_agent_must_be_given_none():
     with pytest.raises(ValueError, match=agent):
         env.step(np.zeros(2))
     env.step(None)
+
+
+# ---------------------------------------------------------------------------- the step contract
+def _chase(env, a, b):
+    """``a`` and ``b`` run straight at each other; every other agent stays put."""
+    w = env.world
+    idx = {n: i for i, n in enumerate(w.agent_names)}
+    d = w.positions[idx[b]] - w.positions[idx[a]]
+    acts = {n: np.zeros(2, np.float32) for n in env.agents}
+    if a in acts and b in acts:
+        acts[a] = np.clip(20.0 * d, -1, 1).astype(np.float32)
+        acts[b] = np.clip(-20.0 * d, -1, 1).astype(np.float32)
+    return acts
+
+
+def _crash_step(**kwargs):
+    """A seed and the step on which defender_0 and attacker_0, chasing, crash into each other only."""
+    env = odg_env.parallel_env(**kwargs)
+    for seed in range(20):
+        env.reset(seed=seed)
+        while env.agents:
+            _, _, term, _, infos = env.step(_chase(env, "defender_0", "attacker_0"))
+            if any(term.values()):
+                if sorted(a for a, t in term.items() if t) == ["attacker_0", "defender_0"]:
+                    return seed, infos["defender_0"]["step"]
+                break
+    raise AssertionError("no crash")
+
+
+def test_infos_have_the_same_numeric_keys_at_reset_and_every_step():
+    from odg_env.envs.parallel import INFO_KEYS
+
+    env = odg_env.parallel_env(preset="3v4", max_cycles=60, target_position=(50.0, 50.0))
+    _, infos = env.reset(seed=2)
+    seen = [infos]
+    while env.agents:
+        _, _, _, _, infos = env.step(_chase(env, "defender_0", "attacker_0"))
+        seen.append(infos)
+    assert any(i["defender_0"]["crashed"] for i in seen[1:] if "defender_0" in i)
+    for infos in seen:
+        for info in infos.values():
+            assert tuple(info) == INFO_KEYS
+            assert all(type(v) in (int, bool) for v in info.values()), info
+    assert [odg_env.OUTCOMES[i["outcome"]] for i in seen[-1].values()] == ["timeout"] * 5
+
+
+def test_collided_with_names_the_partners_of_the_last_step():
+    env = odg_env.parallel_env(max_cycles=60, target_position=(50.0, 50.0))
+    env.reset(seed=1)
+    assert env.collided_with == {a: [] for a in env.possible_agents}
+    while True:
+        live = list(env.agents)
+        _, _, _, _, infos = env.step(_chase(env, "defender_0", "attacker_0"))
+        assert sorted(env.collided_with) == sorted(live)
+        if infos["defender_0"]["crashed"]:
+            break
+    assert env.collided_with["defender_0"] == ["attacker_0"]
+    assert env.collided_with["attacker_0"] == ["defender_0"]
+    assert infos["defender_0"]["collisions"] == infos["attacker_0"]["collisions"] == 1
+    assert env.collided_with["defender_1"] == [] and infos["defender_1"]["collisions"] == 0
+
+
+def test_a_crash_on_the_last_step_is_terminated_and_truncated():
+    """RLlib's ``__all__`` (``all(truncations.values())``) must hold on the timeout step."""
+    kwargs = {"max_cycles": 60, "target_position": (50.0, 50.0)}
+    seed, t = _crash_step(**kwargs)
+    assert 1 < t < 60
+    env = odg_env.parallel_env(**{**kwargs, "max_cycles": t})
+    env.reset(seed=seed)
+    for _ in range(t):
+        _, _, term, trunc, infos = env.step(_chase(env, "defender_0", "attacker_0"))
+    assert env.agents == []
+    assert infos["defender_0"]["crashed"] and infos["attacker_0"]["crashed"]
+    assert {odg_env.OUTCOMES[i["outcome"]] for i in infos.values()} == {"timeout"}
+    assert term == {a: a in ("defender_0", "attacker_0") for a in env.possible_agents}
+    assert all(trunc.values()) and len(trunc) == 6
+    # The same crash before the last step: terminated only, and the episode goes on for the others.
+    env = odg_env.parallel_env(**{**kwargs, "max_cycles": t + 1})
+    env.reset(seed=seed)
+    for _ in range(t):
+        _, _, term, trunc, infos = env.step(_chase(env, "defender_0", "attacker_0"))
+    assert infos["defender_0"]["crashed"] and infos["defender_0"]["outcome"] == 0
+    assert term == {a: a in ("defender_0", "attacker_0") for a in env.possible_agents}
+    assert not any(trunc.values())
+    assert len(env.agents) == 4

@@ -10,10 +10,19 @@ a crashed agent leaves ``agents``. :func:`fixed_roster` wraps a
   step itself pays the real reward, collision penalty included), its actions are ignored (and may be
   omitted), and its ``infos[agent]["down"]`` is ``True`` (``False`` for live agents). Its observation is
   described below;
+- every info holds the keys of the raw env (:data:`~odg_env.envs.parallel.INFO_KEYS`) plus ``down``
+  (``bool``) and ``crash_observation`` (the agent's observation of its crash step, float32 zeros until it
+  crashes), at reset and at every step, numbers only;
 - the episode ends for everyone together: on the step the game ends every agent, down or not, reports
   ``terminated=True`` if it ended by a win (``attackers_win`` or ``defenders_win``) or ``truncated=True`` if
-  it ended by the ``max_cycles`` timeout, and every info holds ``outcome``. Before that step every agent
-  reports ``terminated=truncated=False``, even on the step it crashes (``infos[agent]["crashed"]`` says so).
+  it ended by the ``max_cycles`` timeout, and every info's ``outcome`` is the outcome's code (0,
+  ``running``, before). Before that step every agent reports ``terminated=truncated=False``, even on the
+  step it crashes (``infos[agent]["crashed"]`` says so).
+
+Through SuperSuit's ``pettingzoo_env_to_vec_env_v1`` the vec env resets a game on its last step and
+merges the reset infos over that step's infos; since they have the same keys, the infos SB3 sees on a
+``done`` step are the new episode's (``step`` 0, ``outcome`` 0), with the last observation in
+``terminal_observation``. Read outcomes from the env itself, or evaluate with :mod:`odg_env.eval`.
 
 Observation of a down agent
 ---------------------------
@@ -33,7 +42,8 @@ Why not SuperSuit's ``black_death_v3``
 
 SuperSuit 3.11's ``black_death_par.step`` computes ``env_is_done = (terminations & truncations).all()``:
 an episode is "done" only if every agent is terminated *and* truncated on the same step, which the ODG
-(like any PettingZoo env) never reports. So ``black_death_v3(parallel_env())`` never says done, neither at
+(like any PettingZoo env) reports only when every agent still present crashes on the ``max_cycles``
+step. So ``black_death_v3(parallel_env())`` never says done, neither at
 a ``max_cycles`` timeout nor at a win; ``pettingzoo_env_to_vec_env_v1`` never resets it, and the next step
 raises ``RuntimeError`` from the ended game (``tests/test_fixed_roster.py`` demonstrates both). Use
 ``fixed_roster`` instead::
@@ -55,6 +65,7 @@ from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from odg_env.envs.parallel import AgentID, ODGParallelEnv, ParallelStep
+from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING
 
 DownObservation = Literal["zeros", "last"]
 DOWN_OBSERVATIONS: tuple[str, ...] = ("zeros", "last")
@@ -80,8 +91,8 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
         self.agents: list[AgentID] = []
         self.render_mode = env.render_mode
         self._down_obs: dict[AgentID, NDArray[np.float32]] = {}
-        n_def = env.config.n_defenders
-        self._team = {a: "defender" if i < n_def else "attacker" for i, a in enumerate(self.possible_agents)}
+        self._crash_obs: dict[AgentID, NDArray[np.float32]] = {}
+        self._obs_dim = env.config.obs_dim
 
     @property
     def down(self) -> list[AgentID]:
@@ -93,9 +104,11 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
     ) -> tuple[dict[AgentID, NDArray[np.float32]], dict[AgentID, dict[str, Any]]]:
         obs, infos = self.env.reset(seed=seed, options=options)
         self._down_obs = {}
+        self._crash_obs = {}
         self.agents = self.possible_agents[:]
         for info in infos.values():
             info["down"] = False
+            info["crash_observation"] = np.zeros(self._obs_dim, np.float32)
         return obs, infos
 
     def step(self, actions: dict[AgentID, Any]) -> ParallelStep:
@@ -108,10 +121,10 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
             raise ValueError(f"actions given for unknown agents {unknown}; agents are {self.possible_agents}")
         live = self.env.agents
         obs, rew, _, _, infos = self.env.step({a: actions[a] for a in live if a in actions})
-        # The game has ended exactly when the live agents' infos carry the outcome.
-        outcome = next((infos[a]["outcome"] for a in live if "outcome" in infos[a]), None)
-        ended = outcome is not None
-        step = infos[live[0]]["step"]
+        # The game has ended exactly when the outcome code is no longer RUNNING (every info has it).
+        first = infos[live[0]]
+        outcome, step = first["outcome"], first["step"]
+        ended = outcome != RUNNING
 
         observations: dict[AgentID, NDArray[np.float32]] = {}
         rewards: dict[AgentID, float] = {}
@@ -121,7 +134,7 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
                 info = infos[a]
                 rewards[a] = rew[a]
                 if info["crashed"]:
-                    info["crash_observation"] = obs[a]
+                    self._crash_obs[a] = obs[a]
                     self._down_obs[a] = np.zeros_like(obs[a]) if self.down_observation == "zeros" else obs[a]
                 observations[a] = self._down_obs.get(a, obs[a])
                 info["down"] = a in self._down_obs
@@ -129,18 +142,20 @@ class FixedRosterParallelEnv(BaseParallelWrapper[AgentID, NDArray[np.float32], N
                 observations[a] = self._down_obs[a]
                 rewards[a] = 0.0
                 info = {
-                    "team": self._team[a],
                     "step": step,
                     "crashed": False,
                     "hit_target": False,
-                    "collided_with": [],
+                    "collisions": 0,
+                    "outcome": outcome,
                     "down": True,
                 }
-            if outcome is not None:
-                info["outcome"] = outcome
+            crash_obs = self._crash_obs.get(a)
+            info["crash_observation"] = (
+                np.zeros(self._obs_dim, np.float32) if crash_obs is None else crash_obs.copy()
+            )
             infos_out[a] = info
 
-        win = ended and outcome != "timeout"
+        win = outcome in (ATTACKERS_WIN, DEFENDERS_WIN)
         terminations = dict.fromkeys(self.possible_agents, win)
         truncations = dict.fromkeys(self.possible_agents, ended and not win)
         if ended:

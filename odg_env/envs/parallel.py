@@ -117,16 +117,51 @@ get no reward (PettingZoo removes them). The five magnitudes are parameters.
   that attacker is intercepted in the same step).
 - Every attacker has crashed: every live agent terminates, outcome `defenders_win`.
 - `max_cycles` steps (default 25) without either: every live agent is truncated, outcome `timeout`.
-  An agent that crashes on that last step is terminated, not truncated.
+  An agent that crashes on that last step is terminated *and* truncated.
 
 A crashed agent's velocity is zeroed on the step it crashes, so its last observation shows zero velocity.
+Stepping after the episode has ended raises a `RuntimeError`.
 
-`infos[agent]` always holds `team` and `step`; after a step also `crashed`, `hit_target` and
-`collided_with` (names of the agents it touched in a contact that crashes, by `crash_pairs`, or scores, a
-defender-attacker contact; in either crash mode); on the last step of the episode also `outcome`. The
-batched core reports the same per step as arrays (`StepResult.events`: `contacts`, `crashed`,
+### Step contract
+
+What `reset` and `step` return is read unchanged by PettingZoo's own tools, SuperSuit (through
+`fixed_roster`), TorchRL's `PettingZooWrapper` and RLlib's `ParallelPettingZooEnv`:
+
+- The keys of `observations`, `rewards`, `terminations`, `truncations` and `infos` are the agents live
+  at the start of the step (`agents` before the call); an agent that terminates or is truncated is
+  then removed from `agents`.
+- The final step ends the episode for every agent still present in one sense: on a win
+  (`attackers_win`, `defenders_win`) every one of them has `terminated=True`; on the `max_cycles`
+  timeout every one of them has `truncated=True`, and one that crashes on that very step has
+  `terminated=True` as well. So `all(terminations.values())` or `all(truncations.values())` holds on
+  the last step and on no earlier one (RLlib's `__all__` and TorchRL's done flags are exactly these).
+  Both flags at once is what Gymnasium's own `TimeLimit` wrapper returns when a terminal state falls on
+  the last allowed step ("terminated" says the agent reached a terminal state of the game, which a
+  crash is: no bootstrapping from a frozen agent; "truncated" says the time limit cut the episode), and
+  PettingZoo's API reads an agent as done when either flag is set. Before the last step an agent that
+  crashes is terminated only.
+- `infos[agent]` holds the same keys with numeric values at `reset` and at every step, for every
+  agent (the keys are `odg_env.envs.parallel.INFO_KEYS`):
+
+  | key          | type   | value                                                                  |
+  |--------------|--------|------------------------------------------------------------------------|
+  | `step`       | `int`  | steps played in the episode (0 at reset)                               |
+  | `crashed`    | `bool` | the agent crashed on this step                                         |
+  | `hit_target` | `bool` | the agent (an attacker) hit the target on this step                    |
+  | `collisions` | `int`  | its contacts this step that crash (by `crash_pairs`) or score (a       |
+  |              |        | defender-attacker contact), in either crash mode                       |
+  | `outcome`    | `int`  | `odg_env.OUTCOMES[outcome]` is its name: 0 `running` until the last    |
+  |              |        | step, then 1 `attackers_win`, 2 `defenders_win` or 3 `timeout`         |
+
+  What is static stays out of the infos: an agent's team is in its name (`possible_agents`,
+  `defender_i` or `attacker_i`). Whom an agent touched is `env.collided_with` (a dict from each agent
+  of the last step to the names of the agents it touched, in global order; empty lists after reset).
+  `fixed_roster` adds `down` and `crash_observation`, at reset too.
+
+The batched core reports the same per step as arrays (`StepResult.events`: `contacts`, `crashed`,
 `hit_target`, `intercepted` for attackers touching a defender, `defender_hit` for defenders touching an
-attacker). Stepping after the episode has ended raises a `RuntimeError`.
+attacker); its `truncated` array keeps the simulator's own meaning (an agent that crashes on the last
+step is `terminated` there only).
 
 ### Arguments
 
@@ -174,6 +209,10 @@ shared defender reward, equal radii and masses. Defaults from MPE (`simple_tag`)
 
 ### Version History
 
+* v0, unreleased (breaking): the step contract above. Infos hold the same numeric keys at reset
+  and every step (`step`, `crashed`, `hit_target`, `collisions`, `outcome` as an int code); the string
+  `team` and the list `collided_with` left them (`env.collided_with` has the names). An agent that
+  crashes on the `max_cycles` step is terminated and truncated.
 * v0: Initial release (odg-env 0.1.0).
 """
 
@@ -192,9 +231,11 @@ from odg_env.config import ODGConfig, make_config
 from odg_env.envs._common import REAL_KINDS, OneWorldShell, check_render_mode, check_seed
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG
-from odg_env.sim.state import OUTCOMES, RUNNING
+from odg_env.sim.state import RUNNING, TIMEOUT
 
 AgentID = str
+#: The keys of every ``infos[agent]`` dict, at reset and at every step (see "Step contract").
+INFO_KEYS: tuple[str, ...] = ("step", "crashed", "hit_target", "collisions", "outcome")
 #: What ``ParallelEnv.step`` returns: observations, rewards, terminations, truncations, infos.
 ParallelStep = tuple[
     dict[AgentID, NDArray[np.float32]],
@@ -225,7 +266,9 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         self.possible_agents: list[AgentID] = c.agent_names
         self.agents: list[AgentID] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._team = {a: ("defender" if i < c.n_defenders else "attacker") for a, i in self._index.items()}
+        # The agents of the last reset or step and their contact rows (env.collided_with reads them).
+        self._last_agents: list[AgentID] = []
+        self._contacts: NDArray[np.bool_] | None = None
         obs_space = spaces.Box(-np.inf, np.inf, (c.obs_dim,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         # One space object per agent (PettingZoo requires the same object on every call, and separate
@@ -250,7 +293,8 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
     ) -> tuple[dict[AgentID, NDArray[np.float32]], dict[AgentID, dict[str, Any]]]:
         obs = self.sim.reset(seed=check_seed(seed))[0]
         self.agents = self.possible_agents[:]
-        infos = {a: {"team": self._team[a], "step": 0} for a in self.agents}
+        self._last_agents, self._contacts = self.agents, None
+        infos = {a: _info(0, False, False, 0, RUNNING) for a in self.agents}
         if self.render_mode == "human":
             self.render()
         return {a: obs[self._index[a]] for a in self.agents}, infos
@@ -285,39 +329,31 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             self._fill_actions(actions)
             batch = self._actions
         out = self.sim.step(batch)
-        names = self.possible_agents
         obs = list(out.obs[0])  # one row view per agent
         rew = out.rewards[0].tolist()
         term = out.terminated[0].tolist()
         trunc = out.truncated[0].tolist()
         crashed = out.events.crashed[0].tolist()
         hit = out.events.hit_target[0].tolist()
-        touched: dict[int, list[str]] = {}
         contacts = out.events.contacts[0]
         if np.count_nonzero(contacts):  # (cheaper than ndarray.any for a few elements)
-            for i, j in zip(*np.nonzero(contacts), strict=True):
-                touched.setdefault(int(i), []).append(names[int(j)])
+            collisions = np.count_nonzero(contacts, axis=1).tolist()
+            self._contacts = contacts
+        else:
+            collisions = [0] * len(obs)
+            self._contacts = None
+        self._last_agents = live
         code = int(out.outcome[0])
         step = int(self.sim.steps[0])
-        outcome = OUTCOMES[code] if code != RUNNING else None
-        team = self._team
+        timeout = code == TIMEOUT  # every agent present is truncated, one that crashed terminated too
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
         for a in live:
             i = index[a]
             observations[a] = obs[i]
             rewards[a] = rew[i]
             terminations[a] = term[i]
-            truncations[a] = trunc[i]
-            info: dict[str, Any] = {
-                "team": team[a],
-                "step": step,
-                "crashed": crashed[i],
-                "hit_target": hit[i],
-                "collided_with": touched.get(i, []),
-            }
-            if outcome is not None:
-                info["outcome"] = outcome
-            infos[a] = info
+            truncations[a] = timeout or trunc[i]
+            infos[a] = _info(step, crashed[i], hit[i], collisions[i], code)
         if True in term or True in trunc:
             self.agents = [a for a in live if not (term[index[a]] or trunc[index[a]])]
         else:
@@ -325,6 +361,20 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    @property
+    def collided_with(self) -> dict[AgentID, list[AgentID]]:
+        """Whom each agent of the last step touched: its contacts that crash or score, by name.
+
+        The keys are the agents of the last ``step`` (or of ``reset``, all with empty lists); the names
+        are in global order. ``infos[agent]["collisions"]`` is the length of each list.
+        """
+        contacts = self._contacts
+        if contacts is None:
+            return {a: [] for a in self._last_agents}
+        names = self.possible_agents
+        index = self._index
+        return {a: [names[j] for j in np.flatnonzero(contacts[index[a]])] for a in self._last_agents}
 
     def _fill_actions(self, actions: dict[AgentID, Any]) -> None:
         if not isinstance(actions, dict):
@@ -363,6 +413,17 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
 
     def state(self) -> NDArray[np.float32]:
         return self.sim.state()[0]
+
+
+def _info(step: int, crashed: bool, hit_target: bool, collisions: int, outcome: int) -> dict[str, Any]:
+    """One agent's info dict: the keys of :data:`INFO_KEYS`, numbers only."""
+    return {
+        "step": step,
+        "crashed": crashed,
+        "hit_target": hit_target,
+        "collisions": collisions,
+        "outcome": outcome,
+    }
 
 
 def _copy_box(box: spaces.Box) -> spaces.Box:
