@@ -9,7 +9,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from odg_env.eval.stats import bootstrap_ci, clopper_pearson_interval, wilson_interval
+from odg_env.eval.stats import (
+    aggregate_seeds,
+    bootstrap_ci,
+    clopper_pearson_interval,
+    paired_difference,
+    probability_of_improvement,
+    rank_with_ties,
+    wilson_interval,
+)
 
 NOMINAL = 0.95
 EXPERIMENTS = 2000
@@ -136,3 +144,185 @@ def test_interval_input_errors_name_the_argument(f):
         f(3, 10, confidence="0.95")
     with pytest.raises(ValueError, match="same shape"):
         f(np.array([1, 2]), np.array([3, 4, 5]))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Paired differences
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _paired_worlds(rng, n, p_a, p_b, shared=0.6):
+    """Binary outcomes of two submissions on the same n worlds: a world's difficulty is shared."""
+    u = rng.random(n)
+    own_a, own_b = rng.random(n), rng.random(n)
+    ua = np.where(rng.random(n) < shared, u, own_a)
+    ub = np.where(rng.random(n) < shared, u, own_b)
+    return (ua < p_a).astype(float), (ub < p_b).astype(float)
+
+
+def test_paired_difference_detects_a_known_difference():
+    rng = np.random.default_rng(1)
+    a, b = _paired_worlds(rng, 400, 0.7, 0.5)
+    res = paired_difference(a, b)
+    assert res.low > 0 and res.low < 0.2 < res.high
+    assert res.p_value < 1e-4 and res.mcnemar_p_value is not None and res.mcnemar_p_value < 1e-4
+    assert res.prob_a_better > 0.5
+    assert res.a_only == int(np.sum((a == 1) & (b == 0))) and res.b_only == int(np.sum((a == 0) & (b == 1)))
+    swapped = paired_difference(b, a)
+    assert swapped.mean == pytest.approx(-res.mean) and swapped.p_value == pytest.approx(res.p_value)
+
+
+def test_paired_difference_covers_zero_when_there_is_none_by_simulation():
+    rng = np.random.default_rng(2)
+    covered = rejected_mcnemar = 0
+    trials = 400
+    for _ in range(trials):
+        a, b = _paired_worlds(rng, 100, 0.3, 0.3)
+        res = paired_difference(a, b)
+        covered += res.low <= 0.0 <= res.high
+        rejected_mcnemar += res.mcnemar_p_value is not None and res.mcnemar_p_value < 0.05
+    se = np.sqrt(0.95 * 0.05 / trials)
+    assert covered / trials >= 0.95 - 3 * se  # measured 0.95 (t interval, n = 100)
+    assert rejected_mcnemar / trials <= 0.05 + 3 * se  # the exact test is conservative
+
+
+def test_paired_difference_known_values():
+    # Differences 1, 0, 0, -1, 1: mean 0.2, sd 0.83666, t(4) 97.5% quantile 2.776445.
+    a = np.array([1, 1, 0, 0, 1])
+    b = np.array([0, 1, 0, 1, 0])
+    res = paired_difference(a, b)
+    half = 2.7764451051977987 * 0.8366600265340756 / np.sqrt(5)
+    assert (res.low, res.high) == pytest.approx((0.2 - half, 0.2 + half), rel=1e-9)
+    # t = 0.2 / (0.83666 / sqrt 5) = 0.534522; scipy.stats.ttest_rel(a, b).pvalue = 0.6213082950374971
+    assert res.p_value == pytest.approx(0.6213082950374971, rel=1e-9)
+    # McNemar: 2 discordant for a, 1 for b: p = 2 * P(Bin(3, 1/2) <= 1) = 2 * 4/8 = 1.
+    assert res.mcnemar_p_value == 1.0
+    assert res.prob_a_better == pytest.approx((2 + 0.5 * 2) / 5)
+    same = paired_difference(a, a)
+    assert (same.mean, same.low, same.high, same.p_value) == (0.0, 0.0, 0.0, 1.0)
+    assert paired_difference([0.5, 2.0], [0.5, 1.0]).mcnemar_p_value is None
+
+
+def test_paired_difference_input_errors():
+    with pytest.raises(ValueError, match="same shape"):
+        paired_difference([1, 0, 1], [1, 0])
+    with pytest.raises(ValueError, match="at least 2"):
+        paired_difference([1], [0])
+    with pytest.raises(ValueError, match="outcomes_b must be finite"):
+        paired_difference([1, 0], [0, np.nan])
+    with pytest.raises(TypeError, match="outcomes_a"):
+        paired_difference(["x", "y"], [0, 1])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Ranks with ties
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_rank_with_ties_shares_ranks_between_overlapping_intervals():
+    ranked = rank_with_ties(
+        [0.5, 0.6, 0.9, 0.1],
+        [[0.4, 0.6], [0.5, 0.7], [0.8, 0.95], [0.0, 0.2]],
+        names=["zeta", "alpha", "top", "last"],
+    )
+    assert [(e.name, e.rank, e.tied) for e in ranked] == [
+        ("top", 1, False),
+        ("alpha", 2, True),
+        ("zeta", 2, True),  # overlaps alpha: a tie, shown by name, not by the unresolved score
+        ("last", 4, False),
+    ]
+
+
+def test_rank_with_ties_without_intervals_is_competition_ranking():
+    ranked = rank_with_ties([3.0, 1.0, 3.0, 2.0], names=["b", "d", "a", "c"])
+    assert [(e.name, e.rank) for e in ranked] == [("a", 1), ("b", 1), ("c", 3), ("d", 4)]
+    assert [e.name for e in rank_with_ties([1.0, 2.0])] == ["1", "0"]
+
+
+def test_rank_with_ties_input_errors():
+    with pytest.raises(ValueError, match="intervals must have shape"):
+        rank_with_ties([1.0, 2.0], [[0.0, 1.0]])
+    with pytest.raises(ValueError, match="contain their scores"):
+        rank_with_ties([1.0], [[1.5, 2.0]])
+    with pytest.raises(ValueError, match="names must be unique"):
+        rank_with_ties([1.0, 2.0], names=["a", "a"])
+    with pytest.raises(ValueError, match="names must have 2"):
+        rank_with_ties([1.0, 2.0], names=["a"])
+    with pytest.raises(TypeError, match="names"):
+        rank_with_ties([1.0, 2.0], names=[1, 2])
+    with pytest.raises(ValueError, match="scores must be a non-empty"):
+        rank_with_ties([])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Several training seeds (rliable)
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_aggregate_seeds_matches_hand_computed_values():
+    pytest.importorskip("rliable")
+    # 8 seeds, 1 task: the IQM drops the 2 lowest and 2 highest: mean(3, 4, 5, 6) / 8 = 0.5625.
+    scores = np.array([1, 2, 3, 4, 5, 6, 7, 8], dtype=float) / 8
+    out = aggregate_seeds(scores, reps=500)
+    assert out["iqm"].estimate == pytest.approx(4.5 / 8)
+    assert out["mean"].estimate == pytest.approx(4.5 / 8)
+    assert out["optimality_gap"].estimate == pytest.approx(1 - 4.5 / 8)
+    # 4 seeds x 2 tasks: task means 2.5 and 25, the median of two task means is their mean.
+    two = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0]])
+    out2 = aggregate_seeds(two, reps=500, gamma=20.0)
+    assert out2["mean"].estimate == pytest.approx(13.75)
+    assert out2["median"].estimate == pytest.approx(13.75)
+    # IQM of the 8 scores 1, 2, 3, 4, 10, 20, 30, 40: mean(3, 4, 10, 20) = 9.25
+    assert out2["iqm"].estimate == pytest.approx(9.25)
+    # optimality gap at 20: 20 - mean(1, 2, 3, 4, 10, 20, 20, 20) = 20 - 10 = 10
+    assert out2["optimality_gap"].estimate == pytest.approx(10.0)
+    for est in [*out.values(), *out2.values()]:
+        assert est.low <= est.estimate <= est.high
+    assert out["iqm"].high - out["iqm"].low > 0.1
+    # Stratified: every resample keeps one task's seeds in that task, so the mean stays in [2.5, 25] / 2.
+    assert out2["mean"].low >= 1.0 * (1 + 10) / 2 and out2["mean"].high <= (4 + 40) / 2
+    assert aggregate_seeds(scores, reps=500, seed=3) == aggregate_seeds(scores, reps=500, seed=3)
+
+
+def test_aggregate_seeds_bootstrap_statistics_are_rliables():
+    """The vectorised resample statistics equal rliable.metrics' functions on each resample."""
+    metrics = pytest.importorskip("rliable.metrics")
+    from odg_env.eval import stats
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(7, 3))
+    y = rng.normal(0.5, 1.0, size=(5, 3))
+    samples = stats._stratified_resamples(x, 20, rng)
+    ys = stats._stratified_resamples(y, 20, rng)
+    np.testing.assert_allclose(stats._batched_iqm(samples), [metrics.aggregate_iqm(s) for s in samples])
+    np.testing.assert_allclose(
+        stats._batched_improvement(samples, ys),
+        [metrics.probability_of_improvement(s, t) for s, t in zip(samples, ys, strict=True)],
+    )
+
+
+def test_probability_of_improvement():
+    pytest.importorskip("rliable")
+    x = np.array([[5.0], [6.0], [7.0]])
+    y = np.array([[1.0], [2.0], [6.0]])
+    # Pairs x > y: 5>1, 5>2, 6>1, 6>2, 7>1, 7>2, 7>6 (7) and 6=6 (half): 7.5 / 9.
+    poi = probability_of_improvement(x, y, reps=300)
+    assert poi.estimate == pytest.approx(7.5 / 9)
+    assert poi.low <= poi.estimate <= poi.high <= 1.0
+    assert probability_of_improvement(y, x, reps=300).estimate == pytest.approx(1.5 / 9)
+    far = probability_of_improvement(np.arange(10.0) + 100, np.arange(10.0), reps=300)
+    assert (far.estimate, far.low, far.high) == (1.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="same tasks"):
+        probability_of_improvement(np.zeros((3, 2)), np.zeros((3, 1)))
+
+
+def test_seed_aggregation_without_rliable_names_the_train_extra(monkeypatch):
+    import sys
+
+    from odg_env._extras import MissingExtraError
+
+    monkeypatch.setitem(sys.modules, "rliable", None)
+    with pytest.raises(MissingExtraError, match=r"train extra"):
+        aggregate_seeds([1.0, 2.0])
+    with pytest.raises(MissingExtraError, match=r"train extra"):
+        probability_of_improvement([1.0, 2.0], [0.0, 1.0])

@@ -6,15 +6,18 @@ leaderboard and the reproduction tables of :mod:`fa_maddpg` all use it.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from statistics import NormalDist
 from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from odg_env._extras import raise_missing_extra
 
 #: Resampled indices drawn at once (a 128 MiB int64 array); a larger bootstrap runs in blocks.
 _ONE_DRAW = 2**24
@@ -176,6 +179,7 @@ def _t_sf(t: float, df: float) -> float:
     return float(_betainc(df / 2.0, 0.5, df / (df + t * t)))
 
 
+@functools.lru_cache(maxsize=256)
 def _t_quantile(p: float, df: float) -> float:
     """The ``p`` quantile (``p > 0.5``) of Student's t with ``df`` degrees of freedom, by bisection."""
     lo, hi = 0.0, 1.0
@@ -312,3 +316,392 @@ def clopper_pearson_interval(successes: ArrayLike, n: ArrayLike, confidence: flo
     if scalar:
         return float(low), float(high)
     return low, high
+
+
+# --------------------------------------------------------------------------------------------------
+# Paired differences between two submissions on the same worlds.
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """The mean of ``a - b`` over paired episodes, with its interval and tests.
+
+    Attributes:
+        mean: Mean paired difference ``mean(a - b)``.
+        low: Lower bound of the Student-t interval of the mean difference.
+        high: Upper bound of that interval.
+        p_value: Two-sided p-value of the paired t-test of "no difference".
+        prob_a_better: Fraction of pairs where ``a > b``, ties counted half.
+        n: Number of pairs.
+        confidence: Coverage of the interval.
+        mcnemar_p_value: Two-sided exact McNemar p-value when both outcomes are binary (0/1), else
+            None: the binomial test of the discordant pairs, ``a`` won and ``b`` lost against the reverse.
+        a_only: Pairs where only ``a`` succeeded (binary outcomes; 0 otherwise).
+        b_only: Pairs where only ``b`` succeeded (binary outcomes; 0 otherwise).
+    """
+
+    mean: float
+    low: float
+    high: float
+    p_value: float
+    prob_a_better: float
+    n: int
+    confidence: float
+    mcnemar_p_value: float | None
+    a_only: int
+    b_only: int
+
+
+def _finite_vector(value: object, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(value)
+    if arr.dtype == np.bool_:
+        arr = arr.astype(np.float64)
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise TypeError(f"{name} must be an array of numbers, got dtype {arr.dtype}")
+    out = arr.astype(np.float64)
+    if not np.isfinite(out).all():
+        raise ValueError(f"{name} must be finite")
+    return out
+
+
+def _mcnemar_exact(a_only: int, b_only: int) -> float:
+    """Two-sided exact McNemar p-value: ``2 P(X <= min)`` for ``X ~ Bin(a_only + b_only, 1/2)``."""
+    total = a_only + b_only
+    if total == 0:
+        return 1.0
+    tail = sum(math.comb(total, i) for i in range(min(a_only, b_only) + 1))
+    return min(1.0, 2 * tail / 2**total)
+
+
+def paired_difference(
+    outcomes_a: ArrayLike, outcomes_b: ArrayLike, confidence: float = 0.95
+) -> PairedDifference:
+    """Compare two submissions on the same worlds: the paired difference of their outcomes.
+
+    ``outcomes_a[i]`` and ``outcomes_b[i]`` are the results (e.g. 1 for a defenders' win, 0 otherwise)
+    of the two submissions on the same world ``i`` (same seed, same opponent). Pairing removes the
+    variance that the worlds share, so a real difference shows with fewer episodes than two independent
+    intervals would need.
+
+    The interval is the Student-t interval on the paired differences ``d_i = a_i - b_i`` (``n - 1``
+    degrees of freedom) and the p-value the paired t-test's; they assume the pairs are independent
+    and ``n`` large enough for the mean to be near normal (the test suite checks the coverage by
+    simulation for binary outcomes with ``n = 100``). When every difference is the same the interval
+    is that one point and the p-value 1 (all zero) or 0. For binary outcomes, the exact McNemar test
+    needs no normal approximation.
+
+    Args:
+        outcomes_a: Outcomes of submission ``a``, a 1-D array (or any shape, flattened) of numbers.
+        outcomes_b: Outcomes of submission ``b``, the same shape, paired by index.
+        confidence: Coverage of the interval, in (0, 1).
+    """
+    conf = _check_confidence(confidence)
+    a = _finite_vector(outcomes_a, "outcomes_a")
+    b = _finite_vector(outcomes_b, "outcomes_b")
+    if a.shape != b.shape:
+        raise ValueError(f"outcomes_a and outcomes_b must have the same shape, got {a.shape} and {b.shape}")
+    if a.size < 2:
+        raise ValueError(f"outcomes_a must hold at least 2 paired outcomes, got {a.size}")
+    d = (a - b).ravel()
+    n = d.size
+    mean = float(d.mean())
+    sd = float(d.std(ddof=1))
+    if sd <= 1e-15 * max(1.0, abs(mean)):
+        low = high = mean
+        p_value = 1.0 if mean == 0.0 else 0.0
+    else:
+        se = sd / math.sqrt(n)
+        half = _t_quantile(0.5 + conf / 2.0, float(n - 1)) * se
+        low, high = mean - half, mean + half
+        p_value = _t_sf(mean / se, float(n - 1))
+    prob = float(np.mean(d > 0) + 0.5 * np.mean(d == 0))
+    binary = bool(np.isin(a, (0.0, 1.0)).all() and np.isin(b, (0.0, 1.0)).all())
+    a_only = int(np.sum(d > 0)) if binary else 0
+    b_only = int(np.sum(d < 0)) if binary else 0
+    return PairedDifference(
+        mean=mean,
+        low=float(low),
+        high=float(high),
+        p_value=float(p_value),
+        prob_a_better=prob,
+        n=n,
+        confidence=conf,
+        mcnemar_p_value=_mcnemar_exact(a_only, b_only) if binary else None,
+        a_only=a_only,
+        b_only=b_only,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Ranks that show ties.
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RankedEntry:
+    """One entry of a ranking.
+
+    Attributes:
+        name: The entry's name.
+        rank: ``1 +`` the number of entries ranked strictly above it (see :func:`rank_with_ties`).
+        score: Its point estimate.
+        low: Lower bound of its interval (the score when no intervals were given).
+        high: Upper bound of its interval.
+        tied: Whether another entry has the same rank.
+    """
+
+    name: str
+    rank: int
+    score: float
+    low: float
+    high: float
+    tied: bool
+
+
+def rank_with_ties(
+    scores: ArrayLike,
+    intervals: ArrayLike | None = None,
+    names: Sequence[str] | None = None,
+) -> tuple[RankedEntry, ...]:
+    """Rank entries so that ties are shown as ties: ``rank = 1 + #entries whose interval lies above``.
+
+    An entry is ranked below another only when the other's interval lies entirely above its own
+    (``other.low > self.high``); entries whose intervals overlap share a rank unless a third entry
+    separates them. Without intervals the rule is the standard competition ranking of the scores
+    ("1224": equal scores share a rank). The result is ordered by rank, then by name, so that the
+    display of tied entries is deterministic and does not depend on insertion order or on score
+    differences the data cannot resolve.
+
+    Args:
+        scores: Point estimates, shape ``(n,)``; higher is better.
+        intervals: Their intervals, shape ``(n, 2)`` (low, high), each containing its score; or None.
+        names: Unique names of the entries (``"0"``, ``"1"``, ... by default).
+
+    Returns:
+        One :class:`RankedEntry` per entry, sorted by ``(rank, name)``.
+    """
+    x = _finite_vector(scores, "scores")
+    if x.ndim != 1 or x.size == 0:
+        raise ValueError(f"scores must be a non-empty 1-D array, got shape {x.shape}")
+    if intervals is None:
+        low, high = x, x
+    else:
+        iv = _finite_vector(intervals, "intervals")
+        if iv.shape != (x.size, 2):
+            raise ValueError(f"intervals must have shape ({x.size}, 2), got {iv.shape}")
+        low, high = iv[:, 0], iv[:, 1]
+        if (low > x).any() or (x > high).any():
+            raise ValueError("intervals must contain their scores (low <= score <= high)")
+    if names is None:
+        labels = [str(i) for i in range(x.size)]
+    else:
+        if isinstance(names, str) or not all(isinstance(nm, str) for nm in names):
+            raise TypeError(f"names must be a sequence of str, got {names!r}")
+        labels = list(names)
+        if len(labels) != x.size:
+            raise ValueError(f"names must have {x.size} entries (one per score), got {len(labels)}")
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"names must be unique, got {labels!r}")
+    ranks = 1 + (low[None, :] > high[:, None]).sum(axis=1)
+    counts = np.bincount(ranks)
+    entries = [
+        RankedEntry(
+            labels[i], int(ranks[i]), float(x[i]), float(low[i]), float(high[i]), bool(counts[ranks[i]] > 1)
+        )
+        for i in range(x.size)
+    ]
+    return tuple(sorted(entries, key=lambda e: (e.rank, e.name)))
+
+
+# --------------------------------------------------------------------------------------------------
+# Several training seeds per submission: rliable's aggregates with stratified bootstrap intervals.
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class IntervalEstimate:
+    """A point estimate with its bootstrap interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+    def __str__(self) -> str:
+        return f"{self.estimate:.3f} [{self.low:.3f}, {self.high:.3f}]"
+
+
+def _rliable_metrics(needed_by: str) -> Any:
+    try:
+        from rliable import metrics
+    except ModuleNotFoundError as err:
+        raise_missing_extra(err, "train", needed_by)
+    return metrics
+
+
+def _runs_by_tasks(value: object, name: str) -> NDArray[np.float64]:
+    x = _finite_vector(value, name)
+    shape = x.shape
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[0] < 1 or x.shape[1] < 1:
+        raise ValueError(f"{name} must have shape (seeds,) or (seeds, tasks), got {shape}")
+    return x
+
+
+def _check_reps(reps: object) -> int:
+    if isinstance(reps, bool) or not isinstance(reps, numbers.Integral):
+        raise TypeError(f"reps must be an int, got {type(reps).__name__}")
+    if reps < 10:
+        raise ValueError(f"reps must be at least 10, got {reps}")
+    return int(reps)
+
+
+def _stratified_resamples(x: NDArray[np.float64], reps: int, rng: np.random.Generator) -> NDArray[np.float64]:
+    """``reps`` stratified resamples of ``x`` (runs x tasks): each task's runs drawn with replacement."""
+    runs, tasks = x.shape
+    idx = rng.integers(0, runs, size=(reps, runs, tasks))
+    return x[idx, np.arange(tasks)]
+
+
+def _batched_iqm(samples: NDArray[np.float64]) -> NDArray[np.float64]:
+    """IQM of each resample (``scipy.stats.trim_mean(..., 0.25, axis=None)``, as rliable defines it)."""
+    flat = np.sort(samples.reshape(samples.shape[0], -1), axis=1)
+    cut = int(0.25 * flat.shape[1])
+    return np.asarray(flat[:, cut : flat.shape[1] - cut].mean(axis=1), dtype=np.float64)
+
+
+def _batched_improvement(xs: NDArray[np.float64], ys: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``P(X > Y) + P(X = Y) / 2`` per task, averaged over tasks, of each resample (reps x runs x tasks)."""
+    diff = xs[:, :, None, :] - ys[:, None, :, :]
+    per_task = (diff > 0).mean(axis=(1, 2)) + 0.5 * (diff == 0).mean(axis=(1, 2))
+    return np.asarray(per_task.mean(axis=1), dtype=np.float64)
+
+
+def _percentile(values: NDArray[np.float64], conf: float) -> tuple[float, float]:
+    tail = 100.0 * (1.0 - conf) / 2.0
+    lo, hi = np.percentile(values, [tail, 100.0 - tail])
+    return float(lo), float(hi)
+
+
+def aggregate_seeds(
+    scores: ArrayLike,
+    *,
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+    gamma: float = 1.0,
+) -> dict[str, IntervalEstimate]:
+    """Aggregate a submission's training seeds as rliable recommends (Agarwal et al. 2021).
+
+    The point estimates are ``rliable.metrics``' aggregate IQM (the mean of the middle 50% of all
+    scores), mean, median (of the per-task means) and optimality gap (``gamma`` minus the mean of the
+    scores clipped at ``gamma``); the intervals are percentile intervals of the stratified bootstrap:
+    each resample draws the seeds of every task with replacement, independently per task (rliable's
+    ``StratifiedBootstrap`` without task resampling). The resampling is this module's own, seeded with
+    a ``np.random.Generator`` (``rliable.library``'s needs the ``arch`` package and numpy's legacy
+    ``RandomState``).
+
+    Args:
+        scores: Final scores, shape ``(seeds,)`` or ``(seeds, tasks)`` (e.g. tasks = opponents or
+            configurations), already normalised so that tasks are comparable.
+        reps: Bootstrap resamples.
+        confidence: Coverage of the intervals.
+        seed: Seed of the resampling generator.
+        gamma: Threshold of the optimality gap (scores above it count as ``gamma``).
+
+    Returns:
+        ``{"iqm": ..., "mean": ..., "median": ..., "optimality_gap": ...}``.
+
+    Raises:
+        odg_env._extras.MissingExtraError: rliable (the ``train`` extra) is not installed.
+    """
+    metrics = _rliable_metrics("odg_env.eval.stats.aggregate_seeds")
+    x = _runs_by_tasks(scores, "scores")
+    reps_ = _check_reps(reps)
+    conf = _check_confidence(confidence)
+    if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real) or not math.isfinite(gamma):
+        raise TypeError(f"gamma must be a finite real number, got {gamma!r}")
+    g = float(gamma)
+    points = {
+        "iqm": metrics.aggregate_iqm(x),
+        "mean": metrics.aggregate_mean(x),
+        "median": metrics.aggregate_median(x),
+        "optimality_gap": metrics.aggregate_optimality_gap(x, gamma=g),
+    }
+    # The same four statistics, vectorised over the resamples (the tests check them against rliable's).
+    batched: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
+        "iqm": _batched_iqm,
+        "mean": lambda v: v.mean(axis=1).mean(axis=1),
+        "median": lambda v: np.median(v.mean(axis=1), axis=1),
+        "optimality_gap": lambda v: g - np.minimum(v, g).mean(axis=(1, 2)),
+    }
+    rng = np.random.default_rng(seed)
+    boot = np.concatenate(
+        [
+            np.stack([f(block) for f in batched.values()], axis=1)
+            for block in _blocks(x, reps_, rng, _stratified_resamples)
+        ]
+    )
+    return {
+        key: IntervalEstimate(float(points[key]), *_percentile(boot[:, i], conf))
+        for i, key in enumerate(batched)
+    }
+
+
+def _blocks(
+    x: NDArray[np.float64],
+    reps: int,
+    rng: np.random.Generator,
+    draw: Callable[[NDArray[np.float64], int, np.random.Generator], NDArray[np.float64]],
+) -> list[NDArray[np.float64]]:
+    """The resamples in blocks of at most about ``_ONE_DRAW`` numbers, so that memory stays bounded."""
+    per_block = max(1, _ONE_DRAW // (8 * x.size))
+    return [draw(x, min(per_block, reps - start), rng) for start in range(0, reps, per_block)]
+
+
+def probability_of_improvement(
+    x_seeds: ArrayLike,
+    y_seeds: ArrayLike,
+    *,
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> IntervalEstimate:
+    """Probability that a seed of ``x`` scores higher than a seed of ``y``, ``P(X > Y)``, with its interval.
+
+    The point estimate is ``rliable.metrics.probability_of_improvement``: the Mann-Whitney U statistic
+    per task divided by the number of pairs (ties count half), averaged over tasks. The interval is the
+    percentile interval of a stratified bootstrap that resamples the seeds of ``x`` and of ``y``
+    independently within each task (rliable's ``StratifiedIndependentBootstrap``). 0.5 means no
+    improvement; rliable calls an improvement meaningful when the interval's lower bound exceeds 0.5.
+
+    Args:
+        x_seeds: Scores of ``x``, shape ``(seeds_x,)`` or ``(seeds_x, tasks)``.
+        y_seeds: Scores of ``y``, shape ``(seeds_y,)`` or ``(seeds_y, tasks)``, the same tasks.
+        reps: Bootstrap resamples.
+        confidence: Coverage of the interval.
+        seed: Seed of the resampling generator.
+
+    Raises:
+        odg_env._extras.MissingExtraError: rliable (the ``train`` extra) is not installed.
+    """
+    metrics = _rliable_metrics("odg_env.eval.stats.probability_of_improvement")
+    x = _runs_by_tasks(x_seeds, "x_seeds")
+    y = _runs_by_tasks(y_seeds, "y_seeds")
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"x_seeds and y_seeds must have the same tasks, got shapes {x.shape} and {y.shape}")
+    reps_ = _check_reps(reps)
+    conf = _check_confidence(confidence)
+    rng = np.random.default_rng(seed)
+    per_block = max(1, _ONE_DRAW // (8 * x.shape[0] * y.shape[0] * x.shape[1]))
+    boot = np.concatenate(
+        [
+            _batched_improvement(
+                _stratified_resamples(x, min(per_block, reps_ - start), rng),
+                _stratified_resamples(y, min(per_block, reps_ - start), rng),
+            )
+            for start in range(0, reps_, per_block)
+        ]
+    )
+    return IntervalEstimate(float(metrics.probability_of_improvement(x, y)), *_percentile(boot, conf))
