@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from typing import NoReturn
 
-#: The importable modules each extra installs, as the ``except`` blocks of optional imports check them.
+#: The importable modules each extra installs, as the ``except`` blocks of optional imports check them
+#: (scipy comes with rliable).
 EXTRA_MODULES: dict[str, tuple[str, ...]] = {
-    "train": ("torch", "tqdm", "matplotlib", "rliable"),
+    "train": ("torch", "tqdm", "matplotlib", "rliable", "scipy"),
     "baselines": ("stable_baselines3", "supersuit", "torch", "tqdm"),
 }
 

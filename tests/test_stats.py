@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from odg_env.eval.ratings import bradley_terry, nash_averaging
 from odg_env.eval.stats import (
     aggregate_seeds,
     bootstrap_ci,
@@ -326,3 +327,188 @@ def test_seed_aggregation_without_rliable_names_the_train_extra(monkeypatch):
         aggregate_seeds([1.0, 2.0])
     with pytest.raises(MissingExtraError, match=r"train extra"):
         probability_of_improvement([1.0, 2.0], [0.0, 1.0])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Bradley-Terry ratings
+# ---------------------------------------------------------------------------------------------------------
+
+ELO = 400 / np.log(10)
+
+
+def _simulated_league(rng, s_def, s_att, games):
+    p = 1 / (1 + np.exp(-(np.asarray(s_def)[:, None] - np.asarray(s_att)[None, :])))
+    g = np.full(p.shape, games)
+    return rng.binomial(g, p), g
+
+
+def _standard_error(rating):
+    return (rating.high - rating.low) / 3.92
+
+
+def test_bradley_terry_recovers_known_strengths_of_a_bipartite_league():
+    s_def = np.array([-1.0, 0.0, 0.5, 1.5])
+    s_att = np.array([-4.0, 0.2, 0.8, 1.2])  # a weak anchor: defenders win ~99% against it
+    wins, games = _simulated_league(np.random.default_rng(3), s_def, s_att, 200)
+    r = bradley_terry(
+        wins, games, row_names=["w", "x", "y", "z"], col_names=["anchor", "b", "c", "d"], reps=400, seed=1
+    )
+    true = ELO * (np.r_[s_def, s_att] - np.r_[s_def, s_att].mean())
+    fitted = [*r.rows.values(), *r.cols.values()]
+    assert [v.rating for v in r.rows.values()] == sorted(v.rating for v in r.rows.values())
+    assert [v.rating for v in r.cols.values()] == sorted(v.rating for v in r.cols.values())
+    assert sum(v.rating for v in fitted) == pytest.approx(0.0, abs=1e-6)
+    for est, t in zip(fitted, true, strict=True):
+        assert est.low < est.rating < est.high
+        # within 4 standard errors (the 95% interval is 3.92 wide), plus 15 Elo of the prior's shrinkage
+        assert abs(est.rating - t) <= 4 * _standard_error(est) + 15
+    assert r.win_probability("z", "anchor") == pytest.approx(1 / (1 + np.exp(-(1.5 + 4.0))), abs=0.01)
+    assert r.reference == "mean"
+
+
+def test_bradley_terry_stays_finite_at_zero_and_full_win_rates():
+    wins = np.array([[20, 20], [0, 10]])
+    games = np.full((2, 2), 20)
+    r = bradley_terry(wins, games, reps=100)
+    values = [
+        v for rating in [*r.rows.values(), *r.cols.values()] for v in (rating.rating, rating.low, rating.high)
+    ]
+    assert np.isfinite(values).all()
+    assert r.rows["d0"].rating > r.rows["d1"].rating
+    assert r.win_probability("d0", "a0") > 0.9 and r.win_probability("d1", "a0") < 0.1
+    # a weaker prior lets the unbeaten defender move further
+    loose = bradley_terry(wins, games, reps=0, prior_sd=2000.0)
+    assert loose.rows["d0"].rating - loose.rows["d1"].rating > r.rows["d0"].rating - r.rows["d1"].rating
+
+
+def test_bradley_terry_square_matrix_and_reference():
+    # All-vs-all among 3 players with strengths 0, 1, 2 (logits), 300 games per ordered pair.
+    s = np.array([0.0, 1.0, 2.0])
+    rng = np.random.default_rng(4)
+    p = 1 / (1 + np.exp(-(s[:, None] - s[None, :])))
+    games = np.full((3, 3), 300) - 300 * np.eye(3, dtype=int)
+    wins = rng.binomial(games, p)
+    r = bradley_terry(wins, games, square=True, row_names=["a", "b", "c"], reference="a", reps=200)
+    assert r.cols == {} and r.reference == "row:a"
+    assert r.rows["a"].rating == 0.0 and (r.rows["a"].low, r.rows["a"].high) == (0.0, 0.0)
+    for name, t in zip("bc", ELO * s[1:], strict=True):
+        assert abs(r.rows[name].rating - t) <= 4 * _standard_error(r.rows[name]) + 10
+    assert r.win_probability("c", "a") > r.win_probability("b", "a") > 0.5
+
+
+def test_bradley_terry_input_errors():
+    w, g = np.array([[1, 2]]), np.array([[2, 2]])
+    with pytest.raises(ValueError, match="wins must be in"):
+        bradley_terry(np.array([[3, 2]]), g)
+    with pytest.raises(ValueError, match="same shape"):
+        bradley_terry(w, np.array([[2, 2, 2]]))
+    with pytest.raises(ValueError, match="needs games"):
+        bradley_terry(np.array([[1, 0]]), np.array([[2, 0]]))
+    with pytest.raises(ValueError, match="connect"):
+        bradley_terry(np.array([[1, 0], [0, 1]]), np.array([[2, 0], [0, 2]]))
+    with pytest.raises(ValueError, match="diagonal"):
+        bradley_terry(np.array([[0, 1], [1, 0]]), np.array([[1, 2], [2, 0]]), square=True)
+    with pytest.raises(ValueError, match="reference"):
+        bradley_terry(w, g, reference="nobody")
+    with pytest.raises(ValueError, match="prior_sd"):
+        bradley_terry(w, g, prior_sd=0.0)
+    with pytest.raises(ValueError, match="row_names must have 1"):
+        bradley_terry(w, g, row_names=["a", "b"])
+    with pytest.raises(TypeError, match="wins"):
+        bradley_terry([["a", "b"]], g)
+    with pytest.raises(ValueError, match="reps"):
+        bradley_terry(w, g, reps=-1)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Nash averaging
+# ---------------------------------------------------------------------------------------------------------
+
+RPS = np.array([[0.5, 0.0, 1.0], [1.0, 0.5, 0.0], [0.0, 1.0, 0.5]])
+#: A game with a unique, fully mixed equilibrium (value 0.5): d = (3, 4, 6) / 13, a = (1, 1, 1) / 3.
+MIXED = np.array([[0.5, 0.1, 0.9], [0.8, 0.5, 0.2], [0.3, 0.7, 0.5]])
+
+
+def test_nash_averaging_of_rock_paper_scissors_is_uniform():
+    pytest.importorskip("scipy")
+    r = nash_averaging(RPS)
+    assert r.value == pytest.approx(0.5, abs=1e-8)
+    np.testing.assert_allclose(list(r.row_mixture.values()), [1 / 3] * 3, atol=1e-7)
+    np.testing.assert_allclose(list(r.col_mixture.values()), [1 / 3] * 3, atol=1e-7)
+    np.testing.assert_allclose(list(r.row_payoff.values()), [0.5] * 3, atol=1e-7)
+
+
+def test_nash_averaging_gives_a_dominated_team_no_mass_and_weak_anchors_no_weight():
+    pytest.importorskip("scipy")
+    base = nash_averaging(MIXED)
+    np.testing.assert_allclose(list(base.row_mixture.values()), np.array([3, 4, 6]) / 13, atol=1e-6)
+    # A weak attacker anchor that defender 0 beats always and the others often: dominated for the attackers.
+    anchor = np.array([[1.0], [0.95], [0.9]])
+    with_anchor = nash_averaging(np.hstack([MIXED, anchor]), col_names=["a0", "a1", "a2", "anchor"])
+    assert with_anchor.col_mixture["anchor"] == 0.0
+    np.testing.assert_allclose(
+        list(with_anchor.row_payoff.values()), list(base.row_payoff.values()), atol=1e-6
+    )
+    # ... whereas the plain mean win rate rewards beating it: all three defenders average 0.5 before,
+    # and their means are ordered by how they do against the anchor after.
+    mean_before, mean_after = MIXED.mean(axis=1), np.hstack([MIXED, anchor]).mean(axis=1)
+    np.testing.assert_allclose(mean_before, 0.5)
+    assert mean_after[0] > mean_after[1] > mean_after[2]
+    # A strictly dominated defender (worse than d1 against every attacker) gets exactly zero mass.
+    weak = nash_averaging(np.vstack([MIXED, MIXED[1] - 0.1]))
+    assert weak.row_mixture["d3"] == 0.0
+    assert weak.row_payoff["d3"] == pytest.approx(0.4, abs=1e-6)
+
+
+def test_nash_averaging_is_invariant_to_copies():
+    pytest.importorskip("scipy")
+    base = nash_averaging(MIXED)
+    copied = nash_averaging(np.vstack([MIXED, MIXED[1]]), row_names=["d0", "d1", "d2", "d1-copy"])
+    # the copy and its original share the original's mass equally ...
+    assert copied.row_mixture["d1"] == pytest.approx(base.row_mixture["d1"] / 2, abs=1e-6)
+    assert copied.row_mixture["d1-copy"] == pytest.approx(base.row_mixture["d1"] / 2, abs=1e-6)
+    # ... and nobody's Nash-averaged payoff changes, on either side
+    for name in base.row_payoff:
+        assert copied.row_payoff[name] == pytest.approx(base.row_payoff[name], abs=1e-6)
+    for name in base.col_payoff:
+        assert copied.col_payoff[name] == pytest.approx(base.col_payoff[name], abs=1e-6)
+    # copies of an attacker likewise
+    cols = nash_averaging(np.hstack([MIXED, MIXED[:, [0, 0]]]))
+    assert cols.col_mixture["a0"] == pytest.approx(base.col_mixture["a0"] / 3, abs=1e-6)
+    for name in base.row_payoff:
+        assert cols.row_payoff[name] == pytest.approx(base.row_payoff[name], abs=1e-6)
+
+
+def test_nash_averaging_picks_the_maximum_entropy_equilibrium():
+    pytest.importorskip("scipy")
+    # Two identical defenders against one attacker: every split is an equilibrium; maximum entropy is 50/50.
+    r = nash_averaging(np.array([[0.7], [0.7]]))
+    assert r.row_mixture == pytest.approx({"d0": 0.5, "d1": 0.5}, abs=1e-6)
+    assert r.value == pytest.approx(0.7) and r.col_payoff == pytest.approx({"a0": 0.3})
+    # A pure saddle point: defender 1 dominates, attacker 0 dominates.
+    saddle = nash_averaging(np.array([[0.2, 0.6], [0.4, 0.9]]))
+    assert saddle.row_mixture == {"d0": 0.0, "d1": 1.0} and saddle.col_mixture == {"a0": 1.0, "a1": 0.0}
+    assert saddle.value == pytest.approx(0.4)
+    with pytest.raises(ValueError, match="payoff must be finite"):
+        nash_averaging(np.array([[0.5, np.nan]]))
+    with pytest.raises(ValueError, match="tol"):
+        nash_averaging(RPS, tol=0.1)
+
+
+@pytest.mark.slow
+def test_bradley_terry_interval_coverage_by_simulation():
+    """Each player's true rating lies in its 95% interval in about 95% of simulated leagues."""
+    s_def = np.array([-1.0, 0.0, 0.5, 1.5])
+    s_att = np.array([-3.0, 0.2, 0.8, 1.2])
+    true = ELO * (np.r_[s_def, s_att] - np.r_[s_def, s_att].mean())
+    rng = np.random.default_rng(11)
+    leagues = 200
+    covered = np.zeros(true.size)
+    for k in range(leagues):
+        wins, games = _simulated_league(rng, s_def, s_att, 100)
+        r = bradley_terry(wins, games, reps=300, seed=k)
+        for i, est in enumerate([*r.rows.values(), *r.cols.values()]):
+            covered[i] += est.low <= true[i] <= est.high
+    coverage = covered / leagues
+    # measured 0.90 to 0.97 per player (percentile bootstrap; the anchor's is lowered by the prior)
+    assert coverage.min() >= 0.85 and coverage.mean() >= 0.92, coverage
