@@ -183,8 +183,24 @@ def test_paired_difference_covers_zero_when_there_is_none_by_simulation():
         covered += res.low <= 0.0 <= res.high
         rejected_mcnemar += res.mcnemar_p_value is not None and res.mcnemar_p_value < 0.05
     se = np.sqrt(0.95 * 0.05 / trials)
-    assert covered / trials >= 0.95 - 3 * se  # measured 0.95 (t interval, n = 100)
-    assert rejected_mcnemar / trials <= 0.05 + 3 * se  # the exact test is conservative
+    assert covered / trials >= 0.95 - 3 * se  # measured 0.944 with 2,000 trials
+    assert rejected_mcnemar / trials <= 0.05 + 3 * se  # the exact test is conservative (0.033)
+
+
+def test_paired_interval_of_binary_outcomes_keeps_coverage_near_the_edge():
+    """Near 100%, most pairs agree: the t interval collapses, Agresti-Min's does not."""
+    rng = np.random.default_rng(8)
+    trials, n, p_a, p_b = 400, 20, 1.0, 0.97
+    covered = covered_t = 0
+    for _ in range(trials):
+        a, b = _paired_worlds(rng, n, p_a, p_b)
+        res = paired_difference(a, b)
+        # the same outcomes as real numbers take the t interval
+        res_t = paired_difference(a * 2.0, b * 2.0)
+        covered += res.low <= p_a - p_b <= res.high
+        covered_t += res_t.low <= 2.0 * (p_a - p_b) <= res_t.high
+    assert covered / trials >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / trials)  # measured 1.00
+    assert covered_t / trials < 0.6  # measured 0.46
 
 
 def test_paired_difference_known_values():
@@ -192,15 +208,25 @@ def test_paired_difference_known_values():
     a = np.array([1, 1, 0, 0, 1])
     b = np.array([0, 1, 0, 1, 0])
     res = paired_difference(a, b)
-    half = 2.7764451051977987 * 0.8366600265340756 / np.sqrt(5)
-    assert (res.low, res.high) == pytest.approx((0.2 - half, 0.2 + half), rel=1e-9)
+    # binary: Agresti-Min, p12 = 2.5 / 7, p21 = 1.5 / 7, centre 1 / 7, var = (4 / 7 - 1 / 49) / 7
+    half = 1.959963984540054 * np.sqrt((4 / 7 - 1 / 49) / 7)
+    assert res.method == "agresti-min"
+    assert (res.low, res.high) == pytest.approx((1 / 7 - half, 1 / 7 + half), rel=1e-9)
+    # real-valued outcomes: Student-t on the differences (t(4) 97.5% quantile 2.776445)
+    res_t = paired_difference(a + 0.25 * (a == 1), b + 0.25 * (b == 1))
+    half_t = 2.7764451051977987 * 1.25 * 0.8366600265340756 / np.sqrt(5)
+    assert res_t.method == "t" and res_t.mcnemar_p_value is None
+    assert (res_t.low, res_t.high) == pytest.approx((0.25 - half_t, 0.25 + half_t), rel=1e-9)
     # t = 0.2 / (0.83666 / sqrt 5) = 0.534522; scipy.stats.ttest_rel(a, b).pvalue = 0.6213082950374971
     assert res.p_value == pytest.approx(0.6213082950374971, rel=1e-9)
     # McNemar: 2 discordant for a, 1 for b: p = 2 * P(Bin(3, 1/2) <= 1) = 2 * 4/8 = 1.
     assert res.mcnemar_p_value == 1.0
     assert res.prob_a_better == pytest.approx((2 + 0.5 * 2) / 5)
     same = paired_difference(a, a)
-    assert (same.mean, same.low, same.high, same.p_value) == (0.0, 0.0, 0.0, 1.0)
+    assert (same.mean, same.p_value, same.mcnemar_p_value) == (0.0, 1.0, 1.0)
+    assert same.low < 0.0 < same.high  # all pairs agree: still an interval, not one point
+    real = paired_difference(a + 0.5, a + 0.5)
+    assert (real.mean, real.low, real.high, real.p_value) == (0.0, 0.0, 0.0, 1.0)
     assert paired_difference([0.5, 2.0], [0.5, 1.0]).mcnemar_p_value is None
 
 

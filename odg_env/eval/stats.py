@@ -329,8 +329,10 @@ class PairedDifference:
 
     Attributes:
         mean: Mean paired difference ``mean(a - b)``.
-        low: Lower bound of the Student-t interval of the mean difference.
+        low: Lower bound of the interval of the mean difference (see ``method``).
         high: Upper bound of that interval.
+        method: ``"agresti-min"`` for binary outcomes (the adjusted Wald interval of a difference of
+            paired proportions), ``"t"`` otherwise (the Student-t interval of the paired differences).
         p_value: Two-sided p-value of the paired t-test of "no difference".
         prob_a_better: Fraction of pairs where ``a > b``, ties counted half.
         n: Number of pairs.
@@ -344,6 +346,7 @@ class PairedDifference:
     mean: float
     low: float
     high: float
+    method: str
     p_value: float
     prob_a_better: float
     n: int
@@ -384,12 +387,14 @@ def paired_difference(
     variance that the worlds share, so a real difference shows with fewer episodes than two independent
     intervals would need.
 
-    The interval is the Student-t interval on the paired differences ``d_i = a_i - b_i`` (``n - 1``
-    degrees of freedom) and the p-value the paired t-test's; they assume the pairs are independent
-    and ``n`` large enough for the mean to be near normal (the test suite checks the coverage by
-    simulation for binary outcomes with ``n = 100``). When every difference is the same the interval
-    is that one point and the p-value 1 (all zero) or 0. For binary outcomes, the exact McNemar test
-    needs no normal approximation.
+    The interval is, for binary (0/1) outcomes, the Agresti-Min adjusted Wald interval of the
+    difference of paired proportions (half a pair added to each cell of the 2x2 table of outcomes),
+    which keeps a positive width when all pairs agree (e.g. both lose everywhere); for other outcomes
+    the Student-t interval of the paired differences ``d_i = a_i - b_i`` (``n - 1`` degrees of freedom;
+    one point when every difference is the same). The p-value is the paired t-test's (1 when all
+    differences are 0, 0 when they are all the same non-zero value). Both assume independent pairs and
+    ``n`` large enough for the mean to be near normal (the tests check the coverage by simulation);
+    for binary outcomes the exact McNemar test needs no normal approximation.
 
     Args:
         outcomes_a: Outcomes of submission ``a``, a 1-D array (or any shape, flattened) of numbers.
@@ -419,10 +424,18 @@ def paired_difference(
     binary = bool(np.isin(a, (0.0, 1.0)).all() and np.isin(b, (0.0, 1.0)).all())
     a_only = int(np.sum(d > 0)) if binary else 0
     b_only = int(np.sum(d < 0)) if binary else 0
+    if binary:
+        # Agresti-Min (2005) adjusted Wald interval for paired proportions: half a pair added to each
+        # cell of the 2x2 table. Unlike the t interval it does not collapse when all pairs agree.
+        p12, p21 = (a_only + 0.5) / (n + 2.0), (b_only + 0.5) / (n + 2.0)
+        centre = p12 - p21
+        half = _normal_quantile(conf) * math.sqrt(max(p12 + p21 - centre * centre, 0.0) / (n + 2.0))
+        low, high = max(-1.0, centre - half), min(1.0, centre + half)
     return PairedDifference(
         mean=mean,
         low=float(low),
         high=float(high),
+        method="agresti-min" if binary else "t",
         p_value=float(p_value),
         prob_a_better=prob,
         n=n,
