@@ -1,7 +1,43 @@
-"""Statistics of evaluation samples: the bootstrap confidence interval and the estimate it gives.
+"""Statistics of evaluation samples: intervals for rates, paired comparisons, seed aggregates, ranks.
 
-:func:`bootstrap_ci` is the one percentile-bootstrap interval of the project: the evaluation runner, the
-leaderboard and the reproduction tables of :mod:`fa_maddpg` all use it.
+Everything here is pure (arrays in, small frozen dataclasses or floats out), seeded through
+``np.random.Generator`` where it resamples, and numpy-only except the two rliable aggregates. The
+ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.eval.ratings`.
+
+- :func:`bootstrap_ci` (and :class:`Estimate`): the percentile bootstrap of a mean, used by the
+  evaluation runner, the leaderboard and :mod:`fa_maddpg`'s reproduction tables. Good for means of
+  continuous returns; **not** for win rates near 0% or 100%: with 0 or ``n`` wins every resample is
+  the same and the interval has zero width. Measured coverage of a nominal 95% (2,000 simulated
+  experiments each): 0.18 at p = 0.01 and 0.63 at p = 0.05 with n = 20, 0.61 at p = 0.01 with n = 100.
+- :func:`wilson_interval`: the Wilson score interval of a binomial rate, the league's default for
+  win rates. It inverts the score test, never has zero width and is nearly centred on nominal
+  coverage; its coverage oscillates with ``p`` and dips where ``n p`` is small. On the tests' grid
+  (p in {0, 0.01, 0.05, 0.5, 0.95, 1}, n in {20, 100, 1000}) its exact coverage (a sum of binomial
+  probabilities) is 0.921 to 1.0, the lowest at n = 100, p = 0.01 and 0.925 at n = 20, p = 0.05
+  (simulated with 2,000 experiments: 0.914 to 1.0).
+- :func:`clopper_pearson_interval`: the exact (beta-quantile) interval; coverage at least nominal
+  for every ``p`` and ``n`` (exact coverage on the grid 0.954 to 1.0; simulated 0.946 to 1.0), at the
+  price of width. Use it where a claim must
+  hold conservatively (e.g. "this defender wins at least x% against the anchor"). Computed with numpy
+  only: Newton steps, bracketed by bisection, on the regularized incomplete beta function (a
+  continued fraction); it matches scipy's ``beta.ppf`` to about 1e-13 for n <= 1000 (1e-9 relative at
+  n = 1e5, where the log-gamma terms lose digits).
+- :func:`paired_difference`: two submissions on the same worlds (same seeds and opponents), compared
+  per world. Pairing removes the variance the worlds share, so fewer episodes resolve a difference
+  than two separate intervals need. Binary outcomes get the Agresti-Min adjusted Wald interval of the
+  difference of paired proportions (coverage measured 0.944 to 1.0 for n in {20, 100, 1000}, rates
+  from 0.02 to 1) and the exact McNemar test; the plain t interval on 0/1 differences collapses when
+  all pairs agree (coverage 0.46 at 100% against 97% with n = 20). Real-valued outcomes get the
+  Student-t interval of the differences. Assumes the worlds are independent of each other.
+- :func:`aggregate_seeds` and :func:`probability_of_improvement`: a submission trained with several
+  seeds, summarised as rliable recommends (Agarwal et al. 2021, "Deep RL at the edge of the
+  statistical precipice"): the interquartile mean (robust to one bad seed, more efficient than the
+  median), mean, median and optimality gap, with stratified bootstrap percentile intervals, and the
+  probability that a seed of one submission beats a seed of another. Few seeds make wide intervals:
+  that is the honest answer. Needs rliable (the ``train`` extra).
+- :func:`rank_with_ties`: a ranking that shows ties: ``rank = 1 + the number of entries whose
+  interval lies entirely above``, ordered by name among equal ranks, so that differences the data
+  cannot resolve do not become an order, and the order never depends on insertion order.
 """
 
 from __future__ import annotations
