@@ -17,6 +17,8 @@ Examples::
 
 Every command needs the ``train`` extra (torch, tqdm, matplotlib); without it the command prints one
 ``fa-maddpg: error: ...`` line naming the extra and exits with status 2 (``--help`` works without it).
+Every other mistake ends the same way, never in a traceback: a bad flag or value, a missing or corrupt
+run, a run folder another trainer holds, an ``--out-dir`` that cannot be written.
 """
 
 from __future__ import annotations
@@ -24,23 +26,48 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from fa_maddpg.common.run_dir import RunDir, grid_key
 from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
+from odg_env._argparse import OneLineParser, int_range
 from odg_env._extras import MissingExtraError
+from odg_env.config import PRESETS
 
 #: Config fields that say where a run computes, not what: a resume takes them from the command line.
 _PLACE_FIELDS = ("progress", "device", "sim_backend")
 
 
+class _Parser(OneLineParser):
+    name = "fa-maddpg"
+
+
 def _fail(message: str) -> SystemExit:
     """Print ``fa-maddpg: error: message`` on one line (argparse's style) and exit with status 2."""
-    print(f"fa-maddpg: error: {message}", file=sys.stderr)
+    text = " ".join(str(message).split())
+    print(f"fa-maddpg: error: {text}", file=sys.stderr)
     return SystemExit(2)
+
+
+def _check_out_dir(path: str | Path, flag: str) -> None:
+    """Refuse an output folder that is a file or whose nearest existing parent cannot be written."""
+    target = Path(path)
+    if not str(path).strip():
+        raise _fail(f"{flag} must be a folder, got {str(path)!r}")
+    if target.exists() and not target.is_dir():
+        raise _fail(f"{flag} {str(path)!r} is not a folder")
+    parent = target
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _fail(f"{flag} {str(path)!r}: {str(parent)!r} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _fail(f"{flag} {str(path)!r}: the folder {str(parent)!r} is not writable")
 
 
 def _parse_env(items: list[str]) -> dict[str, Any]:
@@ -65,7 +92,9 @@ def _add_config_flags(p: argparse.ArgumentParser) -> None:
             continue
         flag = "--" + f.name.replace("_", "-")
         default = getattr(defaults, f.name)
-        if isinstance(default, bool):
+        if f.name == "scenario":
+            p.add_argument(flag, choices=sorted(PRESETS), default=None, help=f"default {default}")
+        elif isinstance(default, bool):
             p.add_argument(
                 flag, action=argparse.BooleanOptionalAction, default=None, help=f"default {default}"
             )
@@ -106,11 +135,11 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from fa_maddpg.common.run_dir import RunDir
     from fa_maddpg.train import check_device, train
     from fa_maddpg.trainer import evaluate_run
 
     config = _config_from_args(args)
+    _check_out_dir(config.out_dir, "--out-dir")
     if args.resume and not any(
         getattr(args, f.name) is not None
         for f in dataclasses.fields(TrainConfig)
@@ -118,8 +147,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     ):
         run = RunDir(config.out_dir)
         if run.config.exists():  # resume with the stored config unless flags override it
-            base = TrainConfig.from_dict(run.read_config())
-            config = base.replace(**{k: getattr(config, k) for k in _PLACE_FIELDS})
+            try:
+                base = TrainConfig.from_dict(run.read_config())
+            except (TypeError, ValueError) as err:
+                raise _fail(f"{run.config}: {err}") from None
+            # (the out_dir is where the run is now: a copied run folder resumes in place)
+            config = base.replace(**{k: getattr(config, k) for k in (*_PLACE_FIELDS, "out_dir")})
+        elif not run.can_resume():
+            raise _fail(f"--resume: {config.out_dir} holds no run to resume (no config.json, no checkpoint)")
     try:
         check_device(config.device)
     except ValueError as err:
@@ -134,8 +169,16 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from fa_maddpg.common.checkpoint import MANIFEST
     from fa_maddpg.trainer import evaluate_run
 
+    run = Path(args.run_dir)
+    if not run.exists():
+        raise _fail(f"no such run: {args.run_dir}")
+    if run.is_dir() and not (RunDir(run).can_resume() or (run / MANIFEST).exists()):
+        raise _fail(f"{args.run_dir} holds no checkpoint (is it a trained run folder?)")
+    if not args.no_write and run.is_dir():
+        _check_out_dir(run, "run_dir")
     ev = evaluate_run(
         args.run_dir, steps=args.steps, seed=args.seed, crash_mode=args.crash_mode, write=not args.no_write
     )
@@ -148,6 +191,19 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from fa_maddpg.reproduce import reproduce
 
     command = "fa-maddpg " + shlex.join(argv)
+    for sc in args.scenarios:
+        if sc not in PRESETS:
+            raise _fail(f"--scenarios: unknown scenario {sc!r}, choose from {', '.join(sorted(PRESETS))}")
+    overrides = _parse_env(args.set)
+    fixed = {"algorithm", "scenario", "seed", "episodes", "eval_steps", "num_envs", "out_dir", "progress"}
+    for key in overrides:
+        if key in fixed:
+            raise _fail(f"--set {key}=...: {key} is set by reproduce's own flags")
+    try:
+        TrainConfig(episodes=args.episodes, eval_steps=args.eval_steps, num_envs=args.num_envs, **overrides)
+    except (TypeError, ValueError) as err:
+        raise _fail(f"--set: {err}") from None
+    _check_out_dir(args.out, "--out")
     res = reproduce(
         out=args.out,
         scenarios=args.scenarios,
@@ -159,7 +215,7 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         num_envs=args.num_envs,
         report=None if args.report == "" else args.report,
         command=command,
-        **_parse_env(args.set),
+        **overrides,
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
     return 0
@@ -170,13 +226,20 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from fa_maddpg.common.run_dir import RunDir
 
     root = Path(args.root)
+    if not root.is_dir():
+        raise _fail(f"no such folder: {args.root}")
     out = Path(args.out) if args.out else root
+    _check_out_dir(out, "--out")
     if RunDir(root).log.exists():  # a single run: view it as a one-run grid
         import tempfile
 
+        cfg = RunDir(root).read_config()
+        try:  # names from config.json become folder names: plain names only
+            key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
+        except ValueError as err:
+            raise _fail(f"{RunDir(root).config}: {err}") from None
         with tempfile.TemporaryDirectory() as tmp:
-            cfg = RunDir(root).read_config()
-            link = Path(tmp) / cfg["scenario"] / cfg["algorithm"] / f"seed{cfg['seed']}"
+            link = Path(tmp) / key
             link.parent.mkdir(parents=True)
             link.symlink_to(root.resolve())
             paths = plot_all(tmp, out)
@@ -188,7 +251,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="fa-maddpg",
         description="FA-MADDPG, MADDPG and masked MADDPG on the ODG game",
         epilog='every command needs the train extra: pip install "odg-env[train]"',
@@ -202,8 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="execution evaluation of a trained run (writes eval.json)")
     e.add_argument("run_dir")
-    e.add_argument("--steps", type=int, default=None, help="default: the run's eval_steps (50,000)")
-    e.add_argument("--seed", type=int, default=None, help="default 10000 + the run's seed")
+    e.add_argument("--steps", type=int_range(1), default=None, help="default: the run's eval_steps (50,000)")
+    e.add_argument("--seed", type=int_range(0), default=None, help="default 10000 + the run's seed")
     e.add_argument("--crash-mode", choices=("freeze", "continue"), default="freeze")
     e.add_argument("--no-write", action="store_true", help="print only")
 
@@ -211,11 +274,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="results")
     r.add_argument("--scenarios", nargs="+", default=["3v3", "3v4", "3v5", "4v3"])
     r.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
-    r.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    r.add_argument("--episodes", type=int, default=8000)
-    r.add_argument("--workers", type=int, default=2)
-    r.add_argument("--eval-steps", type=int, default=50_000)
-    r.add_argument("--num-envs", type=int, default=1)
+    r.add_argument("--seeds", nargs="+", type=int_range(0), default=[0, 1, 2])
+    r.add_argument("--episodes", type=int_range(1), default=8000)
+    r.add_argument("--workers", type=int_range(1, 1024), default=2)
+    r.add_argument("--eval-steps", type=int_range(1), default=50_000)
+    r.add_argument("--num-envs", type=int_range(1), default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")
     r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a TrainConfig field for every run, e.g. strict_crash_transition=true")  # fmt: skip
@@ -239,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cmd_plot(args)
     except MissingExtraError as err:
         raise _fail(str(err)) from None
+    except (ValueError, OSError) as err:  # a corrupt or locked run, a config refused, a disk error
+        raise _fail(str(err) or type(err).__name__) from None
 
 
 if __name__ == "__main__":

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fa_maddpg.common.checkpoint import atomic_savez, load_checkpoint
-from fa_maddpg.common.run_dir import CHECKPOINT, POLICY
+from fa_maddpg.common.checkpoint import MANIFEST, atomic_savez, load_checkpoint
+from fa_maddpg.common.run_dir import POLICY, RunDir
 from fa_maddpg.config import TrainConfig
 from odg_env.config import ODGConfig
 from odg_env.eval.policy import check_team
@@ -77,7 +77,7 @@ def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str] | No
     """Write the actors of a checkpoint (no critics, no optimiser state) to a small ``policy.npz``.
 
     Args:
-        run: A run directory or its ``checkpoint.pt``.
+        run: A run directory, a checkpoint folder or a (legacy) ``checkpoint.pt``.
         path: Destination; default ``<run dir>/policy.npz``.
     """
     state = load_checkpoint(run)
@@ -96,7 +96,12 @@ def export_policy(run: str | os.PathLike[str], path: str | os.PathLike[str] | No
 
 def _load_actor_arrays(path: str | os.PathLike[str]) -> tuple[TrainConfig, dict[str, NDArray[np.float32]]]:
     p = Path(path)
-    if p.is_dir() and not (p / CHECKPOINT).exists() and (p / POLICY_FILE).exists():
+    if (
+        p.is_dir()
+        and not (p / MANIFEST).exists()
+        and not RunDir(p).can_resume()
+        and (p / POLICY_FILE).exists()
+    ):
         p = p / POLICY_FILE
     if p.suffix == ".npz":
         with np.load(p, allow_pickle=False) as z:
@@ -111,7 +116,7 @@ def load_policy(path: str | os.PathLike[str], team: str = "all") -> ActorPolicy:
     """The trained actors of ``team`` (``"defender"``, ``"attacker"`` or ``"all"``).
 
     Args:
-        path: A run directory (its ``checkpoint.pt``, else its ``policy.npz``), a ``checkpoint.pt`` or a
+        path: A run directory (its checkpoint, else its ``policy.npz``), a checkpoint folder or a
             ``policy.npz`` written by :func:`export_policy`.
         team: Which agents; ``"all"`` gives every agent in global order (defenders first).
     """

@@ -18,13 +18,13 @@ put in the replay buffer), ``env_steps`` and ``updates`` so far. Every episode c
 that FA-MADDPG does not store.
 
 The run folder, log, seeds, episode accounting and checkpoint files are the shared machinery of
-:mod:`fa_maddpg.common`; this module is the algorithm's loop. A checkpoint (``checkpoint.pt``, format
-:data:`fa_maddpg.common.checkpoint.FORMAT`) every ``checkpoint_every`` episodes holds, besides the common
+:mod:`fa_maddpg.common`; this module is the algorithm's loop. A checkpoint (a ``ckpt-<episode>/`` folder,
+state format :data:`fa_maddpg.common.checkpoint.FORMAT`) every ``checkpoint_every`` episodes holds, besides the common
 keys (``config``, ``episode``, ``complete``, ``summary``, ``sim``, ``accum``): ``learner`` (actors,
 critics, their targets and both Adam optimisers), ``env_steps``, ``updates``, ``next_update_at``, the RNG
 states ``torch_rng`` and ``rng`` (the learner's numpy generator; each world's generator is in ``sim``),
 and in ``accum`` also ``fa_open`` and the current ``obs``. While a run is in progress its replay buffer is
-saved beside it as ``buffer.npz``; the final checkpoint of a finished run drops it. So
+saved in the checkpoint as ``buffer.npz``; the final checkpoint of a finished run drops it. So
 ``train(config, resume=True)`` after an interruption gives the same result as an uninterrupted run with
 the same seed (on CPU).
 
@@ -53,7 +53,8 @@ import numpy as np
 from fa_maddpg.buffer import DeviceReplayBuffer, ReplayBuffer, insert_step
 from fa_maddpg.common import checkpoint as ckpt
 from fa_maddpg.common.episodes import EpisodeStats
-from fa_maddpg.common.logs import EpisodeLog, truncate_log
+from fa_maddpg.common.faults import fault_point
+from fa_maddpg.common.logs import EpisodeLog
 from fa_maddpg.common.run_dir import RunDir
 from fa_maddpg.common.seeding import noise_seed, seeds
 from fa_maddpg.config import TrainConfig
@@ -114,20 +115,33 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
 
     Args:
         config: The run.
-        resume: Continue from ``out_dir/checkpoint.pt`` if there is one (a finished run returns at once).
+        resume: Continue from the run's checkpoint if there is one (a finished run returns its summary at
+            once, writing ``summary.json`` if a kill came before it).
         stop_at_episode: Stop (with a resumable checkpoint) after this many episodes, as an
             interruption would; for tests.
 
     Returns:
         A summary: episodes, env steps, updates, wall time and rates.
 
+    The run folder is locked for the whole call (:meth:`~fa_maddpg.common.run_dir.RunDir.lock`) and
+    cleaned of what an interrupted writer left. ``out_dir`` is not part of a run's identity: a run folder
+    copied elsewhere resumes there.
+
     Raises:
-        ValueError: when resuming a checkpoint written by a different config, or one whose log is
-            shorter than the episodes it covers.
+        ValueError: (:class:`~fa_maddpg.common.run_dir.RunFolderError`) when another process trains in
+            ``out_dir``, or when resuming a checkpoint written by a different config, a corrupt one, or
+            one whose log is not the one it covers.
     """
     device = check_device(config.device)
     torch.set_num_threads(config.torch_threads)
-    run = RunDir(config.out_dir).create()
+    run = RunDir(config.out_dir)
+    with run.lock():  # one trainer per run folder, for the whole run; cleans what a kill left
+        return _train(config, run, device, resume, stop_at_episode)
+
+
+def _train(
+    config: TrainConfig, run: RunDir, device: torch.device, resume: bool, stop_at_episode: int | None
+) -> dict[str, Any]:
     env_cfg = config.env_config()
     n, b_envs = env_cfg.n_agents, config.num_envs
     algorithm = config.algorithm
@@ -154,16 +168,29 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
     fa_open = be.asarray(np.ones(b_envs, dtype=bool), dtype=be.xp.bool)  # (B,) FA: no crash yet this episode
 
     if resume and run.can_resume():
-        state = ckpt.load_checkpoint(run.checkpoint)
-        saved = TrainConfig.from_dict(state["config"])  # validates the stored config
-        ckpt.check_same_config(saved.to_dict(), config.to_dict(), run.checkpoint, ignore=RESUMABLE_CHANGES)
+        found = ckpt.open_checkpoint(run.path)  # verifies the manifest
+        state = found.state()
+        try:
+            saved = TrainConfig.from_dict(state["config"])  # validates the stored config
+        except (TypeError, ValueError, KeyError) as err:
+            raise ckpt.CheckpointError(f"{found.state_file}: its config is not valid ({err})") from None
+        ckpt.check_same_config(
+            saved.to_dict(), config.to_dict(), found.path, ignore=(*RESUMABLE_CHANGES, "out_dir")
+        )
         if state["complete"]:
-            return dict(state["summary"])
+            summary = dict(state["summary"])
+            if not run.summary.exists():  # killed after its last checkpoint
+                run.write_config(config.to_dict())
+                run.write_summary(summary)
+            return summary
         learner.load_state_dict(state["learner"])
         gen.set_state(state["torch_rng"])
         rng.bit_generator.state = state["rng"]
         ckpt.restore_sim(sim, state)
-        buffer.load_state_dict(ckpt.load_arrays(run.buffer))
+        arrays = found.arrays()
+        if arrays is None:
+            raise ckpt.CheckpointError(f"{found.path}: an unfinished run's checkpoint without its buffer")
+        buffer.load_state_dict(arrays)
         episode, env_steps, updates = state["episode"], state["env_steps"], state["updates"]
         next_update_at = state["next_update_at"]
         acc = ckpt.to_arrays(state["accum"])
@@ -177,7 +204,7 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
                 noise.set_state(saved_noise["state"])
             else:  # written by the numpy loop or on another kind of device: a fresh stream from here
                 noise.manual_seed(noise_seed(config.seed) + episode)
-        truncate_log(run.log, episode)
+        found.restore_log(run.log, episode)
     else:
         obs = sim.reset(seed=world_seeds)
         run.start_fresh()
@@ -295,5 +322,6 @@ def train(config: TrainConfig, resume: bool = False, stop_at_episode: int | None
     finally:
         log.close()
     if episode >= config.episodes:
+        fault_point("summary")
         run.write_summary(summary)
     return summary

@@ -4,6 +4,7 @@ episode accounting, seeds, and the grid driving a trainer other than MADDPG in w
 from __future__ import annotations
 
 import gzip
+import hashlib
 import json
 import subprocess
 import sys
@@ -83,13 +84,24 @@ def test_episode_log_truncate_and_pack(tmp_path):
 def test_checkpoint_files(tmp_path):
     run = RunDir(tmp_path).create()
     state = {"config": {"seed": 0}, "episode": 2, "complete": False, "summary": {}, "t": torch.arange(3)}
-    ckpt.save_checkpoint(run, state, arrays={"obs": np.ones((2, 3), np.float32)})
-    assert run.buffer.exists()
+    folder = ckpt.save_checkpoint(run, state, arrays={"obs": np.ones((2, 3), np.float32)})
+    assert folder == tmp_path / "ckpt-000002" == run.checkpoint
+    assert (tmp_path / "CURRENT").read_text() == "ckpt-000002\n"
+    assert sorted(p.name for p in folder.iterdir()) == ["buffer.npz", "manifest.json", "state.pt"]
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["episode"] == 2 and manifest["format"] == ckpt.MANIFEST_FORMAT
+    for name in ("state.pt", "buffer.npz"):  # sizes and digests of the bytes on disk
+        data = (folder / name).read_bytes()
+        assert manifest["parts"][name] == {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
     got = ckpt.load_checkpoint(tmp_path)
     assert got["format"] == ckpt.FORMAT and torch.equal(got["t"], torch.arange(3))
-    np.testing.assert_array_equal(ckpt.load_arrays(run.buffer)["obs"], np.ones((2, 3)))
-    ckpt.save_checkpoint(run, {**state, "complete": True})  # a finished run drops its buffer
-    assert not run.buffer.exists()
+    arrays = ckpt.load_checkpoint_arrays(tmp_path)
+    assert arrays is not None
+    np.testing.assert_array_equal(arrays["obs"], np.ones((2, 3)))
+    # a finished run drops its buffer; the same episode again gets a folder of its own, the old one goes
+    again = ckpt.save_checkpoint(run, {**state, "complete": True})
+    assert again.name == "ckpt-000002.1" and not folder.exists() and run.checkpoint == again
+    assert ckpt.load_checkpoint_arrays(tmp_path) is None and ckpt.load_checkpoint(again)["complete"]
     torch.save({"weights": torch.zeros(1)}, tmp_path / "other.pt")
     with pytest.raises(ValueError, match="format"):
         ckpt.load_checkpoint(tmp_path / "other.pt")

@@ -3,8 +3,9 @@
 | module                                       | concern                                                         |
 |----------------------------------------------|-----------------------------------------------------------------|
 | :mod:`~fa_maddpg.common.interface`           | :class:`Trainer` and :class:`RunConfig`: what the machinery needs of a trainer |
-| :mod:`~fa_maddpg.common.run_dir`             | the run folder (config.json, log.jsonl, checkpoint.pt ...) and the grid layout |
-| :mod:`~fa_maddpg.common.checkpoint`          | atomic files; checkpoints read with ``weights_only=True``; simulator state |
+| :mod:`~fa_maddpg.common.run_dir`             | the run folder (config.json, log.jsonl, ckpt-*/ ...), its lock, its cleanup, the grid layout |
+| :mod:`~fa_maddpg.common.checkpoint`          | atomic files; crash-safe checkpoint folders with a verified manifest; simulator state |
+| :mod:`~fa_maddpg.common.faults`              | the fault-injection test hook (``FA_MADDPG_FAULT``)              |
 | :mod:`~fa_maddpg.common.logs`                | the per-episode JSON Lines log: append, sync, cut back on resume, pack |
 | :mod:`~fa_maddpg.common.episodes`            | running-episode accumulators and the log record of an episode    |
 | :mod:`~fa_maddpg.common.seeding`             | the independent seed streams of a run                            |

@@ -106,12 +106,12 @@ def run_grid(
 def pack_run(d: str | os.PathLike[str], trainer: Trainer[Any], digits: int = 3) -> None:
     """Small committable copies of a finished run: ``policy.npz`` and ``log.jsonl.gz``.
 
-    The packed log keeps :data:`PACKED_FIELDS`, floats rounded to ``digits`` decimals; ``checkpoint.pt``
+    The packed log keeps :data:`PACKED_FIELDS`, floats rounded to ``digits`` decimals; the checkpoint
     and ``log.jsonl`` stay (the results directory's ``.gitignore`` keeps them out of version control).
     A run without a checkpoint or a log is left as it is.
     """
     run = RunDir(d)
-    if not run.checkpoint.exists() or not run.log.exists():
+    if not run.can_resume() or not run.log.exists():
         return
     trainer.export_policy(run.path)
     pack_log(run.log, PACKED_FIELDS, digits, dest=run.packed_log)

@@ -17,6 +17,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from fa_maddpg.common.faults import fault_point
+from fa_maddpg.common.run_dir import RunFolderError
 from odg_env.io import atomic_path, write_text_atomic
 
 
@@ -34,6 +36,7 @@ class EpisodeLog:
     def write(self, record: dict[str, Any]) -> None:
         """Append one record as one line."""
         self._file.write(json.dumps(record) + "\n")
+        fault_point("log")
 
     def flush(self) -> None:
         self._file.flush()
@@ -58,28 +61,62 @@ class EpisodeLog:
 def truncate_log(path: str | os.PathLike[str], keep: int) -> None:
     """Keep the first ``keep`` episode lines of a log (those covered by the checkpoint), atomically.
 
+    Each kept line must be the JSON record of its episode (``"episode": i`` on line ``i``).
+
     Raises:
-        ValueError: if the log is missing or shorter than ``keep`` lines.
+        RunFolderError: (a ``ValueError``) if the log is missing, shorter than ``keep`` lines, or garbled
+            in them.
     """
     p = Path(path)
     if not p.exists():
         if keep:
-            raise ValueError(f"checkpoint covers {keep} episodes but {p} is missing")
+            raise RunFolderError(f"checkpoint covers {keep} episodes but {p} is missing")
         return
-    lines = p.read_text(encoding="utf-8").splitlines()
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as err:
+        raise RunFolderError(f"{p}: not UTF-8 text ({err})") from None
     if len(lines) < keep:
-        raise ValueError(f"{p} has {len(lines)} episodes, the checkpoint covers {keep}")
+        raise RunFolderError(f"{p} has {len(lines)} episodes, the checkpoint covers {keep}")
+    for i, line in enumerate(lines[:keep], 1):
+        rec = _parse(line, p, i)
+        if rec.get("episode") != i:
+            raise RunFolderError(
+                f"{p}:{i}: expected the record of episode {i}, got episode {rec.get('episode')!r}"
+            )
     write_text_atomic(p, "".join(line + "\n" for line in lines[:keep]))
 
 
+def _parse(line: str, path: Path, lineno: int) -> dict[str, Any]:
+    try:
+        rec = json.loads(line)
+    except json.JSONDecodeError as err:
+        raise RunFolderError(f"{path}:{lineno}: not a JSON record ({err.msg})") from None
+    if not isinstance(rec, dict):
+        raise RunFolderError(f"{path}:{lineno}: not a JSON object")
+    return rec
+
+
 def read_log(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Episode records of ``log.jsonl`` (or of its packed copy ``log.jsonl.gz`` when the log is missing)."""
+    """Episode records of ``log.jsonl`` (or of its packed copy ``log.jsonl.gz`` when the log is missing).
+
+    Raises:
+        RunFolderError: (a ``ValueError``) naming the file and line of a record that is not a JSON object.
+    """
     p = Path(path)
     if not p.exists() and p.with_name(p.name + ".gz").exists():
-        with gzip.open(p.with_name(p.name + ".gz"), "rt", encoding="utf-8") as f:
-            return [json.loads(line) for line in f if line.strip()]
-    with open(p, encoding="utf-8") as f:
-        return [json.loads(line) for line in f if line.strip()]
+        p = p.with_name(p.name + ".gz")
+        try:
+            with gzip.open(p, "rt", encoding="utf-8") as f:
+                lines = f.read().splitlines()
+        except (OSError, EOFError, UnicodeDecodeError) as err:
+            raise RunFolderError(f"{p}: not a readable gzip text file ({err})") from None
+    else:
+        try:
+            lines = p.read_text(encoding="utf-8").splitlines()
+        except UnicodeDecodeError as err:
+            raise RunFolderError(f"{p}: not UTF-8 text ({err})") from None
+    return [_parse(line, p, i) for i, line in enumerate(lines, 1) if line.strip()]
 
 
 def has_log(d: str | os.PathLike[str]) -> bool:
