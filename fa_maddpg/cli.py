@@ -222,9 +222,6 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from fa_maddpg.common.plots import plot_all
-    from fa_maddpg.common.run_dir import RunDir
-
     root = Path(args.root)
     if not root.is_dir():
         raise _fail(f"no such folder: {args.root}")
@@ -238,12 +235,16 @@ def cmd_plot(args: argparse.Namespace) -> int:
             key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
         except ValueError as err:
             raise _fail(f"{RunDir(root).config}: {err}") from None
+        from fa_maddpg.common.plots import plot_all
+
         with tempfile.TemporaryDirectory() as tmp:
             link = Path(tmp) / key
             link.parent.mkdir(parents=True)
             link.symlink_to(root.resolve())
             paths = plot_all(tmp, out)
     else:
+        from fa_maddpg.common.plots import plot_all
+
         paths = plot_all(root, out)
     for p in paths:
         print(p)
@@ -260,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train one run")
     _add_config_flags(t)
-    t.add_argument("--resume", action="store_true", help="continue from out_dir/checkpoint.pt")
+    t.add_argument("--resume", action="store_true", help="continue from the checkpoint in out_dir")
     t.add_argument("--evaluate", action="store_true", help="run the execution evaluation afterwards")
 
     e = sub.add_parser("evaluate", help="execution evaluation of a trained run (writes eval.json)")

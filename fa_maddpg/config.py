@@ -98,7 +98,7 @@ class TrainConfig:
             GPU ``device``, only the networks and the updates there. ``"auto"`` (default): ``"numpy"``
             on ``"cpu"``, ``"torch"`` elsewhere.
         torch_threads: ``torch.set_num_threads`` for the run.
-        out_dir: Run directory (config.json, log.jsonl, checkpoint.pt, eval.json).
+        out_dir: Run directory (config.json, log.jsonl, the checkpoint, eval.json).
         progress: Show a tqdm progress bar.
     """
 

@@ -7,7 +7,7 @@ writes the Figure 4, 6 and 7 analogues, ``summary.json`` and a ``REPRODUCTION.md
 Table 3 (mean and 95% percentile-bootstrap confidence interval over seeds) beside the paper's.
 
 Each run lives in ``<out>/runs/<scenario>/<algorithm>/seed<k>/`` (config.json, log.jsonl,
-checkpoint.pt, summary.json, eval.json, all written atomically). A run whose ``eval.json`` exists is
+the checkpoint folder, summary.json, eval.json, all written atomically). A run whose ``eval.json`` exists is
 skipped, and an interrupted run resumes from its last checkpoint, so the whole experiment is resumable
 by running the same command again. Runs are scheduled seed by seed, so that a partial experiment covers
 every scenario and algorithm.

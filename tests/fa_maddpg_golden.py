@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from fa_maddpg.common.checkpoint import load_checkpoint
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.train import train
 from fa_maddpg.trainer import evaluate_run
@@ -82,7 +83,7 @@ def run_case(out: Path, fields: dict[str, Any], interrupt_at: int | None) -> dic
 
 
 def _digest(out: Path, ev: dict[str, Any]) -> dict[str, Any]:
-    state = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=True)
+    state = load_checkpoint(out)  # (verified against its manifest)
     weights = hashlib.sha256()
     _hash_tree(weights, state["learner"])
     ev_core = {k: v for k, v in ev.items() if k != "wall_s"}

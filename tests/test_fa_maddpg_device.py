@@ -20,7 +20,6 @@ from fa_maddpg.buffer import DeviceReplayBuffer, ReplayBuffer, insert_step, stor
 from fa_maddpg.cli import main
 from fa_maddpg.common import checkpoint as ckpt
 from fa_maddpg.common.episodes import EpisodeStats
-from fa_maddpg.common.run_dir import BUFFER
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.policy import export_policy, load_policy
 from fa_maddpg.train import check_device, make_learner, train
@@ -116,11 +115,12 @@ def test_device_loop_with_noise_is_deterministic_and_resumes_exactly(tmp_path: P
     part = tiny(tmp_path, "part", sim_backend="torch", num_envs=2)
     train(part, stop_at_episode=7)
     state = ckpt.load_checkpoint(part.out_dir)
-    assert not state["complete"] and state["episode"] >= 7 and (Path(part.out_dir) / BUFFER).exists()
+    assert not state["complete"] and state["episode"] >= 7
+    assert ckpt.load_checkpoint_arrays(part.out_dir) is not None
     train(part, resume=True)
     assert read_log(part) == read_log(a)
     assert_same_weights(part, a)
-    assert not (Path(part.out_dir) / BUFFER).exists()
+    assert ckpt.load_checkpoint_arrays(part.out_dir) is None
 
 
 def test_a_run_moves_between_the_numpy_and_the_device_loop_on_resume(tmp_path: Path) -> None:
@@ -139,7 +139,7 @@ def test_a_run_moves_between_the_numpy_and_the_device_loop_on_resume(tmp_path: P
 def test_device_run_checkpoint_exports_and_evaluates(tmp_path: Path) -> None:
     cfg = tiny(tmp_path, sim_backend="torch", algorithm="masked")
     train(cfg)
-    raw = torch.load(Path(cfg.out_dir) / "checkpoint.pt", map_location="cpu", weights_only=True)
+    raw = torch.load(ckpt.open_checkpoint(cfg.out_dir).state_file, map_location="cpu", weights_only=True)
     assert raw["complete"] and all(t.device.type == "cpu" for t in raw["learner"]["actors"].values())
     policy = load_policy(cfg.out_dir, team="attacker")
     assert policy.act(np.zeros((2, 3, 14), np.float32)).shape == (2, 3, 2)
@@ -298,7 +298,7 @@ def test_cuda_loop_trains_checkpoints_on_the_host_and_resumes(tmp_path: Path) ->
     assert full.loop_backend == "torch"
     summary = train(full)
     assert summary["episodes"] == 12 and summary["updates"] > 0
-    raw = torch.load(Path(full.out_dir) / "checkpoint.pt", map_location="cpu", weights_only=True)
+    raw = torch.load(ckpt.open_checkpoint(full.out_dir).state_file, map_location="cpu", weights_only=True)
     assert raw["noise_rng"]["device"] == "cuda"
     assert all(t.device.type == "cpu" for t in raw["learner"]["actors"].values())
     part = tiny(tmp_path, "part", device="cuda", num_envs=4)

@@ -12,7 +12,7 @@ import torch
 
 from fa_maddpg.common import checkpoint as ckpt
 from fa_maddpg.common.evaluation import evaluate, mean_ci
-from fa_maddpg.common.run_dir import BUFFER, CHECKPOINT
+from fa_maddpg.common.run_dir import BUFFER
 from fa_maddpg.common.seeding import seeds
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.maddpg import MADDPG
@@ -71,7 +71,11 @@ def test_training_writes_a_complete_run(tmp_path, algorithm):
             assert r["crashes"] == 0  # trained in "continue" mode
     state = ckpt.load_checkpoint(cfg.out_dir)
     assert state["complete"] and state["episode"] == 12
-    assert not (tmp_path / "run" / BUFFER).exists()  # a finished run drops its buffer
+    assert ckpt.load_checkpoint_arrays(cfg.out_dir) is None  # a finished run drops its buffer
+    assert sorted(p.name for p in (tmp_path / "run" / "ckpt-000012").iterdir()) == [
+        "manifest.json",
+        "state.pt",
+    ]
     assert json.loads((tmp_path / "run" / "config.json").read_text()) == cfg.to_dict()
 
 
@@ -82,7 +86,7 @@ def test_resume_equals_uninterrupted(tmp_path):
     train(part, stop_at_episode=7)  # an interruption: checkpoint at 4 (periodic) and 7 (on stop)
     state = ckpt.load_checkpoint(part.out_dir)
     assert not state["complete"] and state["episode"] == 7
-    assert (tmp_path / "part" / BUFFER).exists()
+    assert (ckpt.open_checkpoint(part.out_dir).path / BUFFER).exists()
     with open(f"{part.out_dir}/log.jsonl", "a") as f:  # episodes logged after the last checkpoint
         f.write(json.dumps({"episode": 8, "reward": 0.0}) + "\n")
     train(part, resume=True)
@@ -125,7 +129,8 @@ def test_fa_training_buffer_holds_no_post_crash_data(tmp_path):
     """The real training loop with an unreachable sentinel: stored x never holds it, x' only when done."""
     cfg = tiny(tmp_path, episodes=40, env={"sentinel": [-99.0, -99.0], "agent_radius": 0.12})
     train(cfg, stop_at_episode=30)
-    buf = ckpt.load_arrays(tmp_path / "run" / BUFFER)
+    buf = ckpt.load_checkpoint_arrays(tmp_path / "run")
+    assert buf is not None
     log = read_log(cfg)
     assert sum(r["crashes"] for r in log) > 0
     assert len(buf["obs"]) < sum(r["length"] for r in log)  # post-crash steps were not stored
@@ -143,14 +148,16 @@ def test_strict_fa_training_drops_crash_transitions(tmp_path):
         env={"sentinel": [-99.0, -99.0], "agent_radius": 0.12},
     )
     train(cfg, stop_at_episode=30)
-    buf = ckpt.load_arrays(tmp_path / "run" / BUFFER)
+    buf = ckpt.load_checkpoint_arrays(tmp_path / "run")
+    assert buf is not None
     assert not (buf["next_obs"] == -99.0).any() and buf["next_alive"].all()
 
 
 def test_checkpoint_round_trip_and_policy_export(tmp_path):
     cfg = tiny(tmp_path, episodes=8)
     train(cfg)
-    state = torch.load(tmp_path / "run" / CHECKPOINT, weights_only=True)  # loads safely
+    state_file = ckpt.open_checkpoint(cfg.out_dir).state_file
+    state = torch.load(state_file, weights_only=True)  # loads safely
     assert set(state["learner"]) == {
         "actors",
         "critics",
@@ -173,7 +180,7 @@ def test_checkpoint_round_trip_and_policy_export(tmp_path):
         d.act(obs)
     small = export_policy(cfg.out_dir, tmp_path / "policy.npz")  # actors only, for committing and sharing
     np.testing.assert_array_equal(load_policy(small, "attacker").act(obs[:, 3:]), a.act(obs[:, 3:]))
-    assert small.stat().st_size < (tmp_path / "run" / CHECKPOINT).stat().st_size / 3
+    assert small.stat().st_size < state_file.stat().st_size / 3
     with pytest.raises(ValueError, match="team"):
         load_policy(cfg.out_dir, "referee")
     with pytest.raises(FileNotFoundError):

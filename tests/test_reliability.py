@@ -5,7 +5,8 @@ The property-based fuzz draws configs, seeds, actions and command lines, hostile
 asserts that every entry point either works, with finite outputs, or refuses with a ``ValueError`` or
 ``TypeError`` (one ``odg-env: error: ...`` line and exit status 2 on the command line). The default
 suite runs a few hundred inputs; ``pytest -m slow`` runs thousands more, on the torch float32 backend
-too.
+too. The ``fa-maddpg`` command lines are fuzzed with cheap inputs only (whatever may succeed trains one
+episode).
 """
 
 from __future__ import annotations
@@ -269,12 +270,12 @@ def command_lines(draw: Any, tmp: Path) -> list[str]:
     return argv
 
 
-def check_cli(argv: list[str], one_line: bool = True) -> str:
+def check_cli(argv: list[str], one_line: bool = True, main: Any = None, prog: str = "odg-env") -> str:
     """``"ok"`` (exit 0), ``"clear"`` (exit 2 with an error line), or ``"unclear"``."""
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         try:
-            code = cli_main(argv)
+            code = (main or cli_main)(argv)
         except SystemExit as stop:
             code = stop.code  # type: ignore[assignment]
         except Exception:
@@ -283,10 +284,71 @@ def check_cli(argv: list[str], one_line: bool = True) -> str:
     if code == 0:
         return "ok"
     if code == 2 and lines and "error:" in lines[-1] and "Traceback" not in err.getvalue():
-        if one_line and (len(lines) != 1 or not lines[0].startswith("odg-env: error: ")):
+        if one_line and (len(lines) != 1 or not lines[0].startswith(f"{prog}: error: ")):
             return "unclear"
         return "clear"
     return "unclear"
+
+
+@st.composite
+def fa_command_lines(draw: Any, tmp: Path) -> list[str]:
+    """``fa-maddpg`` command lines; cheap ones only: whatever may succeed trains or plots for seconds."""
+    command = draw(st.sampled_from(["train", "evaluate", "reproduce", "plot", "bogus", "-h"]))
+    if command == "-h":
+        return [draw(st.sampled_from(["train", "evaluate", "reproduce", "plot"])), "-h"]
+    small = ["-1", "0", "1", "x", "1.5", "nan", ""]
+    paths = [
+        str(tmp / "missing"),
+        str(tmp / "f"),
+        str(tmp / "f" / "x"),
+        str(tmp / "bad"),
+        str(tmp / "evil"),
+        "",
+    ]
+    values: dict[str, list[str]] = {
+        "--episodes": small, "--steps": small, "--workers": small, "--num-envs": small, "--eval-steps": small,
+        "--seed": FLAG_VALUES, "--seeds": FLAG_VALUES, "--lr-actor": FLAG_VALUES, "--tau": FLAG_VALUES,
+        "--gamma": FLAG_VALUES, "--scenario": ["9v9", "3v4", "../x", ""], "--scenarios": ["9v9", "3v3", "../x"],
+        "--algorithm": ["maddpg", "nope"], "--algorithms": ["maddpg", "nope"], "--device": ["cpu", "cuda", "x"],
+        "--sim-backend": ["numpy", "jax"], "--env": ["x", "max_cycles=5", "bogus=1", "agent_radius=nan"],
+        "--set": ["bogus=1", "lr_actor=-1", "out_dir=/x", "tau=0.5", "x"],
+        "--crash-mode": ["freeze", "x"], "--out": paths, "--out-dir": paths,
+    }  # fmt: skip
+    flags = {
+        "train": ["--episodes", "--seed", "--scenario", "--algorithm", "--lr-actor", "--tau", "--gamma",
+                  "--device", "--sim-backend", "--env", "--resume", "--out-dir"],
+        "evaluate": ["--steps", "--seed", "--crash-mode", "--no-write"],
+        "reproduce": ["--scenarios", "--algorithms", "--seeds", "--episodes", "--workers", "--eval-steps",
+                      "--num-envs", "--set"],
+        "plot": ["--out"],
+        "bogus": ["--episodes"],
+    }[command]  # fmt: skip
+    argv = [command]
+    if command in ("evaluate", "plot"):
+        argv.append(draw(st.sampled_from(paths)))
+    for flag in draw(st.lists(st.sampled_from(flags), max_size=3, unique=True)):
+        argv += [flag] if flag in ("--resume", "--no-write") else [flag, draw(st.sampled_from(values[flag]))]
+    if command == "train":  # at most a few episodes, in the fuzz's folder
+        if "--episodes" not in argv:
+            argv += ["--episodes", "1"]
+        if "--out-dir" not in argv:
+            argv += ["--out-dir", str(tmp / "run")]
+        argv.append("--no-progress")
+    if command == "reproduce":  # never a grid: the output folder is a file (checked after the flags)
+        argv += ["--out", str(tmp / "f")]
+    return argv
+
+
+def fa_maddpg_fuzz_dir(tmp: Path) -> Path:
+    """The fuzz's folder: a file, a run with a garbled checkpoint, a run naming paths outside itself."""
+    (tmp / "f").write_text("a file")
+    for name, cfg in (("bad", {"scenario": "3v3", "algorithm": "maddpg", "seed": 0}),
+                      ("evil", {"scenario": "../../..", "algorithm": "x", "seed": 0})):  # fmt: skip
+        (tmp / name).mkdir()
+        (tmp / name / "config.json").write_text(__import__("json").dumps(cfg))
+        (tmp / name / "log.jsonl").write_text('{"episode": 1, "reward": 0.0}\n{"epi')
+        (tmp / name / "CURRENT").write_text("../../x\n")
+    return tmp
 
 
 # ---------------------------------------------------------------- the fuzz
@@ -336,6 +398,23 @@ def test_fuzz_command_lines(tmp_path_factory):
     run()
 
 
+def test_fuzz_fa_maddpg_command_lines(tmp_path_factory):
+    pytest.importorskip("torch")
+    from fa_maddpg.cli import main
+
+    tmp = tmp_path_factory.mktemp("fa_cli") / "work"
+    tmp.mkdir()
+    fa_maddpg_fuzz_dir(tmp)
+
+    @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(argv=fa_command_lines(tmp))
+    def run(argv):
+        assert check_cli(argv, main=main, prog="fa-maddpg") in OK, argv
+
+    run()
+    assert sorted(p.name for p in tmp.parent.iterdir()) == [tmp.name]  # nothing written beside it
+
+
 @pytest.mark.slow
 def test_fuzz_long_run(tmp_path_factory):
     """Thousands of inputs per entry point, the torch float32 backend included."""
@@ -352,6 +431,15 @@ def test_fuzz_long_run(tmp_path_factory):
         given(argv=command_lines(tmp))(lambda argv: _assert(check_cli(argv))),
     ):
         SLOW(test)()
+    from fa_maddpg.cli import main
+
+    fa_tmp = tmp / "fa"
+    fa_tmp.mkdir()
+    fa_maddpg_fuzz_dir(fa_tmp)
+    fa = given(argv=fa_command_lines(fa_tmp))(
+        lambda argv: _assert(check_cli(argv, main=main, prog="fa-maddpg"))
+    )
+    settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))(fa)()
 
 
 def _assert(category: str) -> None:
