@@ -356,14 +356,15 @@ def test_fa_maddpg_mistakes_are_one_error_line_and_status_2(
 
 
 def test_unwritable_out_dir_is_one_error_line(tmp_path: Path, capsys: Any) -> None:
-    if os.geteuid() == 0:
-        pytest.skip("root writes anywhere")
     locked = tmp_path / "ro"
     locked.mkdir(mode=0o500)
+    # root may write into any folder of ours; nobody can make a folder in /proc.
+    target = Path("/proc") / f"odg-{os.getpid()}" / "run" if os.geteuid() == 0 else locked / "run"
     try:
         with pytest.raises(SystemExit) as stop:
-            main(["train", "--episodes", "1", "--out-dir", str(locked / "run")])
+            main(["train", "--episodes", "1", "--out-dir", str(target)])
         err = capsys.readouterr().err
-        assert stop.value.code == 2 and "not writable" in err and len(err.splitlines()) == 1, err
+        assert stop.value.code == 2 and len(err.splitlines()) == 1, err
+        assert err.startswith("fa-maddpg: error: ") and str(target.parent) in err, err
     finally:
         locked.chmod(0o700)
