@@ -28,8 +28,8 @@ TRIALS = (20, 100, 1000)
 MC_SE = float(np.sqrt(NOMINAL * (1 - NOMINAL) / EXPERIMENTS))
 
 
-def _coverage(interval, p: float, n: int, rng: np.random.Generator) -> float:
-    k = rng.binomial(n, p, size=EXPERIMENTS)
+def _coverage(interval, p: float, n: int, rng: np.random.Generator, experiments: int = EXPERIMENTS) -> float:
+    k = rng.binomial(n, p, size=experiments)
     distinct, index = np.unique(k, return_inverse=True)
     low, high = interval(distinct, n)
     return float(np.mean(((low <= p) & (p <= high))[index]))
@@ -67,6 +67,30 @@ def test_percentile_bootstrap_undercovers_near_the_edges():
     assert _coverage(boot, 0.95, n, rng) < 0.8
     assert _coverage(boot, 0.5, n, rng) > 0.9  # in the middle it is fine
     assert _coverage(wilson_interval, 0.01, n, rng) > 0.95
+
+
+def _exact_coverage(interval, n: int, rates: np.ndarray) -> np.ndarray:
+    """P(low <= p <= high) for X ~ Bin(n, p): a sum of binomial probabilities, no simulation."""
+    from math import lgamma
+
+    k = np.arange(n + 1)
+    log_comb = np.array([lgamma(n + 1) - lgamma(i + 1) - lgamma(n - i + 1) for i in k])
+    pmf = np.exp(log_comb + k * np.log(rates[:, None]) + (n - k) * np.log1p(-rates[:, None]))
+    low, high = interval(k, n)
+    return (pmf * ((low <= rates[:, None]) & (rates[:, None] <= high))).sum(axis=1)
+
+
+@pytest.mark.parametrize("n", [20, 100])
+def test_exact_coverage_over_a_fine_grid_of_rates(n):
+    rates = np.linspace(0.0005, 0.9995, 1999)
+    cp = _exact_coverage(clopper_pearson_interval, n, rates)
+    assert cp.min() >= NOMINAL - 1e-9  # the defining property (measured min 0.958 and 0.950)
+    wilson = _exact_coverage(wilson_interval, n, rates)
+    # Wilson is right on average but dips in a narrow band near the edges (p about 0.2 / n):
+    # measured min 0.843 (n = 20, p = 0.0085) and 0.861 (n = 100); mean 0.953 and 0.951.
+    assert abs(wilson.mean() - NOMINAL) < 0.01
+    assert 0.8 < wilson.min() < 0.9
+    assert np.mean(wilson < 0.93) < 0.08
 
 
 def test_interval_edges_have_closed_forms():
@@ -538,3 +562,23 @@ def test_bradley_terry_interval_coverage_by_simulation():
     coverage = covered / leagues
     # measured 0.90 to 0.97 per player (percentile bootstrap; the anchor's is lowered by the prior)
     assert coverage.min() >= 0.85 and coverage.mean() >= 0.92, coverage
+
+
+@pytest.mark.slow
+def test_interval_coverage_with_more_experiments_and_the_bootstrap_grid():
+    """20,000 experiments per cell: tighter tolerances; the percentile bootstrap on the n <= 100 grid."""
+    rng = np.random.default_rng(99)
+    many = 20_000
+    se = float(np.sqrt(NOMINAL * (1 - NOMINAL) / many))
+    for n in TRIALS:
+        for p in RATES:
+            assert _coverage(clopper_pearson_interval, p, n, rng, many) >= NOMINAL - 3 * se, (p, n)
+            assert _coverage(wilson_interval, p, n, rng, many) >= NOMINAL - 0.04, (p, n)
+
+    def boot(ks, n):
+        bounds = [bootstrap_ci(np.r_[np.ones(k), np.zeros(n - k)], reps=1000, seed=int(k)) for k in ks]
+        return np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+    # measured: 0.18 (n=20, p=0.01), 0.63 (n=20, p=0.05), 0.61 (n=100, p=0.01)
+    assert _coverage(boot, 0.01, 100, rng) < 0.75
+    assert _coverage(boot, 0.99, 100, rng) < 0.75

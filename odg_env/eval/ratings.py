@@ -155,12 +155,20 @@ def _fit(
 
     current = objective(s)
     eye = np.eye(num)
+    # where each cell's Hessian weight goes, in a flat (reps, num, num) array: +w at (i, i) and (j, j),
+    # -w at (i, j) and (j, i)
+    signs = np.array([1.0, 1.0, -1.0, -1.0])
+    cell_slots = np.stack([i * num + i, j * num + j, i * num + j, j * num + i])
+    flat = (np.arange(reps)[:, None, None] * num * num + cell_slots[None, :, :]).ravel()
     for _ in range(100):
         d = s @ inc.T
         p = 1.0 / (1.0 + np.exp(-d))
         grad = (wins - games * p) @ inc - precision * s
         weight = games * p * (1.0 - p)
-        hess = np.einsum("rc,ck,cl->rkl", weight, inc, inc) + precision * eye
+        # the Hessian of the likelihood is a weighted graph Laplacian: scatter each cell's weight
+        values = (weight[:, None, :] * signs[None, :, None]).ravel()
+        laplacian = np.bincount(flat, weights=values, minlength=reps * num * num).reshape(reps, num, num)
+        hess = laplacian + precision * eye
         step = np.linalg.solve(hess, grad[:, :, None])[:, :, 0]
         scale = np.ones(reps)
         for _halving in range(40):

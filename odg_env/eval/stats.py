@@ -14,7 +14,9 @@ ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.
   coverage; its coverage oscillates with ``p`` and dips where ``n p`` is small. On the tests' grid
   (p in {0, 0.01, 0.05, 0.5, 0.95, 1}, n in {20, 100, 1000}) its exact coverage (a sum of binomial
   probabilities) is 0.921 to 1.0, the lowest at n = 100, p = 0.01 and 0.925 at n = 20, p = 0.05
-  (simulated with 2,000 experiments: 0.914 to 1.0).
+  (simulated with 2,000 experiments: 0.914 to 1.0). On a fine grid of p it averages 0.95 but dips
+  to 0.84 (n = 20) and 0.86 (n = 100) in a narrow band near p = 0.2 / n and 1 - 0.2 / n: for claims
+  about cells near 0% or 100% with few episodes, prefer Clopper-Pearson.
 - :func:`clopper_pearson_interval`: the exact (beta-quantile) interval; coverage at least nominal
   for every ``p`` and ``n`` (exact coverage on the grid 0.954 to 1.0; simulated 0.946 to 1.0), at the
   price of width. Use it where a claim must
