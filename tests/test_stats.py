@@ -582,3 +582,35 @@ def test_interval_coverage_with_more_experiments_and_the_bootstrap_grid():
     # measured: 0.18 (n=20, p=0.01), 0.63 (n=20, p=0.05), 0.61 (n=100, p=0.01)
     assert _coverage(boot, 0.01, 100, rng) < 0.75
     assert _coverage(boot, 0.99, 100, rng) < 0.75
+
+
+def test_nash_averaging_returns_equilibria_of_maximum_entropy_on_degenerate_games():
+    """Win/draw/loss matrices have many equilibria: ours must be one, with the largest entropy."""
+    optimize = pytest.importorskip("scipy.optimize")
+    rng = np.random.default_rng(21)
+
+    def entropy(p):
+        p = p[p > 0]
+        return float(-(p * np.log(p)).sum())
+
+    for _ in range(6):
+        rows, cols = rng.integers(2, 7, size=2)
+        a = rng.choice([0.0, 0.5, 1.0], size=(rows, cols))
+        r = nash_averaging(a)
+        p = np.array(list(r.row_mixture.values()))
+        q = np.array(list(r.col_mixture.values()))
+        assert p.sum() == pytest.approx(1.0) and q.sum() == pytest.approx(1.0)
+        assert (a.T @ p).min() >= r.value - 1e-7 and (a @ q).max() <= r.value + 1e-7
+        # other equilibria of the defenders: vertices of their equilibrium polytope (random objectives)
+        for _ in range(5):
+            vertex = optimize.linprog(
+                rng.normal(size=rows),
+                A_ub=-a.T,
+                b_ub=np.full(cols, -r.value + 1e-9),
+                A_eq=np.ones((1, rows)),
+                b_eq=[1.0],
+                bounds=[(0, 1)] * rows,
+                method="highs",
+            ).x
+            for other in (vertex, (vertex + p) / 2):
+                assert entropy(other) <= entropy(p) + 1e-6
