@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from odg_env.eval.ratings import bradley_terry, nash_averaging
+from odg_env.eval.ratings import alpha_rank, bradley_terry, nash_averaging
 from odg_env.eval.stats import (
     aggregate_seeds,
     bootstrap_ci,
@@ -614,3 +614,27 @@ def test_nash_averaging_returns_equilibria_of_maximum_entropy_on_degenerate_game
             ).x
             for other in (vertex, (vertex + p) / 2):
                 assert entropy(other) <= entropy(p) + 1e-6
+
+
+# ---------------------------------------------------------------------------------------------------------
+# alpha-Rank
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_alpha_rank_on_textbook_games():
+    r = alpha_rank(RPS)
+    np.testing.assert_allclose(list(r.row_mass.values()), [1 / 3] * 3, atol=1e-9)
+    np.testing.assert_allclose(list(r.col_mass.values()), [1 / 3] * 3, atol=1e-9)
+    # a pure saddle point absorbs all mass
+    saddle = alpha_rank(np.array([[0.2, 0.6], [0.4, 0.9]]))
+    assert saddle.row_mass["d1"] == pytest.approx(1.0) and saddle.col_mass["a0"] == pytest.approx(1.0)
+    # a defender worse than every other against every attacker is (almost) never the resident
+    worst = np.vstack([MIXED, MIXED.min(axis=0) - 0.1])
+    assert alpha_rank(worst).row_mass["d3"] < 1e-6
+    # masses are distributions, and a 1 x 1 game is trivial
+    assert sum(alpha_rank(MIXED).row_mass.values()) == pytest.approx(1.0)
+    assert alpha_rank([[0.3]]).row_mass == {"d0": 1.0}
+    with pytest.raises(ValueError, match="population"):
+        alpha_rank(RPS, population=1)
+    with pytest.raises(ValueError, match="alpha"):
+        alpha_rank(RPS, alpha=0.0)

@@ -15,9 +15,16 @@ rows) against attacker team ``j`` (the columns). Two summaries of it live here:
   payoff. Its weakness: it measures only the worst case that the field can construct, and a small
   change of the matrix can change the support of the equilibrium.
 
-Both take numpy arrays and return small frozen dataclasses; numpy is the only dependency of
-:func:`bradley_terry`; :func:`nash_averaging` solves linear programs and a small convex problem with
-``scipy.optimize``, imported when it is called (scipy comes with the ``train`` extra).
+- :func:`alpha_rank`: the evolutionary alternative (Omidshafiei et al. 2019): each team's mass in
+  the stationary distribution of a two-population invasion process. Unique without an equilibrium
+  selection, but it depends on its ranking intensity ``alpha``, and unlike Nash averaging it can give
+  mass to a team that is dominated by some (not all) others.
+
+All take numpy arrays and return small frozen dataclasses; numpy is the only dependency of
+:func:`bradley_terry` and :func:`alpha_rank`; :func:`nash_averaging` solves linear programs and a small
+convex problem with ``scipy.optimize``, imported when it is called (scipy comes with the ``train``
+extra), because an exact solver for the equilibrium polytope's maximum-entropy point is not worth
+writing by hand.
 """
 
 from __future__ import annotations
@@ -506,4 +513,113 @@ def nash_averaging(
         row_payoff=dict(zip(rnames, row_payoff.tolist(), strict=True)),
         col_payoff=dict(zip(cnames, col_payoff.tolist(), strict=True)),
         tol=tol_,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# alpha-Rank
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AlphaRank:
+    """The result of :func:`alpha_rank`: each team's share of the stationary distribution.
+
+    Attributes:
+        row_mass: Each defender team's stationary mass (summed over the attackers' strategies).
+        col_mass: Each attacker team's stationary mass.
+        alpha: The ranking intensity used.
+        population: The population size used.
+    """
+
+    row_mass: dict[str, float]
+    col_mass: dict[str, float]
+    alpha: float
+    population: int
+
+
+def _fixation(delta: NDArray[np.float64], alpha: float, population: int) -> NDArray[np.float64]:
+    """Fixation probability of a mutant whose payoff exceeds the resident's by ``delta`` (Fermi rule).
+
+    ``(1 - exp(-alpha delta)) / (1 - exp(-population alpha delta))``, ``1 / population`` at ``delta = 0``,
+    written with ``expm1`` and without overflow for large ``alpha``.
+    """
+    x = alpha * delta
+    out = np.full(x.shape, 1.0 / population)
+    pos, neg = x > 0, x < 0
+    out[pos] = np.expm1(-x[pos]) / np.expm1(-population * x[pos])
+    xn = x[neg]
+    out[neg] = np.exp((population - 1) * xn) * np.expm1(xn) / np.expm1(population * xn)
+    return out
+
+
+def alpha_rank(
+    payoff: ArrayLike,
+    *,
+    row_names: Sequence[str] | None = None,
+    col_names: Sequence[str] | None = None,
+    total: float = 1.0,
+    alpha: float = 50.0,
+    population: int = 50,
+) -> AlphaRank:
+    """alpha-Rank of a defenders-by-attackers matrix (Omidshafiei et al. 2019), numpy only.
+
+    Two populations, defenders and attackers, each playing one team at a time; a mutant team takes
+    over its population with the Fermi fixation probability of its payoff advantage against the
+    other population's current team (``payoff`` for defenders, ``total - payoff`` for attackers),
+    ranking intensity ``alpha`` and population size ``population``. The teams' masses in the
+    stationary distribution of this Markov chain over (defender, attacker) pairs rank them: a team
+    that others keep invading gets little mass. Unlike Nash averaging it needs no equilibrium and is
+    unique for every ``alpha``; as ``alpha`` grows it concentrates on the sink strongly connected
+    components of the response graph. The stationary distribution is the solution of a linear system
+    (least squares), so very large ``alpha`` (sharp payoff differences times ``alpha`` above ~700)
+    underflows; with win rates in [0, 1] the default 50 is well inside.
+
+    Args:
+        payoff: Defenders' scores, shape ``(defenders, attackers)``.
+        row_names: Defender team names (``d0, d1, ...``).
+        col_names: Attacker team names (``a0, a1, ...``).
+        total: The defenders' and attackers' scores sum to it in every cell (1 for win rates).
+        alpha: Ranking intensity (> 0).
+        population: Population size (>= 2).
+    """
+    a = _matrix(payoff, "payoff")
+    rows, cols = a.shape
+    rnames = _names(row_names, rows, "d", "row_names")
+    cnames = _names(col_names, cols, "a", "col_names")
+    _real(total, "total")
+    alpha_ = _real(alpha, "alpha", positive=True)
+    if isinstance(population, bool) or not isinstance(population, numbers.Integral) or population < 2:
+        raise ValueError(f"population must be an int >= 2, got {population!r}")
+    pop = int(population)
+    states = rows * cols
+    if states == 1:
+        return AlphaRank({rnames[0]: 1.0}, {cnames[0]: 1.0}, alpha_, pop)
+    eta = 1.0 / max(1, (rows - 1) + (cols - 1))
+    trans = np.zeros((states, states))
+    ii, jj = np.divmod(np.arange(states), cols)
+    for s in range(states):
+        i, j = ii[s], jj[s]
+        if rows > 1:
+            others = np.delete(np.arange(rows), i)
+            # a defender mutant i' against attacker j: payoff a[i', j] against the resident's a[i, j]
+            trans[s, others * cols + j] = eta * _fixation(a[others, j] - a[i, j], alpha_, pop)
+        if cols > 1:
+            others = np.delete(np.arange(cols), j)
+            # an attacker mutant j' against defender i: the attackers' payoff is total - a
+            trans[s, i * cols + others] = eta * _fixation(a[i, j] - a[i, others], alpha_, pop)
+        trans[s, s] = 1.0 - trans[s].sum()
+    # stationary distribution: pi (T - I) = 0, sum(pi) = 1
+    system = np.vstack([(trans - np.eye(states)).T, np.ones((1, states))])
+    rhs = np.zeros(states + 1)
+    rhs[-1] = 1.0
+    pi = np.linalg.lstsq(system, rhs, rcond=None)[0]
+    pi = np.clip(pi, 0.0, None)
+    pi /= pi.sum()
+    grid = pi.reshape(rows, cols)
+    return AlphaRank(
+        row_mass=dict(zip(rnames, grid.sum(axis=1).tolist(), strict=True)),
+        col_mass=dict(zip(cnames, grid.sum(axis=0).tolist(), strict=True)),
+        alpha=alpha_,
+        population=pop,
     )

@@ -640,7 +640,7 @@ def aggregate_seeds(
     *,
     reps: int = 2000,
     confidence: float = 0.95,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
     gamma: float = 1.0,
 ) -> dict[str, IntervalEstimate]:
     """Aggregate a submission's training seeds as rliable recommends (Agarwal et al. 2021).
@@ -658,7 +658,7 @@ def aggregate_seeds(
             configurations), already normalised so that tasks are comparable.
         reps: Bootstrap resamples.
         confidence: Coverage of the intervals.
-        seed: Seed of the resampling generator.
+        seed: Seed (or generator) of the resampling.
         gamma: Threshold of the optimality gap (scores above it count as ``gamma``).
 
     Returns:
@@ -687,7 +687,7 @@ def aggregate_seeds(
         "median": lambda v: np.median(v.mean(axis=1), axis=1),
         "optimality_gap": lambda v: g - np.minimum(v, g).mean(axis=(1, 2)),
     }
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     boot = np.concatenate(
         [
             np.stack([f(block) for f in batched.values()], axis=1)
@@ -717,7 +717,7 @@ def probability_of_improvement(
     *,
     reps: int = 2000,
     confidence: float = 0.95,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
 ) -> IntervalEstimate:
     """Probability that a seed of ``x`` scores higher than a seed of ``y``, ``P(X > Y)``, with its interval.
 
@@ -732,7 +732,7 @@ def probability_of_improvement(
         y_seeds: Scores of ``y``, shape ``(seeds_y,)`` or ``(seeds_y, tasks)``, the same tasks.
         reps: Bootstrap resamples.
         confidence: Coverage of the interval.
-        seed: Seed of the resampling generator.
+        seed: Seed (or generator) of the resampling.
 
     Raises:
         odg_env._extras.MissingExtraError: rliable (the ``train`` extra) is not installed.
@@ -744,7 +744,7 @@ def probability_of_improvement(
         raise ValueError(f"x_seeds and y_seeds must have the same tasks, got shapes {x.shape} and {y.shape}")
     reps_ = _check_reps(reps)
     conf = _check_confidence(confidence)
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     per_block = max(1, _ONE_DRAW // (8 * x.shape[0] * y.shape[0] * x.shape[1]))
     boot = np.concatenate(
         [
