@@ -13,6 +13,7 @@ from odg_env.eval.ratings import alpha_rank, bradley_terry, nash_averaging
 from odg_env.eval.stats import (
     aggregate_seeds,
     bootstrap_ci,
+    cell_bootstrap,
     clopper_pearson_interval,
     paired_difference,
     probability_of_improvement,
@@ -638,3 +639,39 @@ def test_alpha_rank_on_textbook_games():
         alpha_rank(RPS, population=1)
     with pytest.raises(ValueError, match="alpha"):
         alpha_rank(RPS, alpha=0.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Aggregate scores of a league matrix
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_cell_bootstrap_interval_of_mean_win_rates_covers_by_simulation():
+    rng = np.random.default_rng(31)
+    true = np.array([[0.9, 0.6, 0.2], [0.5, 0.5, 0.5]])
+    games = np.full(true.shape, 50)
+    leagues, covered = 100, np.zeros(2)
+    for k in range(leagues):
+        wins = rng.binomial(games, true)
+        out = cell_bootstrap(wins, games, lambda r: r.mean(axis=1), reps=200, seed=k)
+        covered += [e.low <= t <= e.high for e, t in zip(out, true.mean(axis=1), strict=True)]
+    se = np.sqrt(0.95 * 0.05 / leagues)
+    assert (covered / leagues >= 0.95 - 3.5 * se).all(), covered / leagues
+
+
+def test_cell_bootstrap_estimates_and_errors():
+    wins = np.array([[10, 0], [5, 0]])
+    games = np.array([[10, 10], [10, 0]])
+    (d0, d1) = cell_bootstrap(wins, games, lambda r: np.nanmean(r, axis=1), reps=100)
+    assert d0.estimate == pytest.approx(0.5) and d1.estimate == pytest.approx(0.5)
+    # both of d0's cells sit at an edge: every resample is the same
+    assert (d0.low, d0.high) == (0.5, 0.5)
+    assert d1.low < 0.5 < d1.high
+    (total,) = cell_bootstrap(wins, games, lambda r: np.nansum(r), reps=100)
+    assert total.estimate == pytest.approx(1.5)
+    with pytest.raises(ValueError, match="wins must be in"):
+        cell_bootstrap(wins + 20, games, np.mean)
+    with pytest.raises(TypeError, match="statistic"):
+        cell_bootstrap(wins, games, "mean")
+    with pytest.raises(ValueError, match="1-D"):
+        cell_bootstrap(wins, games, lambda r: r, reps=10)

@@ -37,6 +37,8 @@ ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.
   median), mean, median and optimality gap, with stratified bootstrap percentile intervals, and the
   probability that a seed of one submission beats a seed of another. Few seeds make wide intervals:
   that is the honest answer. Needs rliable (the ``train`` extra).
+- :func:`cell_bootstrap`: an interval for any aggregate score of the league's win matrix (e.g. a
+  defender's mean win rate over attackers), resampling the episodes within every cell.
 - :func:`rank_with_ties`: a ranking that shows ties: ``rank = 1 + the number of entries whose
   interval lies entirely above``, ordered by name among equal ranks, so that differences the data
   cannot resolve do not become an order, and the order never depends on insertion order.
@@ -756,3 +758,73 @@ def probability_of_improvement(
         ]
     )
     return IntervalEstimate(float(metrics.probability_of_improvement(x, y)), *_percentile(boot, conf))
+
+
+# --------------------------------------------------------------------------------------------------
+# Intervals for any statistic of a league's win-rate matrix.
+# --------------------------------------------------------------------------------------------------
+
+
+def cell_bootstrap(
+    wins: ArrayLike,
+    games: ArrayLike,
+    statistic: Callable[[NDArray[np.float64]], ArrayLike],
+    *,
+    reps: int = 1000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+) -> tuple[IntervalEstimate, ...]:
+    """Percentile-bootstrap intervals of any statistic of a win-rate matrix, resampling within cells.
+
+    Each resample draws every cell's wins from ``Binomial(games, wins / games)`` (resampling the
+    cell's win/loss episodes with replacement; a draw counted half is resampled as a rate) and
+    applies ``statistic`` to the resampled rate matrix. Use it for aggregate scores, e.g. each
+    defender's mean win rate over attackers, ``statistic=lambda r: r.mean(axis=1)``, or the payoffs of
+    :func:`odg_env.eval.ratings.nash_averaging`. The episodes of different cells are assumed
+    independent. The percentile interval of a single cell collapses at 0% and 100% (use
+    :func:`wilson_interval` for one rate); an aggregate over several cells collapses only when all of
+    them sit at the same edge.
+
+    Args:
+        wins: Row players' wins, shape ``(rows, cols)``, in ``[0, games]``.
+        games: Episodes per cell, whole numbers ``>= 0`` (cells without games are NaN in the rates).
+        statistic: Maps a rate matrix to a number or a 1-D array of numbers (one per entry).
+        reps: Bootstrap resamples.
+        confidence: Coverage of the intervals.
+        seed: Seed (or generator) of the resampling.
+
+    Returns:
+        One :class:`IntervalEstimate` per entry of the statistic (the estimate: the statistic of the
+        observed rates).
+    """
+    w = _finite_vector(wins, "wins")
+    g = _finite_vector(games, "games")
+    if w.ndim != 2 or w.shape != g.shape:
+        raise ValueError(f"wins and games must be 2-D arrays of the same shape, got {w.shape} and {g.shape}")
+    if (g < 0).any() or (g != np.round(g)).any():
+        raise ValueError("games must be whole numbers >= 0")
+    if (w < 0).any() or (w > g).any():
+        raise ValueError("wins must be in [0, games] in every cell")
+    if not callable(statistic):
+        raise TypeError(f"statistic must be callable, got {type(statistic).__name__}")
+    reps_ = _check_reps(reps)
+    conf = _check_confidence(confidence)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    played = g > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = np.where(played, w / np.where(played, g, 1.0), np.nan)
+
+    def apply(r: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.asarray(statistic(r), dtype=np.float64)
+        if out.ndim > 1:
+            raise ValueError(f"statistic must return a number or a 1-D array, got shape {out.shape}")
+        return out.reshape(-1)
+
+    point = apply(rates)
+    p = np.nan_to_num(rates)
+    gi = g.astype(np.int64)
+    draws = np.where(played, rng.binomial(gi, p, size=(reps_, *g.shape)) / np.where(played, g, 1.0), np.nan)
+    boot = np.empty((reps_, point.size))
+    for r in range(reps_):
+        boot[r] = apply(draws[r])
+    return tuple(IntervalEstimate(float(point[k]), *_percentile(boot[:, k], conf)) for k in range(point.size))
