@@ -254,8 +254,9 @@ def _whole_numbers(value: object, name: str) -> NDArray[np.float64]:
     ):
         raise TypeError(f"{name} must be whole numbers (an int or an array of ints), got dtype {arr.dtype}")
     out = arr.astype(np.float64)
-    if not np.isfinite(out).all() or (out != np.round(out)).any():
-        raise ValueError(f"{name} must be whole numbers, got {value!r}")
+    bad = ~np.isfinite(out) | (out != np.round(out))
+    if bad.any():
+        raise ValueError(f"{name} must be whole numbers, got {float(out[bad].flat[0])!r}")
     return out
 
 
@@ -267,9 +268,12 @@ def _counts(successes: object, n: object) -> tuple[NDArray[np.float64], NDArray[
     except ValueError:
         raise ValueError(f"successes and n must have the same shape, got {k.shape} and {m.shape}") from None
     if (m < 1).any():
-        raise ValueError(f"n must be at least 1, got {n!r}")
-    if (k < 0).any() or (k > m).any():
-        raise ValueError(f"successes must be in [0, n], got successes={successes!r}, n={n!r}")
+        raise ValueError(f"n must be at least 1, got {m[m < 1].flat[0]:g}")
+    bad = (k < 0) | (k > m)
+    if bad.any():
+        raise ValueError(
+            f"successes must be in [0, n], got successes={k[bad].flat[0]:g}, n={m[bad].flat[0]:g}"
+        )
     return k, m, k.ndim == 0
 
 
