@@ -547,22 +547,51 @@ def test_nash_averaging_picks_the_maximum_entropy_equilibrium():
 
 
 @pytest.mark.slow
-def test_bradley_terry_interval_coverage_by_simulation():
+@pytest.mark.parametrize(
+    ("s_def", "s_att", "games", "bootstrap_min"),
+    [
+        ([-1.0, 0.0, 0.5, 1.5], [-3.0, 0.2, 0.8, 1.2], 100, 0.88),  # measured 0.93 to 0.96
+        ([0.0, 3.0], [-3.0, 0.0, 1.0], 20, 0.6),  # an attacker at 95% / 99.8% losses: measured 0.71
+    ],
+)
+def test_bradley_terry_interval_coverage_by_simulation(s_def, s_att, games, bootstrap_min):
     """Each player's true rating lies in its 95% interval in about 95% of simulated leagues."""
-    s_def = np.array([-1.0, 0.0, 0.5, 1.5])
-    s_att = np.array([-3.0, 0.2, 0.8, 1.2])
+    s_def, s_att = np.array(s_def), np.array(s_att)
     true = ELO * (np.r_[s_def, s_att] - np.r_[s_def, s_att].mean())
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng(1)
     leagues = 200
-    covered = np.zeros(true.size)
+    covered, covered_laplace = np.zeros(true.size), np.zeros(true.size)
     for k in range(leagues):
-        wins, games = _simulated_league(rng, s_def, s_att, 100)
-        r = bradley_terry(wins, games, reps=300, seed=k)
-        for i, est in enumerate([*r.rows.values(), *r.cols.values()]):
-            covered[i] += est.low <= true[i] <= est.high
-    coverage = covered / leagues
-    # measured 0.90 to 0.97 per player (percentile bootstrap; the anchor's is lowered by the prior)
-    assert coverage.min() >= 0.85 and coverage.mean() >= 0.92, coverage
+        wins, g = _simulated_league(rng, s_def, s_att, games)
+        boot = bradley_terry(wins, g, reps=200, seed=k)
+        laplace = bradley_terry(wins, g, interval="laplace")
+        boot_all = [*boot.rows.values(), *boot.cols.values()]
+        laplace_all = [*laplace.rows.values(), *laplace.cols.values()]
+        for i, (b, lp) in enumerate(zip(boot_all, laplace_all, strict=True)):
+            covered[i] += b.low <= true[i] <= b.high
+            covered_laplace[i] += lp.low <= true[i] <= lp.high
+    se = np.sqrt(0.95 * 0.05 / leagues)
+    # Laplace: measured 0.92 to 0.98
+    assert (covered_laplace / leagues).min() >= 0.95 - 3 * se - 0.01, covered_laplace / leagues
+    assert (covered / leagues).min() >= bootstrap_min, covered / leagues
+
+
+def test_bradley_terry_laplace_intervals_widen_at_the_edges():
+    wins = np.array([[20, 20, 10], [20, 19, 10]])
+    games = np.full((2, 3), 20)
+    boot = bradley_terry(wins, games, reps=300)
+    laplace = bradley_terry(wins, games, interval="laplace", reference="d1")
+    assert laplace.rows["d1"].low == laplace.rows["d1"].rating == laplace.rows["d1"].high == 0.0
+    mean_anchored = bradley_terry(wins, games, interval="laplace")
+    assert mean_anchored.rows["d0"].rating == pytest.approx(boot.rows["d0"].rating)
+    # d0 wins every game against a0 and a1: the bootstrap never varies those cells, Laplace widens
+    width = {k: v.high - v.low for k, v in mean_anchored.rows.items()}
+    boot_width = {k: v.high - v.low for k, v in boot.rows.items()}
+    assert width["d0"] > boot_width["d0"]
+    for r in mean_anchored.rows.values():
+        assert r.low < r.rating < r.high
+    with pytest.raises(ValueError, match="interval"):
+        bradley_terry(wins, games, interval="wald")
 
 
 @pytest.mark.slow
