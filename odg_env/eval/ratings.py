@@ -1,10 +1,10 @@
 """Ratings and a game-theoretic summary of a league's win-rate matrix.
 
 The league fills a matrix: ``wins[i, j]`` of ``games[i, j]`` episodes won by defender team ``i`` (the
-rows) against attacker team ``j`` (the columns). Two summaries of it live here:
+rows) against attacker team ``j`` (the columns). Three summaries of it live here:
 
 - :func:`bradley_terry`: one strength per player on a common Elo scale, fitted to all cells at once,
-  with bootstrap intervals. It answers "how strong is each team against the field it met" and gives
+  with bootstrap or Laplace intervals. It answers "how strong is each team against the field it met" and gives
   a win probability for any pairing, including pairings that were not played (the model's assumption:
   one number per player explains every pairing, ``P(i beats j) = 1 / (1 + 10^(-(R_i - R_j) / 400))``).
   Its weakness: a team's rating depends on whom it met; beating many weak anchors raises it.
@@ -13,8 +13,8 @@ rows) against attacker team ``j`` (the columns). Two summaries of it live here:
   other side's equilibrium mixture. It does not reward beating weak or redundant opponents: an
   opponent that no equilibrium plays gets no weight, and adding copies of a team changes nobody's
   payoff. Its weakness: it measures only the worst case that the field can construct, and a small
-  change of the matrix can change the support of the equilibrium.
-
+  change of the matrix can change the support of the equilibrium (its bootstrap, e.g. with
+  :func:`odg_env.eval.stats.cell_bootstrap`, shows how much).
 - :func:`alpha_rank`: the evolutionary alternative (Omidshafiei et al. 2019): each team's mass in
   the stationary distribution of a two-population invasion process. Unique without an equilibrium
   selection, but it depends on its ranking intensity ``alpha``, and unlike Nash averaging it can give

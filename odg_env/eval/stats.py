@@ -2,7 +2,8 @@
 
 Everything here is pure (arrays in, small frozen dataclasses or floats out), seeded through
 ``np.random.Generator`` where it resamples, and numpy-only except the two rliable aggregates. The
-ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.eval.ratings`.
+ratings of a league matrix (Bradley-Terry, Nash averaging, alpha-Rank) are in
+:mod:`odg_env.eval.ratings`.
 
 - :func:`bootstrap_ci` (and :class:`Estimate`): the percentile bootstrap of a mean, used by the
   evaluation runner, the leaderboard and :mod:`fa_maddpg`'s reproduction tables. Good for means of
@@ -19,8 +20,8 @@ ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.
   about cells near 0% or 100% with few episodes, prefer Clopper-Pearson.
 - :func:`clopper_pearson_interval`: the exact (beta-quantile) interval; coverage at least nominal
   for every ``p`` and ``n`` (exact coverage on the grid 0.954 to 1.0; simulated 0.946 to 1.0), at the
-  price of width. Use it where a claim must
-  hold conservatively (e.g. "this defender wins at least x% against the anchor"). Computed with numpy
+  price of width. Use it where a claim must hold conservatively (e.g. "this defender wins at least
+  x% against the anchor"). Computed with numpy
   only: Newton steps, bracketed by bisection, on the regularized incomplete beta function (a
   continued fraction); it matches scipy's ``beta.ppf`` to about 1e-13 for n <= 1000 (1e-9 relative at
   n = 1e5, where the log-gamma terms lose digits).
