@@ -9,10 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from odg_env.eval.ratings import bradley_terry, nash_averaging
+from odg_env.eval.ratings import alpha_rank, bradley_terry, nash_averaging
 from odg_env.eval.stats import (
     aggregate_seeds,
     bootstrap_ci,
+    cell_bootstrap,
     clopper_pearson_interval,
     paired_difference,
     probability_of_improvement,
@@ -28,8 +29,8 @@ TRIALS = (20, 100, 1000)
 MC_SE = float(np.sqrt(NOMINAL * (1 - NOMINAL) / EXPERIMENTS))
 
 
-def _coverage(interval, p: float, n: int, rng: np.random.Generator) -> float:
-    k = rng.binomial(n, p, size=EXPERIMENTS)
+def _coverage(interval, p: float, n: int, rng: np.random.Generator, experiments: int = EXPERIMENTS) -> float:
+    k = rng.binomial(n, p, size=experiments)
     distinct, index = np.unique(k, return_inverse=True)
     low, high = interval(distinct, n)
     return float(np.mean(((low <= p) & (p <= high))[index]))
@@ -67,6 +68,30 @@ def test_percentile_bootstrap_undercovers_near_the_edges():
     assert _coverage(boot, 0.95, n, rng) < 0.8
     assert _coverage(boot, 0.5, n, rng) > 0.9  # in the middle it is fine
     assert _coverage(wilson_interval, 0.01, n, rng) > 0.95
+
+
+def _exact_coverage(interval, n: int, rates: np.ndarray) -> np.ndarray:
+    """P(low <= p <= high) for X ~ Bin(n, p): a sum of binomial probabilities, no simulation."""
+    from math import lgamma
+
+    k = np.arange(n + 1)
+    log_comb = np.array([lgamma(n + 1) - lgamma(i + 1) - lgamma(n - i + 1) for i in k])
+    pmf = np.exp(log_comb + k * np.log(rates[:, None]) + (n - k) * np.log1p(-rates[:, None]))
+    low, high = interval(k, n)
+    return (pmf * ((low <= rates[:, None]) & (rates[:, None] <= high))).sum(axis=1)
+
+
+@pytest.mark.parametrize("n", [20, 100])
+def test_exact_coverage_over_a_fine_grid_of_rates(n):
+    rates = np.linspace(0.0005, 0.9995, 1999)
+    cp = _exact_coverage(clopper_pearson_interval, n, rates)
+    assert cp.min() >= NOMINAL - 1e-9  # the defining property (measured min 0.958 and 0.950)
+    wilson = _exact_coverage(wilson_interval, n, rates)
+    # Wilson is right on average but dips in a narrow band near the edges (p about 0.2 / n):
+    # measured min 0.843 (n = 20, p = 0.0085) and 0.861 (n = 100); mean 0.953 and 0.951.
+    assert abs(wilson.mean() - NOMINAL) < 0.01
+    assert 0.8 < wilson.min() < 0.9
+    assert np.mean(wilson < 0.93) < 0.08
 
 
 def test_interval_edges_have_closed_forms():
@@ -522,19 +547,160 @@ def test_nash_averaging_picks_the_maximum_entropy_equilibrium():
 
 
 @pytest.mark.slow
-def test_bradley_terry_interval_coverage_by_simulation():
+@pytest.mark.parametrize(
+    ("s_def", "s_att", "games", "bootstrap_min"),
+    [
+        ([-1.0, 0.0, 0.5, 1.5], [-3.0, 0.2, 0.8, 1.2], 100, 0.88),  # measured 0.93 to 0.96
+        ([0.0, 3.0], [-3.0, 0.0, 1.0], 20, 0.6),  # an attacker at 95% / 99.8% losses: measured 0.71
+    ],
+)
+def test_bradley_terry_interval_coverage_by_simulation(s_def, s_att, games, bootstrap_min):
     """Each player's true rating lies in its 95% interval in about 95% of simulated leagues."""
-    s_def = np.array([-1.0, 0.0, 0.5, 1.5])
-    s_att = np.array([-3.0, 0.2, 0.8, 1.2])
+    s_def, s_att = np.array(s_def), np.array(s_att)
     true = ELO * (np.r_[s_def, s_att] - np.r_[s_def, s_att].mean())
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng(1)
     leagues = 200
-    covered = np.zeros(true.size)
+    covered, covered_laplace = np.zeros(true.size), np.zeros(true.size)
     for k in range(leagues):
-        wins, games = _simulated_league(rng, s_def, s_att, 100)
-        r = bradley_terry(wins, games, reps=300, seed=k)
-        for i, est in enumerate([*r.rows.values(), *r.cols.values()]):
-            covered[i] += est.low <= true[i] <= est.high
-    coverage = covered / leagues
-    # measured 0.90 to 0.97 per player (percentile bootstrap; the anchor's is lowered by the prior)
-    assert coverage.min() >= 0.85 and coverage.mean() >= 0.92, coverage
+        wins, g = _simulated_league(rng, s_def, s_att, games)
+        boot = bradley_terry(wins, g, reps=200, seed=k)
+        laplace = bradley_terry(wins, g, interval="laplace")
+        boot_all = [*boot.rows.values(), *boot.cols.values()]
+        laplace_all = [*laplace.rows.values(), *laplace.cols.values()]
+        for i, (b, lp) in enumerate(zip(boot_all, laplace_all, strict=True)):
+            covered[i] += b.low <= true[i] <= b.high
+            covered_laplace[i] += lp.low <= true[i] <= lp.high
+    se = np.sqrt(0.95 * 0.05 / leagues)
+    # Laplace: measured 0.92 to 0.98
+    assert (covered_laplace / leagues).min() >= 0.95 - 3 * se - 0.01, covered_laplace / leagues
+    assert (covered / leagues).min() >= bootstrap_min, covered / leagues
+
+
+def test_bradley_terry_laplace_intervals_widen_at_the_edges():
+    wins = np.array([[20, 20, 10], [20, 19, 10]])
+    games = np.full((2, 3), 20)
+    boot = bradley_terry(wins, games, reps=300)
+    laplace = bradley_terry(wins, games, interval="laplace", reference="d1")
+    assert laplace.rows["d1"].low == laplace.rows["d1"].rating == laplace.rows["d1"].high == 0.0
+    mean_anchored = bradley_terry(wins, games, interval="laplace")
+    assert mean_anchored.rows["d0"].rating == pytest.approx(boot.rows["d0"].rating)
+    # d0 wins every game against a0 and a1: the bootstrap never varies those cells, Laplace widens
+    width = {k: v.high - v.low for k, v in mean_anchored.rows.items()}
+    boot_width = {k: v.high - v.low for k, v in boot.rows.items()}
+    assert width["d0"] > boot_width["d0"]
+    for r in mean_anchored.rows.values():
+        assert r.low < r.rating < r.high
+    with pytest.raises(ValueError, match="interval"):
+        bradley_terry(wins, games, interval="wald")
+
+
+@pytest.mark.slow
+def test_interval_coverage_with_more_experiments_and_the_bootstrap_grid():
+    """20,000 experiments per cell: tighter tolerances; the percentile bootstrap on the n <= 100 grid."""
+    rng = np.random.default_rng(99)
+    many = 20_000
+    se = float(np.sqrt(NOMINAL * (1 - NOMINAL) / many))
+    for n in TRIALS:
+        for p in RATES:
+            assert _coverage(clopper_pearson_interval, p, n, rng, many) >= NOMINAL - 3 * se, (p, n)
+            assert _coverage(wilson_interval, p, n, rng, many) >= NOMINAL - 0.04, (p, n)
+
+    def boot(ks, n):
+        bounds = [bootstrap_ci(np.r_[np.ones(k), np.zeros(n - k)], reps=1000, seed=int(k)) for k in ks]
+        return np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+    # measured: 0.18 (n=20, p=0.01), 0.63 (n=20, p=0.05), 0.61 (n=100, p=0.01)
+    assert _coverage(boot, 0.01, 100, rng) < 0.75
+    assert _coverage(boot, 0.99, 100, rng) < 0.75
+
+
+def test_nash_averaging_returns_equilibria_of_maximum_entropy_on_degenerate_games():
+    """Win/draw/loss matrices have many equilibria: ours must be one, with the largest entropy."""
+    optimize = pytest.importorskip("scipy.optimize")
+    rng = np.random.default_rng(21)
+
+    def entropy(p):
+        p = p[p > 0]
+        return float(-(p * np.log(p)).sum())
+
+    for _ in range(6):
+        rows, cols = rng.integers(2, 7, size=2)
+        a = rng.choice([0.0, 0.5, 1.0], size=(rows, cols))
+        r = nash_averaging(a)
+        p = np.array(list(r.row_mixture.values()))
+        q = np.array(list(r.col_mixture.values()))
+        assert p.sum() == pytest.approx(1.0) and q.sum() == pytest.approx(1.0)
+        assert (a.T @ p).min() >= r.value - 1e-7 and (a @ q).max() <= r.value + 1e-7
+        # other equilibria of the defenders: vertices of their equilibrium polytope (random objectives)
+        for _ in range(5):
+            vertex = optimize.linprog(
+                rng.normal(size=rows),
+                A_ub=-a.T,
+                b_ub=np.full(cols, -r.value + 1e-9),
+                A_eq=np.ones((1, rows)),
+                b_eq=[1.0],
+                bounds=[(0, 1)] * rows,
+                method="highs",
+            ).x
+            for other in (vertex, (vertex + p) / 2):
+                assert entropy(other) <= entropy(p) + 1e-6
+
+
+# ---------------------------------------------------------------------------------------------------------
+# alpha-Rank
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_alpha_rank_on_textbook_games():
+    r = alpha_rank(RPS)
+    np.testing.assert_allclose(list(r.row_mass.values()), [1 / 3] * 3, atol=1e-9)
+    np.testing.assert_allclose(list(r.col_mass.values()), [1 / 3] * 3, atol=1e-9)
+    # a pure saddle point absorbs all mass
+    saddle = alpha_rank(np.array([[0.2, 0.6], [0.4, 0.9]]))
+    assert saddle.row_mass["d1"] == pytest.approx(1.0) and saddle.col_mass["a0"] == pytest.approx(1.0)
+    # a defender worse than every other against every attacker is (almost) never the resident
+    worst = np.vstack([MIXED, MIXED.min(axis=0) - 0.1])
+    assert alpha_rank(worst).row_mass["d3"] < 1e-6
+    # masses are distributions, and a 1 x 1 game is trivial
+    assert sum(alpha_rank(MIXED).row_mass.values()) == pytest.approx(1.0)
+    assert alpha_rank([[0.3]]).row_mass == {"d0": 1.0}
+    with pytest.raises(ValueError, match="population"):
+        alpha_rank(RPS, population=1)
+    with pytest.raises(ValueError, match="alpha"):
+        alpha_rank(RPS, alpha=0.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Aggregate scores of a league matrix
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_cell_bootstrap_interval_of_mean_win_rates_covers_by_simulation():
+    rng = np.random.default_rng(31)
+    true = np.array([[0.9, 0.6, 0.2], [0.5, 0.5, 0.5]])
+    games = np.full(true.shape, 50)
+    leagues, covered = 100, np.zeros(2)
+    for k in range(leagues):
+        wins = rng.binomial(games, true)
+        out = cell_bootstrap(wins, games, lambda r: r.mean(axis=1), reps=200, seed=k)
+        covered += [e.low <= t <= e.high for e, t in zip(out, true.mean(axis=1), strict=True)]
+    se = np.sqrt(0.95 * 0.05 / leagues)
+    assert (covered / leagues >= 0.95 - 3.5 * se).all(), covered / leagues
+
+
+def test_cell_bootstrap_estimates_and_errors():
+    wins = np.array([[10, 0], [5, 0]])
+    games = np.array([[10, 10], [10, 0]])
+    (d0, d1) = cell_bootstrap(wins, games, lambda r: np.nanmean(r, axis=1), reps=100)
+    assert d0.estimate == pytest.approx(0.5) and d1.estimate == pytest.approx(0.5)
+    # both of d0's cells sit at an edge: every resample is the same
+    assert (d0.low, d0.high) == (0.5, 0.5)
+    assert d1.low < 0.5 < d1.high
+    (total,) = cell_bootstrap(wins, games, lambda r: np.nansum(r), reps=100)
+    assert total.estimate == pytest.approx(1.5)
+    with pytest.raises(ValueError, match="wins must be in"):
+        cell_bootstrap(wins + 20, games, np.mean)
+    with pytest.raises(TypeError, match="statistic"):
+        cell_bootstrap(wins, games, "mean")
+    with pytest.raises(ValueError, match="1-D"):
+        cell_bootstrap(wins, games, lambda r: r, reps=10)

@@ -2,7 +2,8 @@
 
 Everything here is pure (arrays in, small frozen dataclasses or floats out), seeded through
 ``np.random.Generator`` where it resamples, and numpy-only except the two rliable aggregates. The
-ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.eval.ratings`.
+ratings of a league matrix (Bradley-Terry, Nash averaging, alpha-Rank) are in
+:mod:`odg_env.eval.ratings`.
 
 - :func:`bootstrap_ci` (and :class:`Estimate`): the percentile bootstrap of a mean, used by the
   evaluation runner, the leaderboard and :mod:`fa_maddpg`'s reproduction tables. Good for means of
@@ -14,11 +15,13 @@ ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.
   coverage; its coverage oscillates with ``p`` and dips where ``n p`` is small. On the tests' grid
   (p in {0, 0.01, 0.05, 0.5, 0.95, 1}, n in {20, 100, 1000}) its exact coverage (a sum of binomial
   probabilities) is 0.921 to 1.0, the lowest at n = 100, p = 0.01 and 0.925 at n = 20, p = 0.05
-  (simulated with 2,000 experiments: 0.914 to 1.0).
+  (simulated with 2,000 experiments: 0.914 to 1.0). On a fine grid of p it averages 0.95 but dips
+  to 0.84 (n = 20) and 0.86 (n = 100) in a narrow band near p = 0.2 / n and 1 - 0.2 / n: for claims
+  about cells near 0% or 100% with few episodes, prefer Clopper-Pearson.
 - :func:`clopper_pearson_interval`: the exact (beta-quantile) interval; coverage at least nominal
   for every ``p`` and ``n`` (exact coverage on the grid 0.954 to 1.0; simulated 0.946 to 1.0), at the
-  price of width. Use it where a claim must
-  hold conservatively (e.g. "this defender wins at least x% against the anchor"). Computed with numpy
+  price of width. Use it where a claim must hold conservatively (e.g. "this defender wins at least
+  x% against the anchor"). Computed with numpy
   only: Newton steps, bracketed by bisection, on the regularized incomplete beta function (a
   continued fraction); it matches scipy's ``beta.ppf`` to about 1e-13 for n <= 1000 (1e-9 relative at
   n = 1e5, where the log-gamma terms lose digits).
@@ -35,6 +38,8 @@ ratings of a league matrix (Bradley-Terry, Nash averaging) are in :mod:`odg_env.
   median), mean, median and optimality gap, with stratified bootstrap percentile intervals, and the
   probability that a seed of one submission beats a seed of another. Few seeds make wide intervals:
   that is the honest answer. Needs rliable (the ``train`` extra).
+- :func:`cell_bootstrap`: an interval for any aggregate score of the league's win matrix (e.g. a
+  defender's mean win rate over attackers), resampling the episodes within every cell.
 - :func:`rank_with_ties`: a ranking that shows ties: ``rank = 1 + the number of entries whose
   interval lies entirely above``, ordered by name among equal ranks, so that differences the data
   cannot resolve do not become an order, and the order never depends on insertion order.
@@ -250,8 +255,9 @@ def _whole_numbers(value: object, name: str) -> NDArray[np.float64]:
     ):
         raise TypeError(f"{name} must be whole numbers (an int or an array of ints), got dtype {arr.dtype}")
     out = arr.astype(np.float64)
-    if not np.isfinite(out).all() or (out != np.round(out)).any():
-        raise ValueError(f"{name} must be whole numbers, got {value!r}")
+    bad = ~np.isfinite(out) | (out != np.round(out))
+    if bad.any():
+        raise ValueError(f"{name} must be whole numbers, got {float(out[bad].flat[0])!r}")
     return out
 
 
@@ -263,9 +269,12 @@ def _counts(successes: object, n: object) -> tuple[NDArray[np.float64], NDArray[
     except ValueError:
         raise ValueError(f"successes and n must have the same shape, got {k.shape} and {m.shape}") from None
     if (m < 1).any():
-        raise ValueError(f"n must be at least 1, got {n!r}")
-    if (k < 0).any() or (k > m).any():
-        raise ValueError(f"successes must be in [0, n], got successes={successes!r}, n={n!r}")
+        raise ValueError(f"n must be at least 1, got {m[m < 1].flat[0]:g}")
+    bad = (k < 0) | (k > m)
+    if bad.any():
+        raise ValueError(
+            f"successes must be in [0, n], got successes={k[bad].flat[0]:g}, n={m[bad].flat[0]:g}"
+        )
     return k, m, k.ndim == 0
 
 
@@ -638,7 +647,7 @@ def aggregate_seeds(
     *,
     reps: int = 2000,
     confidence: float = 0.95,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
     gamma: float = 1.0,
 ) -> dict[str, IntervalEstimate]:
     """Aggregate a submission's training seeds as rliable recommends (Agarwal et al. 2021).
@@ -656,7 +665,7 @@ def aggregate_seeds(
             configurations), already normalised so that tasks are comparable.
         reps: Bootstrap resamples.
         confidence: Coverage of the intervals.
-        seed: Seed of the resampling generator.
+        seed: Seed (or generator) of the resampling.
         gamma: Threshold of the optimality gap (scores above it count as ``gamma``).
 
     Returns:
@@ -685,7 +694,7 @@ def aggregate_seeds(
         "median": lambda v: np.median(v.mean(axis=1), axis=1),
         "optimality_gap": lambda v: g - np.minimum(v, g).mean(axis=(1, 2)),
     }
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     boot = np.concatenate(
         [
             np.stack([f(block) for f in batched.values()], axis=1)
@@ -715,7 +724,7 @@ def probability_of_improvement(
     *,
     reps: int = 2000,
     confidence: float = 0.95,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
 ) -> IntervalEstimate:
     """Probability that a seed of ``x`` scores higher than a seed of ``y``, ``P(X > Y)``, with its interval.
 
@@ -730,7 +739,7 @@ def probability_of_improvement(
         y_seeds: Scores of ``y``, shape ``(seeds_y,)`` or ``(seeds_y, tasks)``, the same tasks.
         reps: Bootstrap resamples.
         confidence: Coverage of the interval.
-        seed: Seed of the resampling generator.
+        seed: Seed (or generator) of the resampling.
 
     Raises:
         odg_env._extras.MissingExtraError: rliable (the ``train`` extra) is not installed.
@@ -742,7 +751,7 @@ def probability_of_improvement(
         raise ValueError(f"x_seeds and y_seeds must have the same tasks, got shapes {x.shape} and {y.shape}")
     reps_ = _check_reps(reps)
     conf = _check_confidence(confidence)
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     per_block = max(1, _ONE_DRAW // (8 * x.shape[0] * y.shape[0] * x.shape[1]))
     boot = np.concatenate(
         [
@@ -754,3 +763,73 @@ def probability_of_improvement(
         ]
     )
     return IntervalEstimate(float(metrics.probability_of_improvement(x, y)), *_percentile(boot, conf))
+
+
+# --------------------------------------------------------------------------------------------------
+# Intervals for any statistic of a league's win-rate matrix.
+# --------------------------------------------------------------------------------------------------
+
+
+def cell_bootstrap(
+    wins: ArrayLike,
+    games: ArrayLike,
+    statistic: Callable[[NDArray[np.float64]], ArrayLike],
+    *,
+    reps: int = 1000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+) -> tuple[IntervalEstimate, ...]:
+    """Percentile-bootstrap intervals of any statistic of a win-rate matrix, resampling within cells.
+
+    Each resample draws every cell's wins from ``Binomial(games, wins / games)`` (resampling the
+    cell's win/loss episodes with replacement; a draw counted half is resampled as a rate) and
+    applies ``statistic`` to the resampled rate matrix. Use it for aggregate scores, e.g. each
+    defender's mean win rate over attackers, ``statistic=lambda r: r.mean(axis=1)``, or the payoffs of
+    :func:`odg_env.eval.ratings.nash_averaging`. The episodes of different cells are assumed
+    independent. The percentile interval of a single cell collapses at 0% and 100% (use
+    :func:`wilson_interval` for one rate); an aggregate over several cells collapses only when all of
+    them sit at the same edge.
+
+    Args:
+        wins: Row players' wins, shape ``(rows, cols)``, in ``[0, games]``.
+        games: Episodes per cell, whole numbers ``>= 0`` (cells without games are NaN in the rates).
+        statistic: Maps a rate matrix to a number or a 1-D array of numbers (one per entry).
+        reps: Bootstrap resamples.
+        confidence: Coverage of the intervals.
+        seed: Seed (or generator) of the resampling.
+
+    Returns:
+        One :class:`IntervalEstimate` per entry of the statistic (the estimate: the statistic of the
+        observed rates).
+    """
+    w = _finite_vector(wins, "wins")
+    g = _finite_vector(games, "games")
+    if w.ndim != 2 or w.shape != g.shape:
+        raise ValueError(f"wins and games must be 2-D arrays of the same shape, got {w.shape} and {g.shape}")
+    if (g < 0).any() or (g != np.round(g)).any():
+        raise ValueError("games must be whole numbers >= 0")
+    if (w < 0).any() or (w > g).any():
+        raise ValueError("wins must be in [0, games] in every cell")
+    if not callable(statistic):
+        raise TypeError(f"statistic must be callable, got {type(statistic).__name__}")
+    reps_ = _check_reps(reps)
+    conf = _check_confidence(confidence)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    played = g > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = np.where(played, w / np.where(played, g, 1.0), np.nan)
+
+    def apply(r: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.asarray(statistic(r), dtype=np.float64)
+        if out.ndim > 1:
+            raise ValueError(f"statistic must return a number or a 1-D array, got shape {out.shape}")
+        return out.reshape(-1)
+
+    point = apply(rates)
+    p = np.nan_to_num(rates)
+    gi = g.astype(np.int64)
+    draws = np.where(played, rng.binomial(gi, p, size=(reps_, *g.shape)) / np.where(played, g, 1.0), np.nan)
+    boot = np.empty((reps_, point.size))
+    for r in range(reps_):
+        boot[r] = apply(draws[r])
+    return tuple(IntervalEstimate(float(point[k]), *_percentile(boot[:, k], conf)) for k in range(point.size))
