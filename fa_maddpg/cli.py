@@ -235,8 +235,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
             key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
         except ValueError as err:
             raise _fail(f"{RunDir(root).config}: {err}") from None
+        from fa_maddpg.common.logs import read_log
         from fa_maddpg.common.plots import plot_all
 
+        read_log(RunDir(root).log)  # a garbled log is refused naming this file, not the view's link
         with tempfile.TemporaryDirectory() as tmp:
             link = Path(tmp) / key
             link.parent.mkdir(parents=True)

@@ -67,7 +67,12 @@ class JointScripted:
 
 
 def train(config: ScriptedConfig, resume: bool) -> dict[str, Any]:
-    run = RunDir(config.out_dir).create()
+    run = RunDir(config.out_dir)
+    with run.lock():  # the machinery's run lock (and cleanup of what a kill left)
+        return _train(config, run, resume)
+
+
+def _train(config: ScriptedConfig, run: RunDir, resume: bool) -> dict[str, Any]:
     if resume and run.can_resume():
         state = load_checkpoint(run.checkpoint)
         if state["complete"]:

@@ -136,14 +136,16 @@ def all_faults() -> list[str]:
 @pytest.mark.slow
 def test_a_kill_at_every_write_boundary_resumes_to_the_same_run(tmp_path: Path, reference: Path) -> None:
     faults = all_faults()
-    same = []
+    bad = []
     for i, fault in enumerate(faults):
         out = tmp_path / f"run{i}"
-        assert killed_then_resumed(out, fault) == -signal.SIGKILL, fault
-        assert_same_run(out, reference)
-        same.append(fault)
-    assert len(same) == len(faults)
-    print(f"{len(faults)} kill points, {len(same)} resumed runs equal the uninterrupted run")
+        try:
+            assert killed_then_resumed(out, fault) == -signal.SIGKILL, "not killed"
+            assert_same_run(out, reference)
+        except AssertionError as err:
+            bad.append(f"{fault}: {err}")
+    print(f"{len(faults)} kill points, {len(faults) - len(bad)} resumed runs equal the uninterrupted run")
+    assert not bad, bad
 
 
 def test_a_run_folder_copied_elsewhere_resumes_there(

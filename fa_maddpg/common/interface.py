@@ -80,7 +80,10 @@ class Trainer(Generic[C]):
         config_from_dict: Rebuild (and validate) a config from ``config.to_dict()`` data.
         train: ``train(config, resume)``: train the run in ``config.out_dir`` to its end, continuing from
             its checkpoint when ``resume`` is true; returns the summary (also written as
-            ``summary.json``). The same seed must give the same run, resumed or not.
+            ``summary.json``). The same seed must give the same run, resumed or not. The machinery
+            makes that crash-safe for a trainer that holds ``RunDir(out_dir).lock()`` for the run and
+            writes and reads its state with :func:`~fa_maddpg.common.checkpoint.save_checkpoint` and
+            :func:`~fa_maddpg.common.checkpoint.open_checkpoint` (``restore_log`` for its log).
         load_policy: ``load_policy(path, team)``: the trained agents of ``team`` (``"defender"``,
             ``"attacker"`` or ``"all"``) of a run directory as a deterministic :class:`odg_env.policy.Policy`.
         export_policy: ``export_policy(path)``: write the run's small ``policy.npz``; returns its path.
