@@ -33,7 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fa_maddpg.common.run_dir import RunDir, grid_key
+from fa_maddpg.common.run_dir import RunDir, RunFolderError, grid_key
 from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
 from odg_env._argparse import OneLineParser, int_range
 from odg_env._extras import MissingExtraError
@@ -149,6 +149,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if run.config.exists():  # resume with the stored config unless flags override it
             try:
                 base = TrainConfig.from_dict(run.read_config())
+            except RunFolderError as err:  # (names the file)
+                raise _fail(str(err)) from None
             except (TypeError, ValueError) as err:
                 raise _fail(f"{run.config}: {err}") from None
             # (the out_dir is where the run is now: a copied run folder resumes in place)
