@@ -33,7 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fa_maddpg.common.run_dir import RunDir, grid_key
+from fa_maddpg.common.run_dir import RunDir, RunFolderError, grid_key
 from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
 from odg_env._argparse import OneLineParser, int_range
 from odg_env._extras import MissingExtraError
@@ -149,6 +149,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if run.config.exists():  # resume with the stored config unless flags override it
             try:
                 base = TrainConfig.from_dict(run.read_config())
+            except RunFolderError as err:  # (names the file)
+                raise _fail(str(err)) from None
             except (TypeError, ValueError) as err:
                 raise _fail(f"{run.config}: {err}") from None
             # (the out_dir is where the run is now: a copied run folder resumes in place)
@@ -235,8 +237,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
             key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
         except ValueError as err:
             raise _fail(f"{RunDir(root).config}: {err}") from None
+        from fa_maddpg.common.logs import read_log
         from fa_maddpg.common.plots import plot_all
 
+        read_log(RunDir(root).log)  # a garbled log is refused naming this file, not the view's link
         with tempfile.TemporaryDirectory() as tmp:
             link = Path(tmp) / key
             link.parent.mkdir(parents=True)
