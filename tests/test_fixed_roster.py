@@ -9,7 +9,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import odg_env
-from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
+from odg_env.envs.fixed_roster import FixedRosterParallelEnv, NeedsFixedRosterError, fixed_roster
 from odg_env.envs.parallel import INFO_KEYS
 
 ss = pytest.importorskip("supersuit")
@@ -232,7 +232,10 @@ def test_supersuit_black_death_never_reports_done() -> None:
         _, _, term, trunc, _ = env.step({a: np.zeros(2, np.float32) for a in env.agents})
     assert env.unwrapped.world.outcome == "timeout"  # the game has ended by truncation...
     assert not any(term.values()) and not any(trunc.values())  # ...but black death does not say so
-    with pytest.raises(RuntimeError, match="reset"):
+    # The step after the end raises, and the error says what to use instead.
+    with pytest.raises(
+        NeedsFixedRosterError, match=r"black_death_v3 stepped it again.*odg_env\.fixed_roster"
+    ):
         env.step({a: np.zeros(2, np.float32) for a in env.agents})
 
     # Through the vec env, it is never reset and the step after max_cycles fails.
@@ -242,8 +245,9 @@ def test_supersuit_black_death_never_reports_done() -> None:
     for _ in range(max_cycles):
         _, _, tms, tcs, _ = vec.step(zeros)
         assert not tms.any() and not tcs.any()
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(NeedsFixedRosterError, match="reset") as err:
         vec.step(zeros)
+    assert isinstance(err.value, RuntimeError) and "fixed_roster" in str(err.value)
 
 
 def test_supersuit_black_death_misses_wins_too() -> None:
@@ -255,3 +259,41 @@ def test_supersuit_black_death_misses_wins_too() -> None:
             break
     assert env.unwrapped.world.outcome == "defenders_win"
     assert not any(term.values()) and not any(trunc.values())
+
+
+# ---------------------------------------------------------------------------- the raw env in SuperSuit
+
+
+def _crash_soon(vec: Any, steps: int = 400) -> None:
+    """Step ``vec`` (6 slots, a 3v3 game) with seeded random actions until something raises."""
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        vec.step(rng.uniform(-1, 1, (vec.num_envs, 2)).astype(np.float32))
+
+
+@pytest.mark.parametrize("extra_wrapper", [False, True])
+def test_raw_env_in_supersuit_fails_at_the_first_crash_naming_fixed_roster(extra_wrapper: bool) -> None:
+    raw = odg_env.parallel_env(max_cycles=200)
+    par = ss.clip_actions_v0(raw) if extra_wrapper else raw  # a wrapper that passes the agents on
+    vec = ss.pettingzoo_env_to_vec_env_v1(par)
+    vec.reset(seed=0)
+    with pytest.raises(NeedsFixedRosterError, match=r"crashed and left the game.*odg_env\.fixed_roster\("):
+        _crash_soon(vec)
+    assert 0 < len(raw.agents) < 6  # it is the first crash, in the middle of the episode
+    assert raw.world.step < 200
+
+
+def test_raw_env_in_the_sb3_tutorial_pipeline_fails_naming_fixed_roster() -> None:
+    pytest.importorskip("stable_baselines3")
+    vec = ss.pettingzoo_env_to_vec_env_v1(odg_env.parallel_env(max_cycles=200))
+    vec = ss.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="stable_baselines3")
+    vec.reset()
+    with pytest.raises(NeedsFixedRosterError, match="fixed_roster"):
+        _crash_soon(vec)
+
+
+def test_fixed_roster_in_supersuit_runs_through_crashes() -> None:
+    raw = odg_env.parallel_env(max_cycles=200)
+    vec = ss.pettingzoo_env_to_vec_env_v1(fixed_roster(raw))
+    vec.reset(seed=0)
+    _crash_soon(vec, steps=300)  # the same actions as above: crashes, several episodes, no error

@@ -45,8 +45,11 @@ an episode is "done" only if every agent is terminated *and* truncated on the sa
 (like any PettingZoo env) reports only when every agent still present crashes on the ``max_cycles``
 step. So ``black_death_v3(parallel_env())`` never says done, neither at
 a ``max_cycles`` timeout nor at a win; ``pettingzoo_env_to_vec_env_v1`` never resets it, and the next step
-raises ``RuntimeError`` from the ended game (``tests/test_fixed_roster.py`` demonstrates both). Use
-``fixed_roster`` instead::
+raises ``RuntimeError`` from the ended game (``tests/test_fixed_roster.py`` demonstrates both); the ODG
+env notices that SuperSuit's black death stepped it after the end and raises
+:class:`NeedsFixedRosterError` (a ``RuntimeError``) naming ``fixed_roster``. The raw env given straight
+to ``pettingzoo_env_to_vec_env_v1`` raises that error at its first crash, where SuperSuit would fail
+with an ``AssertionError`` pointing to ``black_death``. Use ``fixed_roster`` instead::
 
     import supersuit as ss
     import odg_env
@@ -64,8 +67,11 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from odg_env.envs._supersuit import NeedsFixedRosterError
 from odg_env.envs.parallel import AgentID, ODGParallelEnv, ParallelStep
 from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING
+
+__all__ = ["DOWN_OBSERVATIONS", "FixedRosterParallelEnv", "NeedsFixedRosterError", "fixed_roster"]
 
 DownObservation = Literal["zeros", "last"]
 DOWN_OBSERVATIONS: tuple[str, ...] = ("zeros", "last")

@@ -229,6 +229,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from odg_env.config import ODGConfig, make_config
 from odg_env.envs._common import REAL_KINDS, OneWorldShell, check_render_mode, check_seed
+from odg_env.envs._supersuit import check_stepped_after_end, check_supersuit_driver
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG
 from odg_env.sim.state import RUNNING, TIMEOUT
@@ -301,6 +302,7 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
 
     def step(self, actions: dict[AgentID, Any]) -> ParallelStep:
         if not self.agents:
+            check_stepped_after_end()  # SuperSuit's black death missed the end: say so, naming fixed_roster
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         live = self.agents
         index = self._index
@@ -356,6 +358,9 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             infos[a] = _info(step, crashed[i], hit[i], collisions[i], code)
         if True in term or True in trunc:
             self.agents = [a for a in live if not (term[index[a]] or trunc[index[a]])]
+            check_supersuit_driver(
+                self, self.possible_agents, self.agents, [a for a in live if a not in self.agents]
+            )
         else:
             self.agents = live[:]
         if self.render_mode == "human":
