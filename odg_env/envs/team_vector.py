@@ -67,6 +67,15 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
     (``BatchedODG.step(..., active=...)``). The opponent policy is still called on the whole batch that
     step, so it sees the reset sub-envs' first observations; their opponent actions are ignored too.
 
+    ``autoreset_mode=AutoresetMode.SAME_STEP`` (or ``"same-step"``; numpy backend only): the step on
+    which sub-env ``k`` ends resets it at once (with its own generator) and returns its *first*
+    observation, with that step's reward and flags; ``infos["final_obs"][k]`` holds its last observation
+    and ``infos["final_info"][k]`` the dict of its last step's infos (object arrays, ``None`` elsewhere,
+    masks ``_final_obs`` and ``_final_info``: Gymnasium's ``SyncVectorEnv`` convention), while the other
+    ``infos`` of ``k`` describe the new episode (``step`` 0, no crash, ``agent_rewards`` 0). Each
+    sub-env's episodes, and the draws of its generator, are the same in both modes; Stable-Baselines3's
+    auto-reset has this meaning (``odg_baselines.vec_env`` builds on it).
+
     Seeding: ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``reset(seed=[s_0, ...])`` with
     ``s_k``), exactly as a scalar env seeded with ``s + k``; ``reset()`` and the autoresets continue each
     sub-env's own generator. The opponent policy is called once per step on the whole batch and reseeded
@@ -104,6 +113,7 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
         backend: ``"numpy"`` (default) or ``"torch"``.
         device: For torch, ``"cpu"`` (default) or a CUDA device (``"cuda"``, ``"cuda:1"``).
         dtype: For torch, ``"float64"`` or ``"float32"`` (``None``: the simulator's default).
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``AutoresetMode.SAME_STEP`` (numpy only).
 
     Raises:
         ValueError: a bad ``num_envs``, config field, opponent, backend, device (``"cuda"`` without
@@ -128,10 +138,20 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
         backend: str = "numpy",
         device: Any = None,
         dtype: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        mode = next((m for m in modes if autoreset_mode in (m, m.value)), None)
+        if mode is None:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in modes]} (or AutoresetMode), got {autoreset_mode!r}"
+            )
+        if mode == AutoresetMode.SAME_STEP and backend != "numpy":
+            raise ValueError(f"autoreset_mode='same-step' needs backend='numpy', got backend={backend!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.num_envs = int(num_envs)
         self._set_team(team, opponent, config, render_mode, kwargs)
         self.sim = BatchedODG(
@@ -269,9 +289,34 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
         crashed = out.events.crashed[:, self._mine].copy()
         hit = out.events.hit_target[:, self._mine].copy()
         info = self._info(crashed, hit, agent_rewards)
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and self._prev_done.any():
+            info = self._reset_same_step(info, crashed, hit, agent_rewards)
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _reset_same_step(
+        self, info: dict[str, Any], crashed: NDArray[np.bool_], hit: NDArray[np.bool_], agent_rewards: Any
+    ) -> dict[str, Any]:
+        """SAME_STEP autoreset of the sub-envs that just ended: the infos of the new episodes, the final
+        observations and infos aside (see the class docstring)."""
+        done = self._prev_done
+        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        final_info = np.full(self.num_envs, None, dtype=object)
+        keys = [k for k in info if not k.startswith("_")]
+        for k in np.flatnonzero(done):
+            final_obs[k] = self._obs[k].copy()
+            final_info[k] = {key: info[key][k] for key in keys}
+        self._full_obs = self.sim.reset(mask=done)
+        self._obs[done] = self._full_obs[done][:, self._mine]
+        crashed[done] = False
+        hit[done] = False
+        agent_rewards = np.where(done[:, None], 0.0, agent_rewards)
+        info = self._info(crashed, hit, agent_rewards)
+        info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+        info["final_info"], info["_final_info"] = final_info, done.copy()
+        return info
 
     def _info(self, crashed: Any, hit: Any, agent_rewards: Any) -> dict[str, Any]:
         """The infos of a step: numpy values on the numpy backend, device tensors (but ``outcome``) on torch."""
