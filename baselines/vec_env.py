@@ -159,7 +159,7 @@ def make_sb3_vec_env(
         autoreset_mode=AutoresetMode.SAME_STEP,
         **kwargs,
     )
-    out = ODGVecEnv(venv.unwrapped)  # type: ignore[arg-type]  (checked there: an ODGTeamVectorEnv)
+    out = ODGVecEnv(venv.unwrapped)  # type: ignore[arg-type]
     if seed is not None:
         out.seed(seed)
     return out
