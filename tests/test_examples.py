@@ -10,6 +10,7 @@ import runpy
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 import odg_env
@@ -32,3 +33,13 @@ def test_sb3_supersuit_ppo_example(capsys: pytest.CaptureFixture[str]) -> None:
     names = odg_env.parallel_env().possible_agents
     assert list(returns) == names
     assert [line.split()[0] for line in out.splitlines() if "mean return" in line] == names
+
+
+def test_sb3_vector_env_example(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("stable_baselines3")
+    summary = run_example("sb3_vector_env.py", "--steps", "512", "--envs", "8", "--episodes", "8")
+    out = capsys.readouterr().out
+    assert "defenders, 512 steps on 8 worlds" in out
+    assert np.isfinite(summary["mean_return"])
+    shares = [v for k, v in summary.items() if k != "mean_return"]
+    assert shares and abs(sum(shares) - 1.0) < 1e-9  # every scored episode has one outcome
