@@ -157,6 +157,11 @@ What `reset` and `step` return is read unchanged by PettingZoo's own tools, Supe
   `defender_i` or `attacker_i`). Whom an agent touched is `env.collided_with` (a dict from each agent
   of the last step to the names of the agents it touched, in global order; empty lists after reset).
   `fixed_roster` adds `down` and `crash_observation`, at reset too.
+- SuperSuit's vec env (`pettingzoo_env_to_vec_env_v1`) needs a constant set of agents: give it
+  `fixed_roster(parallel_env(...))`. The raw env under it raises
+  `odg_env.envs.fixed_roster.NeedsFixedRosterError` (a `RuntimeError` naming `fixed_roster`) at its
+  first crash, and so does a step after the end under SuperSuit's `black_death_v3` (which misses the
+  end of every ODG episode).
 
 The batched core reports the same per step as arrays (`StepResult.events`: `contacts`, `crashed`,
 `hit_target`, `intercepted` for attackers touching a defender, `defender_hit` for defenders touching an
