@@ -310,3 +310,24 @@ def test_aec_done_agent_must_be_given_none():
     with pytest.raises(ValueError, match=agent):
         env.step(np.zeros(2))
     env.step(None)
+
+
+def test_actions_of_done_agents_are_ignored():
+    """TorchRL's PettingZooWrapper sends an action for every agent, crashed ones included."""
+    env, twin = odg_env.parallel_env(preset="3v3"), odg_env.parallel_env(preset="3v3")
+    env.reset(seed=0)
+    twin.reset(seed=0)
+    rng = np.random.default_rng(0)
+    compared = 0
+    while env.agents:
+        live = {a: rng.uniform(-1, 1, 2) for a in env.agents}
+        done = {a: np.full(2, 0.9) for a in env.possible_agents if a not in env.agents}
+        compared += bool(done)
+        obs, rew, term, trunc, _ = env.step({**live, **done})
+        obs2, rew2, term2, trunc2, _ = twin.step(live)
+        assert rew == rew2 and term == term2 and trunc == trunc2
+        assert all(np.array_equal(obs[a], obs2[a]) for a in obs2) and set(obs) == set(obs2)
+    assert compared > 0, "no agent crashed before the end: pick another seed"
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="attacker_9"):
+        env.step({**{a: np.zeros(2) for a in env.agents}, "attacker_9": np.zeros(2)})

@@ -34,8 +34,10 @@ order of `possible_agents`, of the global state and of every batched array.
 `max_force` on each axis. Actions outside `[-1, 1]` are clipped (the MPE2 and Gymnasium `ClipAction`
 convention); NaN or infinite actions and a shape other than `(2,)` raise a `ValueError` naming the
 agent, actions that are not real numbers (bools, strings, complex numbers, object arrays, `None`) a
-`TypeError` naming it. The AEC env checks each action at its agent's `step`; an agent that is done
-takes `None`.
+`TypeError` naming it. The Parallel env's `step` takes an action for each agent in `agents`; actions of
+agents that are already done are ignored (as PettingZoo's `aec_to_parallel` does; TorchRL's
+`PettingZooWrapper` sends one for every agent), a name outside `possible_agents` raises a `ValueError`.
+The AEC env checks each action at its agent's `step`; an agent that is done takes `None`.
 
 Seeds: `reset(seed=...)` takes a non-negative int (numpy ints too) or `None`; anything else raises a
 `TypeError` naming `seed` (a negative int a `ValueError`).
@@ -329,15 +331,14 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
     def _fill_actions(self, actions: dict[AgentID, Any]) -> None:
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
-        live = set(self.agents)
         missing = [a for a in self.agents if a not in actions]
-        extra = [a for a in actions if a not in live]
+        # Actions of agents that are done are ignored (PettingZoo's aec_to_parallel does the same, and
+        # TorchRL's PettingZooWrapper sends an action for every agent of a group); unknown names raise.
+        unknown = [a for a in actions if a not in self._index]
         if missing:
             raise ValueError(f"no action given for live agents {missing}")
-        if extra:
-            gone = [a for a in extra if a in self._index]
-            why = f" ({gone} already terminated or truncated)" if gone else ""
-            raise ValueError(f"actions given for agents that are not live: {extra}{why}")
+        if unknown:
+            raise ValueError(f"actions given for unknown agents {unknown}; agents are {self.possible_agents}")
         for a in self.agents:
             self._actions[0, self._index[a]] = self.check_action(a, actions[a])
 
