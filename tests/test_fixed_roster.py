@@ -9,7 +9,8 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import odg_env
-from odg_env.envs.fixed_roster import FixedRosterParallelEnv, fixed_roster
+from odg_env.envs.fixed_roster import FixedRosterParallelEnv, NeedsFixedRosterError, fixed_roster
+from odg_env.envs.parallel import INFO_KEYS
 
 ss = pytest.importorskip("supersuit")
 
@@ -40,6 +41,10 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
     raw.reset(seed=1)
     assert env.agents == env.possible_agents
     assert all(info["down"] is False for info in infos.values())
+    keys = (*INFO_KEYS, "down", "crash_observation")
+    for info in infos.values():
+        assert tuple(info) == keys
+        np.testing.assert_array_equal(info["crash_observation"], np.zeros(env.config.obs_dim, np.float32))
     pair = [("defender_0", "attacker_0")]
     crash_step = None
     for t in range(1, max_cycles + 1):
@@ -50,6 +55,7 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
         obs, rew, term, trunc, infos = env.step(actions)
         r_obs, r_rew, _, _, r_infos = raw.step({a: actions[a] for a in raw.agents})
         assert set(obs) == set(rew) == set(term) == set(trunc) == set(infos) == set(env.possible_agents)
+        assert all(sorted(info) == sorted(keys) for info in infos.values())
         for a in env.possible_agents:
             if a in r_rew:  # live at the start of the step: the real reward
                 assert rew[a] == r_rew[a]
@@ -60,7 +66,9 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
         if crash_step is None and infos["defender_0"]["crashed"]:
             crash_step = t
             assert infos["attacker_0"]["crashed"]
-            np.testing.assert_array_equal(infos["defender_0"]["crash_observation"], r_obs["defender_0"])
+            crash_obs = r_obs["defender_0"]
+        if crash_step is not None:  # kept until the episode ends
+            np.testing.assert_array_equal(infos["defender_0"]["crash_observation"], crash_obs)
         for a in ("defender_0", "attacker_0"):
             down = crash_step is not None
             assert infos[a]["down"] is down
@@ -72,11 +80,11 @@ def test_crashed_agents_keep_their_slot_and_the_episode_ends_together() -> None:
         if t < max_cycles:
             assert env.agents == env.possible_agents
             assert not any(term.values()) and not any(trunc.values())
-            assert "outcome" not in infos["defender_1"]
+            assert infos["defender_1"]["outcome"] == 0
     assert crash_step is not None and crash_step < max_cycles
     # Ended by timeout: every slot, down or not, is truncated together.
     assert all(trunc.values()) and not any(term.values())
-    assert {info["outcome"] for info in infos.values()} == {"timeout"}
+    assert {odg_env.OUTCOMES[info["outcome"]] for info in infos.values()} == {"timeout"}
     assert env.agents == [] and raw.agents == []
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
@@ -92,7 +100,7 @@ def test_win_terminates_every_slot() -> None:
             break
         assert env.agents == env.possible_agents
         assert not any(term.values())
-    assert {info["outcome"] for info in infos.values()} == {"defenders_win"}
+    assert {odg_env.OUTCOMES[info["outcome"]] for info in infos.values()} == {"defenders_win"}
     assert all(term.values()) and not any(trunc.values())
     assert env.down == env.possible_agents
 
@@ -168,9 +176,10 @@ def test_supersuit_vec_env_reports_truncation_at_max_cycles(crash_mode: str) -> 
         if dones.any():
             assert dones.all(), "every slot of every sub-env ends together"
             done_steps.append(t)
-            assert all(info["outcome"] == "timeout" for info in infos)
             assert all("terminal_observation" in info for info in infos)
-            # SB3 needs TimeLimit.truncated-like information: truncated, not terminated.
+            # SuperSuit resets on the spot and merges the reset infos over the last step's, which have the
+            # same keys (the step contract): the infos are those of the new episode.
+            assert all(info["step"] == 0 and info["outcome"] == 0 for info in infos)
             assert all(info["down"] is False for info in infos)
             # The vec env has reset: the new observations are the first of a new episode.
             assert not np.array_equal(obs, np.stack([info["terminal_observation"] for info in infos]))
@@ -201,8 +210,10 @@ def test_supersuit_vec_env_with_crashes_then_truncation() -> None:
                 np.testing.assert_array_equal(obs[slot], 0.0)
         assert dones.all() == (t == max_cycles)
         assert not dones.any() or t == max_cycles
+        if t == max_cycles - 1:
+            assert all(info["outcome"] == 0 and info["step"] == t for info in infos)
     assert down_seen
-    assert all(info["outcome"] == "timeout" for info in infos)
+    assert all(info["step"] == 0 and not info["down"] for info in infos)  # the new episode's reset infos
     vec.close()
 
 
@@ -221,7 +232,10 @@ def test_supersuit_black_death_never_reports_done() -> None:
         _, _, term, trunc, _ = env.step({a: np.zeros(2, np.float32) for a in env.agents})
     assert env.unwrapped.world.outcome == "timeout"  # the game has ended by truncation...
     assert not any(term.values()) and not any(trunc.values())  # ...but black death does not say so
-    with pytest.raises(RuntimeError, match="reset"):
+    # The step after the end raises, and the error says what to use instead.
+    with pytest.raises(
+        NeedsFixedRosterError, match=r"black_death_v3 stepped it again.*odg_env\.fixed_roster"
+    ):
         env.step({a: np.zeros(2, np.float32) for a in env.agents})
 
     # Through the vec env, it is never reset and the step after max_cycles fails.
@@ -231,8 +245,9 @@ def test_supersuit_black_death_never_reports_done() -> None:
     for _ in range(max_cycles):
         _, _, tms, tcs, _ = vec.step(zeros)
         assert not tms.any() and not tcs.any()
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(NeedsFixedRosterError, match="reset") as err:
         vec.step(zeros)
+    assert isinstance(err.value, RuntimeError) and "fixed_roster" in str(err.value)
 
 
 def test_supersuit_black_death_misses_wins_too() -> None:
@@ -244,3 +259,41 @@ def test_supersuit_black_death_misses_wins_too() -> None:
             break
     assert env.unwrapped.world.outcome == "defenders_win"
     assert not any(term.values()) and not any(trunc.values())
+
+
+# ---------------------------------------------------------------------------- the raw env in SuperSuit
+
+
+def _crash_soon(vec: Any, steps: int = 400) -> None:
+    """Step ``vec`` (6 slots, a 3v3 game) with seeded random actions until something raises."""
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        vec.step(rng.uniform(-1, 1, (vec.num_envs, 2)).astype(np.float32))
+
+
+@pytest.mark.parametrize("extra_wrapper", [False, True])
+def test_raw_env_in_supersuit_fails_at_the_first_crash_naming_fixed_roster(extra_wrapper: bool) -> None:
+    raw = odg_env.parallel_env(max_cycles=200)
+    par = ss.clip_actions_v0(raw) if extra_wrapper else raw  # a wrapper that passes the agents on
+    vec = ss.pettingzoo_env_to_vec_env_v1(par)
+    vec.reset(seed=0)
+    with pytest.raises(NeedsFixedRosterError, match=r"crashed and left the game.*odg_env\.fixed_roster\("):
+        _crash_soon(vec)
+    assert 0 < len(raw.agents) < 6  # it is the first crash, in the middle of the episode
+    assert raw.world.step < 200
+
+
+def test_raw_env_in_the_sb3_tutorial_pipeline_fails_naming_fixed_roster() -> None:
+    pytest.importorskip("stable_baselines3")
+    vec = ss.pettingzoo_env_to_vec_env_v1(odg_env.parallel_env(max_cycles=200))
+    vec = ss.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="stable_baselines3")
+    vec.reset()
+    with pytest.raises(NeedsFixedRosterError, match="fixed_roster"):
+        _crash_soon(vec)
+
+
+def test_fixed_roster_in_supersuit_runs_through_crashes() -> None:
+    raw = odg_env.parallel_env(max_cycles=200)
+    vec = ss.pettingzoo_env_to_vec_env_v1(fixed_roster(raw))
+    vec.reset(seed=0)
+    _crash_soon(vec, steps=300)  # the same actions as above: crashes, several episodes, no error
