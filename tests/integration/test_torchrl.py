@@ -28,6 +28,18 @@ def _wrapper(use_mask: bool, seed: int = 3) -> PettingZooWrapper:
     )
 
 
+def _random_policy(env, seed: int):
+    """A policy for ``env.rollout`` drawing uniform actions from its own generator (reproducible)."""
+    gen = torch.Generator().manual_seed(seed)
+
+    def policy(td):
+        for group, names in env.group_map.items():
+            td[group, "action"] = torch.rand((len(names), 2), generator=gen) * 2 - 1
+        return td
+
+    return policy
+
+
 def _replay(rollout, use_mask: bool, seed: int) -> tuple[int, int]:
     """Step a plain env with the rollout's actions; compare everything. Returns (episodes, crashes)."""
     par = odg_env.parallel_env(preset="3v3")
@@ -71,7 +83,9 @@ def test_parallel_wrapper_matches_the_env(use_mask):
     check_env_specs(env)
     assert env.group_map == GROUPS
     td0 = env.reset(seed=11)
-    rollout = env.rollout(100, auto_reset=False, tensordict=td0, break_when_any_done=False)
+    rollout = env.rollout(
+        100, _random_policy(env, 0), auto_reset=False, tensordict=td0, break_when_any_done=False
+    )
     assert rollout.batch_size == torch.Size([100])
     episodes, crashes = _replay(rollout, use_mask, seed=11)
     assert episodes >= 100 // 25  # max_cycles 25: at least one episode end per 25 steps
