@@ -85,10 +85,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--frames", type=int, default=500, help="frames collected per iteration")
     parser.add_argument("--iterations", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--folder", default=None, help="where BenchMARL writes its logs (default: a temp folder)")
+    parser.add_argument(
+        "--folder", default=None, help="where BenchMARL writes its logs (default: a temp folder)"
+    )
     args = parser.parse_args(argv)
 
-    experiment = make_experiment(args.algorithm, args.preset, args.frames, args.iterations, args.seed, args.folder)
+    experiment = make_experiment(
+        args.algorithm, args.preset, args.frames, args.iterations, args.seed, args.folder
+    )
     experiment.run()
     summary = {
         "algorithm": args.algorithm,
@@ -96,7 +100,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "frames": experiment.total_frames,
         "folder": str(experiment.folder_name),
     }
-    print(f"{args.algorithm}: {summary['iterations']} iterations, {summary['frames']} frames; logs in {summary['folder']}")
+    print(
+        f"{args.algorithm}: {summary['iterations']} iterations, {summary['frames']} frames; logs in {summary['folder']}"
+    )
     return summary
 
 

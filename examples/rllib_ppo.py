@@ -44,7 +44,9 @@ def team_of(agent_id: str, *args: Any, **kwargs: Any) -> str:
     return agent_id.rsplit("_", 1)[0]
 
 
-def make_config(preset: str = "3v3", fixed_roster: bool = False, batch: int = 200, seed: int = 0) -> PPOConfig:
+def make_config(
+    preset: str = "3v3", fixed_roster: bool = False, batch: int = 200, seed: int = 0
+) -> PPOConfig:
     """A PPO config of the ODG: one RLModule per team, tiny batches, everything in this process."""
     register_env("odg", make_env)
     return (

@@ -78,12 +78,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "api": args.api,
         "steps": rollout.batch_size[0],
         "episodes": int(rollout["next", "done"].sum()),
-        "keys": sorted(str(k) for k in rollout.keys()),
     }
-    print(
-        f"{args.api}: {summary['steps']} steps, {summary['episodes']} episodes ended; "
-        f"rollout keys {summary['keys']}"
-    )
+    print(f"{args.api}: {summary['steps']} steps, {summary['episodes']} episodes ended")
     env.close()
     return summary
 

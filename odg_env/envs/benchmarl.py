@@ -126,6 +126,6 @@ class ODGTask(TaskClass):  # type: ignore[misc]
             for k in list(group_spec.keys()):
                 if k != key:
                     del group_spec[k]
-        if "state" in spec.keys():
+        if "state" in spec.keys():  # noqa: SIM118 (a torchrl Composite, not a dict)
             del spec["state"]
         return spec

@@ -26,7 +26,9 @@ def run_example(name: str, *args: str, timeout: float = 600) -> str:
         cwd=ROOT,
         check=False,
     )
-    assert proc.returncode == 0, f"{name} {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}"
+    assert proc.returncode == 0, (
+        f"{name} {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}"
+    )
     return proc.stdout
 
 

@@ -13,11 +13,15 @@ import torch
 from _helpers import load_example, run_example
 from torchrl.envs.utils import check_env_specs
 
+import odg_env
 from odg_env.envs.benchmarl import ODGTask
 
 pytestmark = pytest.mark.integration
 
-GROUPS = {"defender": ["defender_0", "defender_1", "defender_2"], "attacker": ["attacker_0", "attacker_1", "attacker_2", "attacker_3"]}
+GROUPS = {
+    "defender": ["defender_0", "defender_1", "defender_2"],
+    "attacker": ["attacker_0", "attacker_1", "attacker_2", "attacker_3"],
+}
 
 
 def test_task_env_passes_torchrl_checks():
@@ -27,8 +31,9 @@ def test_task_env_passes_torchrl_checks():
     assert task.group_map(env) == GROUPS
     assert task.max_steps(env) == 20
     assert task.state_spec(env)["state"].shape == env.observation_spec["state"].shape
+    obs_dim = odg_env.parallel_env(preset="3v4").observation_space("defender_0").shape[0]
     for group, names in GROUPS.items():
-        assert task.observation_spec(env)[group, "observation"].shape == torch.Size([len(names), 26])
+        assert task.observation_spec(env)[group, "observation"].shape == torch.Size([len(names), obs_dim])
         assert task.action_spec(env)[group, "action"].shape == torch.Size([len(names), 2])
         assert set(task.info_spec(env)[group, "info"].keys()) >= {"step", "crashed", "outcome", "down"}
     rollout = env.rollout(60, break_when_any_done=False)
@@ -73,7 +78,15 @@ def test_benchmarl_algorithms_train_on_the_odg(algorithm, tmp_path):
 
 def test_example_script_runs_mappo(tmp_path):
     out = run_example(
-        "benchmarl_mappo.py", "--algorithm", "mappo", "--frames", "100", "--iterations", "2", "--folder", str(tmp_path)
+        "benchmarl_mappo.py",
+        "--algorithm",
+        "mappo",
+        "--frames",
+        "100",
+        "--iterations",
+        "2",
+        "--folder",
+        str(tmp_path),
     )
     assert "mappo: 2 iterations, 200 frames" in out
     (record,) = tmp_path.rglob("*.json")

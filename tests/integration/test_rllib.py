@@ -40,9 +40,9 @@ def test_all_is_set_on_the_last_step_only(keep_slots):
 
 def test_team_mapping():
     example = load_example("rllib_ppo")
-    assert [example.team_of(a) for a in odg_env.parallel_env(preset="3v4").possible_agents] == ["defender"] * 3 + [
-        "attacker"
-    ] * 4
+    assert [example.team_of(a) for a in odg_env.parallel_env(preset="3v4").possible_agents] == [
+        "defender"
+    ] * 3 + ["attacker"] * 4
 
 
 @pytest.mark.parametrize("args", [[], ["--fixed-roster"]], ids=["plain", "fixed_roster"])

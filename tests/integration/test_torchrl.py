@@ -18,14 +18,15 @@ import odg_env
 
 pytestmark = pytest.mark.integration
 
-GROUPS = {"defender": ["defender_0", "defender_1", "defender_2"], "attacker": ["attacker_0", "attacker_1", "attacker_2"]}
+GROUPS = {
+    "defender": ["defender_0", "defender_1", "defender_2"],
+    "attacker": ["attacker_0", "attacker_1", "attacker_2"],
+}
 
 
 def _wrapper(use_mask: bool, seed: int = 3) -> PettingZooWrapper:
-    par = odg_env.parallel_env(preset="3v3")
-    return PettingZooWrapper(
-        par if use_mask else odg_env.fixed_roster(par), use_mask=use_mask, done_on_any=False, seed=seed
-    )
+    """The example's Parallel env: use_mask=True on the plain env, False on fixed_roster."""
+    return load_example("torchrl_pettingzoo").make_env("parallel", use_mask=use_mask, preset="3v3", seed=seed)
 
 
 def _random_policy(env, seed: int):
@@ -51,11 +52,15 @@ def _replay(rollout, use_mask: bool, seed: int) -> tuple[int, int]:
         for group, names in GROUPS.items():  # the observation the action was chosen on
             for i, a in enumerate(names):
                 if a in env.agents:
-                    np.testing.assert_allclose(step[group, "observation"][i].numpy(), obs[a], rtol=0, atol=1e-6)
+                    np.testing.assert_allclose(
+                        step[group, "observation"][i].numpy(), obs[a], rtol=0, atol=1e-6
+                    )
                 if use_mask:
                     assert bool(step[group, "mask"][i]) == (a in env.agents), (t, a)
         actions = {
-            a: step[group, "action"][i].numpy() for group, names in GROUPS.items() for i, a in enumerate(names)
+            a: step[group, "action"][i].numpy()
+            for group, names in GROUPS.items()
+            for i, a in enumerate(names)
         }
         obs, rew, term, trunc, infos = env.step({a: actions[a] for a in env.agents})
         nxt = step["next"]
@@ -130,7 +135,7 @@ def test_gym_env_and_wrapper(api, env_id):
     assert torch.equal(rollout["next", "terminated"] | rollout["next", "truncated"], rollout["next", "done"])
 
 
-@pytest.mark.parametrize("args", [[], ["--no-mask"], ["--api", "aec"], ["--api", "gym", "--id", "odg_env/ODG-Attack-v0"]])
+@pytest.mark.parametrize("args", [[], ["--api", "aec"]], ids=["parallel", "aec"])
 def test_example_script(args):
     out = run_example("torchrl_pettingzoo.py", "--steps", "100", *args)
     assert "100 steps" in out
