@@ -1,7 +1,10 @@
-"""The ``odg-baselines`` command (also ``python -m odg_baselines``): the IPPO baseline of :mod:`.sb3_ippo`.
+"""The ``odg-baselines`` command (also ``python -m odg_baselines``).
 
-It imports the baseline only when it runs, so that without the ``baselines`` extra the command prints
-one ``odg-baselines: error: ...`` line naming the extra and exits with status 2.
+- ``odg-baselines train ...``: parameter-shared IPPO / MAPPO on the batched core (:mod:`.ppo`);
+- ``odg-baselines [--team ...]`` (no subcommand): the SB3 IPPO baseline of :mod:`.sb3_ippo`.
+
+It imports a baseline only when it runs, so that without its extra the command prints one
+``odg-baselines: error: ...`` line naming the extra and exits with status 2.
 """
 
 from __future__ import annotations
@@ -13,10 +16,15 @@ from odg_env._extras import MissingExtraError
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run :func:`odg_baselines.sb3_ippo.main` with ``argv`` (default: the command line)."""
+    """Run ``odg-baselines`` with ``argv`` (default: the command line)."""
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
+        if args[:1] == ["train"]:
+            from .ppo import main as ppo_main
+
+            return ppo_main(args[1:])
         from .sb3_ippo import main as ippo_main
     except MissingExtraError as err:
         print(f"odg-baselines: error: {err}", file=sys.stderr)
         return 2
-    return ippo_main(argv)
+    return ippo_main(args)

@@ -1,0 +1,245 @@
+"""The IPPO / MAPPO trainer of :mod:`odg_baselines.ppo`: learning, masks, resumption, export, CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from fa_maddpg.common.checkpoint import load_checkpoint  # noqa: E402
+from odg_baselines.ppo import (  # noqa: E402
+    PPOConfig,
+    TeamLearner,
+    load_policy,
+    ppo_loss,
+    snapshot_policy,
+    train,
+)
+from odg_env import ODGConfig  # noqa: E402
+from odg_env.eval.runner import evaluate  # noqa: E402
+from odg_env.eval.weights import load_mlp_policy  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tiny(tmp_path: Path, name: str, **kw: object) -> PPOConfig:
+    base: dict[str, object] = dict(
+        num_worlds=16, rollout_steps=8, total_steps=16 * 8 * 4, epochs=2, minibatches=2, hidden=(16,),
+        eval_episodes=0, threads=1, checkpoint_every=1, out_dir=str(tmp_path / name),
+    )  # fmt: skip
+    base.update(kw)
+    return PPOConfig(**base)  # type: ignore[arg-type]
+
+
+def test_attackers_learn_to_reach_the_target_against_idle_defenders(tmp_path: Path) -> None:
+    cfg = tiny(
+        tmp_path, "learn", opponent="zero", num_worlds=64, rollout_steps=16, total_steps=64 * 16 * 40,
+        epochs=4, minibatches=4, hidden=(32, 32), lr=1e-3, eval_episodes=0,
+    )  # fmt: skip
+    env = cfg.env_config()
+    before = TeamLearner(cfg, env, "attacker", torch.Generator().manual_seed(0))
+    untrained = snapshot_policy(before.snapshot(), cfg.hidden, "attacker", env, {})
+    train(cfg, resume=False)
+    trained = load_mlp_policy(Path(cfg.out_dir) / "attacker.npz")
+    win_before = evaluate("zero", untrained, env, episodes=300, seed=123).attackers_win_rate.mean
+    win_after = evaluate("zero", trained, env, episodes=300, seed=123).attackers_win_rate.mean
+    assert win_after > win_before + 0.3, (win_before, win_after)
+    assert win_after > 0.6
+
+
+def minibatch(n: int, dim: int, state_dim: int, n_team: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
+    return {
+        "obs": torch.randn(n, dim, generator=gen),
+        "state": torch.randn(n, state_dim, generator=gen),
+        "agent": torch.randint(0, n_team, (n,), generator=gen),
+        "action": torch.randn(n, 2, generator=gen),
+        "logp": torch.randn(n, generator=gen),
+        "adv": torch.randn(n, generator=gen),
+        "ret": torch.randn(n, generator=gen),
+        "mask": torch.rand(n, generator=gen) < 0.6,
+    }
+
+
+@pytest.mark.parametrize("algorithm", ["ippo", "mappo"])
+def test_a_frozen_agents_slot_gets_no_gradient_and_does_not_change_the_loss(algorithm: str) -> None:
+    cfg = PPOConfig(algorithm=algorithm, hidden=(8,))
+    env = ODGConfig()
+    gen = torch.Generator().manual_seed(1)
+    learner = TeamLearner(cfg, env, "attacker", gen)
+    mb = minibatch(40, env.obs_dim, env.state_dim, 3, gen)
+    dead = ~mb["mask"]
+    assert dead.any() and mb["mask"].any()
+
+    def grads(batch: dict[str, torch.Tensor]) -> tuple[float, list[torch.Tensor], torch.Tensor]:
+        batch = {k: v.clone() for k, v in batch.items()}
+        batch["obs"].requires_grad_(True)
+        learner.zero_grad()
+        loss, _ = ppo_loss(learner, batch, cfg)
+        loss.backward()
+        return float(loss.detach()), [p.grad.clone() for p in learner.parameters()], batch["obs"].grad
+
+    loss, param_grads, obs_grad = grads(mb)
+    assert (obs_grad[dead] == 0).all()
+    assert (obs_grad[mb["mask"]] != 0).any()
+    garbage = {k: v.clone() for k, v in mb.items()}
+    for k in ("obs", "state", "action", "logp", "adv", "ret"):
+        garbage[k][dead] = float("nan") if k != "logp" else 1e6
+    loss2, param_grads2, _ = grads(garbage)
+    assert loss2 == loss
+    for g1, g2 in zip(param_grads, param_grads2, strict=True):
+        assert torch.equal(g1, g2)
+
+
+def test_frozen_agents_are_not_sampled_and_are_masked_in_the_rollout(tmp_path: Path) -> None:
+    from odg_baselines.ppo import _iterate, _Run
+
+    cfg = tiny(tmp_path, "masks", opponent="scripted", team="attacker", num_worlds=64, rollout_steps=25)
+    run = _Run(cfg)
+    seen: list[tuple[np.ndarray, np.ndarray]] = []
+    step = run.sim.step
+
+    def spy(actions: np.ndarray, active: object = None) -> object:
+        seen.append((np.asarray(run.sim.alive).copy(), np.asarray(actions).copy()))
+        return step(actions)
+
+    run.sim.step = spy  # type: ignore[method-assign]
+    _iterate(run)
+    dead = [(alive[:, 3:], act[:, 3:]) for alive, act in seen]
+    assert any((~a).any() for a, _ in dead), "no attacker crashed: the test saw no frozen agent"
+    for alive, act in dead:
+        assert (act[~alive] == 0).all()
+
+
+def _learners(ck: dict[str, object]) -> dict[str, torch.Tensor]:
+    out = {}
+    for team, st in ck["learners"].items():  # type: ignore[attr-defined]
+        out.update({f"{team}.{k}": v for k, v in st["model"].items()})
+    return out
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"algorithm": "ippo", "team": "attacker", "opponent": "random"},
+        {"algorithm": "mappo", "team": "both", "opponent": "pool", "pool_every": 1},
+    ],
+)
+def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(
+    tmp_path: Path, kw: dict[str, object]
+) -> None:
+    straight = tiny(tmp_path, "straight", **kw)
+    train(straight, resume=False)
+    cut = tiny(tmp_path, "cut", **kw)
+    part = train(cut, resume=False, stop_after=2)
+    assert part["complete"] is False
+    assert load_checkpoint(cut.out_dir)["iteration"] == 2
+    train(cut, resume=True)
+    a, b = load_checkpoint(straight.out_dir), load_checkpoint(cut.out_dir)
+    assert a["iteration"] == b["iteration"] == straight.iterations
+    la, lb = _learners(a), _learners(b)
+    assert la.keys() == lb.keys()
+    for k in la:
+        assert torch.equal(la[k], lb[k]), k
+    assert a["env_steps"] == b["env_steps"] and a["episode"] == b["episode"]
+    logs = [
+        [
+            {k: v for k, v in json.loads(line).items() if k != "wall_s"}
+            for line in (Path(c.out_dir) / "log.jsonl").read_text().splitlines()
+        ]
+        for c in (straight, cut)
+    ]
+    assert logs[0] == logs[1] and len(logs[0]) == straight.iterations
+    csv_lines = (Path(cut.out_dir) / "progress.csv").read_text().splitlines()
+    assert len(csv_lines) == straight.iterations + 1 and csv_lines[0].startswith("iteration,env_steps")
+    if kw["opponent"] == "pool":
+        assert sorted(p.name for p in (Path(cut.out_dir) / "pool").iterdir())[:2] == [
+            "attacker_000.npz",
+            "attacker_001.npz",
+        ]
+
+
+def test_the_exported_weights_are_the_deterministic_policy_with_the_normalisation_folded_in(
+    tmp_path: Path,
+) -> None:
+    cfg = tiny(tmp_path, "export", algorithm="mappo", team="defender", opponent="scripted")
+    train(cfg, resume=False)
+    ck = load_checkpoint(cfg.out_dir)
+    env = cfg.env_config()
+    learner = TeamLearner(cfg, env, "defender", torch.Generator().manual_seed(5))
+    learner.load_learner_state(ck["learners"]["defender"])
+    assert not torch.allclose(learner.obs_norm.mean, torch.zeros_like(learner.obs_norm.mean))
+    obs = np.random.default_rng(0).normal(size=(7, 3, env.obs_dim)).astype(np.float32)
+    with torch.no_grad():
+        expect = learner.mean(torch.from_numpy(obs)).clamp(-1, 1).numpy()
+    exported = load_mlp_policy(Path(cfg.out_dir) / "defender.npz", team="defender")
+    np.testing.assert_allclose(exported.act(obs), expect, atol=1e-5)
+    np.testing.assert_allclose(load_policy(cfg.out_dir, "defender").act(obs), expect, atol=1e-5)
+    joint = load_policy(cfg.out_dir, "all")
+    both = np.random.default_rng(1).normal(size=(7, env.n_agents, env.obs_dim)).astype(np.float32)
+    assert joint.act(both).shape == (7, env.n_agents, 2)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("algorithm", "ppo"), ("team", "attackers"), ("num_worlds", 0), ("lr", -1.0), ("scenario", "9v9"),
+     ("hidden", ()), ("pool_share", 2.0)],
+)  # fmt: skip
+def test_bad_settings_are_a_value_error_naming_them(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field):
+        PPOConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_self_play_opponents_need_both_teams_and_both_teams_need_self_play() -> None:
+    with pytest.raises(ValueError, match="needs team='both'"):
+        PPOConfig(team="attacker", opponent="pool")
+    with pytest.raises(ValueError, match="team='both'"):
+        PPOConfig(team="both", opponent="scripted")
+
+
+def test_resuming_with_another_config_is_refused(tmp_path: Path) -> None:
+    cfg = tiny(tmp_path, "refuse", opponent="zero")
+    train(cfg, resume=False, stop_after=1)
+    with pytest.raises(ValueError, match="lr"):
+        train(tiny(tmp_path, "refuse", opponent="zero", lr=1e-2), resume=True)
+
+
+def test_the_train_subcommand_has_help_with_defaults_and_trains(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from odg_baselines.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["train", "--help"])
+    assert exit_.value.code == 0
+    help_ = capsys.readouterr().out
+    assert "--algo" in help_ and "(default: ippo)" in help_ and "--opponent" in help_
+    out = tmp_path / "cli"
+    args = ["train", "--algo", "ippo", "--team", "defenders", "--opponent", "random", "--total-steps", "128",
+            "--num-worlds", "16", "--rollout-steps", "8", "--hidden", "8", "--eval-episodes", "20",
+            "--threads", "1", "--no-progress", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["complete"] and summary["env_steps"] == 128
+    assert set(summary["evaluation"]) == {"defender_vs_scripted", "scripted_vs_scripted"}
+    assert (out / "defender.npz").is_file() and (out / "summary.json").is_file()
+    with pytest.raises(SystemExit) as exit_:
+        main(["train", "--team", "goalies"])
+    assert exit_.value.code == 2 and "goalies" in capsys.readouterr().err
+
+
+def test_python_m_runs_the_train_subcommand() -> None:
+    res = subprocess.run(
+        [sys.executable, "-m", "odg_baselines", "train", "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("usage: odg-baselines train")
