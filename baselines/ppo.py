@@ -27,8 +27,12 @@ the checkpoint and are folded into the first layer of the exported weights.
 Opponents (``opponent``): a fixed policy spec of :func:`odg_env.eval.policy.resolve_policy`
 (``"scripted"``, ``"zero"``, a ``.npz`` of weights, ``module:attr``) or ``"random"`` (uniform actions
 from the run's own generator, so that a resumed run replays it); with ``team="both"``: ``"learn"`` (both
-teams learn against each other) or ``"pool"`` (fictitious self-play, :mod:`odg_baselines.selfplay`: a
-share of the worlds puts each learner against a past snapshot of the other team's learner).
+teams learn against each other) or ``"pool"`` (fictitious self-play against a growing pool: every
+``pool_every`` iterations each learner's deterministic actor is added to its team's pool, and in each
+iteration a share ``pool_share`` of the worlds puts one learner against one snapshot, drawn uniformly,
+of the other team, half of that share each way; the other worlds play learner against learner, and a
+learner learns only from the worlds it plays in). The pool is exported as ``pool/<team>_<k>.npz``,
+ready to serve as reference opponents.
 
 Everything a run needs to continue is in ``checkpoint.pt`` (:mod:`fa_maddpg.common.checkpoint`, read
 with ``weights_only=True``): networks, Adam states, normalisers, the generators, the simulator with each
@@ -938,6 +942,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clip", type=float_range(0.0, 10.0), default=d.clip)
     p.add_argument("--ent-coef", type=float_range(0.0, 1e3), default=d.ent_coef)
     p.add_argument("--vf-coef", type=float_range(0.0, 1e3), default=d.vf_coef)
+    p.add_argument("--init-log-std", type=float_range(-10.0, 2.0), default=d.init_log_std)
+    p.add_argument("--max-grad-norm", type=float_range(0.0, 1e6), default=d.max_grad_norm)
     p.add_argument("--hidden", type=int_range(1, 4096), nargs="+", default=list(d.hidden))
     p.add_argument("--reward-scale", type=float_range(0.0, 1e6), default=d.reward_scale)
     p.add_argument("--crash-mode", default=d.crash_mode, choices=["freeze", "continue"])
@@ -972,7 +978,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             total_steps=args.total_steps, num_worlds=args.num_worlds, rollout_steps=args.rollout_steps,
             epochs=args.epochs, minibatches=args.minibatches, lr=args.lr, anneal_lr=not args.no_anneal_lr,
             gamma=args.gamma, gae_lambda=args.gae_lambda, clip=args.clip, ent_coef=args.ent_coef,
-            vf_coef=args.vf_coef, hidden=tuple(args.hidden), reward_scale=args.reward_scale,
+            vf_coef=args.vf_coef, init_log_std=args.init_log_std, max_grad_norm=args.max_grad_norm, hidden=tuple(args.hidden), reward_scale=args.reward_scale,
             crash_mode=args.crash_mode, pool_every=args.pool_every, pool_size=args.pool_size,
             pool_share=args.pool_share, checkpoint_every=args.checkpoint_every,
             eval_episodes=args.eval_episodes, threads=args.threads, tensorboard=args.tensorboard, out_dir=out,

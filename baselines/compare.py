@@ -1,0 +1,119 @@
+"""The table of ``BASELINES.md``: trained teams against the scripted anchors and the FA-MADDPG checkpoints.
+
+For one game preset, every trained attacker policy plays the scripted defenders and every trained
+defender policy the scripted attackers, each over ``episodes`` episodes of
+:func:`odg_env.eval.runner.evaluate` (the same seed for all, so every row sees the same starts); the
+scripted-vs-scripted game on the same episodes is the reference row. With ``--fa-maddpg RUN_DIR`` the
+trained teams also play the FA-MADDPG run's opposite team head to head (and the FA-MADDPG teams play
+the scripted anchors, for comparison). Several policies of one team (one per training seed) are
+summarised as the mean over seeds with a 95% bootstrap interval over seeds.
+
+    python -m odg_baselines.compare --preset 3v3 --attackers runs/att_s*/attacker.npz \\
+        --defenders runs/def_s*/defender.npz --fa-maddpg results/runs/3v3/fa_maddpg/seed0 --out table.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from typing import Any
+
+from fa_maddpg.common.evaluation import mean_ci
+from odg_env._argparse import OneLineParser, fail, int_range
+from odg_env.config import PRESETS, ODGConfig
+from odg_env.eval.policy import PolicySpec
+from odg_env.eval.runner import evaluate
+from odg_env.io import write_json_atomic
+
+
+def _rate(
+    defenders: PolicySpec, attackers: PolicySpec, env: ODGConfig, episodes: int, seed: int
+) -> dict[str, Any]:
+    res = evaluate(defenders, attackers, env, episodes=episodes, seed=seed)
+    a, d = res.attackers_win_rate, res.defenders_win_rate
+    return {"attackers_win": [a.mean, a.low, a.high], "defenders_win": [d.mean, d.low, d.high]}
+
+
+def _over_seeds(rows: list[dict[str, Any]], key: str) -> list[float]:
+    return list(mean_ci([r[key][0] for r in rows]))
+
+
+def compare(
+    preset: str,
+    attackers: Sequence[str] = (),
+    defenders: Sequence[str] = (),
+    fa_maddpg: str | None = None,
+    *,
+    episodes: int = 1000,
+    seed: int = 20_000,
+) -> dict[str, Any]:
+    """Evaluate the policies (``.npz`` specs); returns the table as a dict (see the module docstring)."""
+    env = ODGConfig.from_kwargs(preset=preset)
+    out: dict[str, Any] = {"preset": preset, "episodes": episodes, "seed": seed}
+    out["scripted_vs_scripted"] = _rate("scripted", "scripted", env, episodes, seed)
+    fa: dict[str, PolicySpec] = {}
+    if fa_maddpg is not None:
+        from fa_maddpg.policy import load_policy
+
+        fa = {t: load_policy(fa_maddpg, t) for t in ("defender", "attacker")}
+        out["fa_maddpg"] = {
+            "run": fa_maddpg,
+            "attackers_vs_scripted": _rate("scripted", fa["attacker"], env, episodes, seed),
+            "defenders_vs_scripted": _rate(fa["defender"], "scripted", env, episodes, seed),
+        }
+    for team, specs in (("attacker", attackers), ("defender", defenders)):
+        rows = []
+        for spec in specs:
+            row: dict[str, Any] = {"policy": spec}
+            if team == "attacker":
+                row["vs_scripted"] = _rate("scripted", spec, env, episodes, seed)
+                if fa:
+                    row["vs_fa_maddpg"] = _rate(fa["defender"], spec, env, episodes, seed)
+            else:
+                row["vs_scripted"] = _rate(spec, "scripted", env, episodes, seed)
+                if fa:
+                    row["vs_fa_maddpg"] = _rate(spec, fa["attacker"], env, episodes, seed)
+            rows.append(row)
+        if rows:
+            win = "attackers_win" if team == "attacker" else "defenders_win"
+            summary = {"win_vs_scripted": _over_seeds([r["vs_scripted"] for r in rows], win)}
+            if fa:
+                summary["win_vs_fa_maddpg"] = _over_seeds([r["vs_fa_maddpg"] for r in rows], win)
+            out[f"{team}s"] = {"runs": rows, "mean_over_seeds": summary}
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = OneLineParser(
+        prog="python -m odg_baselines.compare",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--preset", default="3v3", choices=sorted(PRESETS))
+    p.add_argument("--attackers", nargs="*", default=[], help="trained attacker .npz files (one per seed)")
+    p.add_argument("--defenders", nargs="*", default=[], help="trained defender .npz files (one per seed)")
+    p.add_argument("--fa-maddpg", default=None, help="an FA-MADDPG run directory (checkpoint or policy.npz)")
+    p.add_argument("--episodes", type=int_range(1), default=1000)
+    p.add_argument("--seed", type=int_range(0), default=20_000)
+    p.add_argument("--out", default=None, help="write the table as JSON here")
+    args = p.parse_args(argv)
+    try:
+        table = compare(
+            args.preset,
+            args.attackers,
+            args.defenders,
+            args.fa_maddpg,
+            episodes=args.episodes,
+            seed=args.seed,
+        )
+        if args.out:
+            write_json_atomic(args.out, table, sort_keys=True)
+    except (ValueError, TypeError, OSError) as err:
+        fail("compare", str(err))
+    print(json.dumps(table, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
