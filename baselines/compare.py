@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from fa_maddpg.common.evaluation import mean_ci
@@ -50,6 +51,9 @@ def compare(
 ) -> dict[str, Any]:
     """Evaluate the policies (``.npz`` specs); returns the table as a dict (see the module docstring)."""
     env = ODGConfig.from_kwargs(preset=preset)
+    missing = [s for s in (*attackers, *defenders) if s.endswith(".npz") and not Path(s).is_file()]
+    if missing:  # before hours of evaluation, not after
+        raise ValueError(f"no policy weights at {missing}")
     out: dict[str, Any] = {"preset": preset, "episodes": episodes, "seed": seed}
     out["scripted_vs_scripted"] = _rate("scripted", "scripted", env, episodes, seed)
     fa: dict[str, PolicySpec] = {}
