@@ -243,3 +243,20 @@ def test_python_m_runs_the_train_subcommand() -> None:
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith("usage: odg-baselines train")
+
+
+def test_compare_plays_the_shipped_policies_against_the_anchors_on_the_same_episodes(tmp_path: Path) -> None:
+    from odg_baselines.compare import compare
+
+    ref = ROOT / "baselines" / "reference"
+    att, dfn = str(ref / "ippo_attacker_3v3_s0.npz"), str(ref / "ippo_defender_3v3_s0.npz")
+    table = compare("3v3", [att, att], [dfn], episodes=40, seed=7)
+    direct = evaluate("scripted", "scripted", ODGConfig(), episodes=40, seed=7)
+    assert table["scripted_vs_scripted"]["attackers_win"][0] == direct.attackers_win_rate.mean
+    runs = table["attackers"]["runs"]
+    assert runs[0]["vs_scripted"] == runs[1]["vs_scripted"]  # the same policy on the same episodes
+    mean, low, high = table["attackers"]["mean_over_seeds"]["win_vs_scripted"]
+    assert mean == runs[0]["vs_scripted"]["attackers_win"][0] and low == high == mean
+    assert set(table["defenders"]["runs"][0]["vs_scripted"]) == {"attackers_win", "defenders_win"}
+    with pytest.raises(ValueError, match="no policy weights"):
+        compare("3v3", [str(tmp_path / "missing.npz")], episodes=1)
