@@ -5,6 +5,9 @@ random actions for both teams and prints an outcome table.
 
 ``odg-env gif --out episode.gif`` saves one episode as an animated GIF (needs the ``render`` extra).
 
+``odg-env league submit|run|show|export`` is the cross-play league of :mod:`odg_env.eval.league`
+(``odg-env league --help`` defines every score).
+
 ``odg-env evaluate`` and ``odg-env leaderboard`` play team policies given as specs of
 :func:`odg_env.eval.policy.resolve_policy`. Only the module a ``module:attr`` spec names is imported,
 from the usual ``sys.path``; the current folder is not searched unless given as ``--path .``. A
@@ -142,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"a policy to rank (repeatable); SPEC is {policy_help}",
     )
     _game_args(l_)
+    from odg_env.eval.league_cli import add_league_parser
+
+    add_league_parser(sub)
     return parser
 
 
@@ -183,6 +189,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return gif(args)
         elif args.command in ("evaluate", "leaderboard"):
             return evaluate_command(args)
+        elif args.command == "league":
+            from odg_env.eval.league_cli import league_command
+
+            return league_command(args)
     except (ValueError, TypeError, OSError) as err:
         fail("odg-env", str(err))
     return 0

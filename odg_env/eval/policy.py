@@ -24,13 +24,18 @@ scripted anchor name of :mod:`odg_env.eval.scripted` (``"random"``, ``"scripted"
 ``"module:attr"`` where ``attr`` is a policy object or a factory ``attr(config, team) -> Policy``, or the
 path of a weights file: ``*.npz`` in the pickle-free format of :mod:`odg_env.eval.weights` (the safe,
 preferred way to hand over trained weights), or ``*.zip``, an SB3 model of :mod:`odg_baselines.sb3_ippo`,
-which is unpickled on load and therefore refused unless ``trust_pickle=True`` (``--trust-pickle``).
-Only the module a ``"module:attr"`` spec names is imported.
+which is unpickled on load and therefore refused unless ``trust_pickle=True`` (``--trust-pickle``); a
+directory, an :mod:`fa_maddpg` run folder (its ``policy.npz``, else its ``checkpoint.pt``, read with
+``torch.load(weights_only=True)``); or ``"opponent:<algorithm>[-seed<k>]"``, a reference opponent
+shipped with the package (:mod:`odg_env.eval.opponents`). In a spec string, ``{preset}`` and
+``{crash_mode}`` are replaced by the game's (``"runs/{preset}/fa_maddpg/seed0"`` names one run per
+preset). Only the module a ``"module:attr"`` spec names is imported.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -142,6 +147,15 @@ def resolve_policy(
         return spec
     if spec in POLICY_NAMES:
         return make_policy(spec, config, team, seed=seed)
+    if "{" in spec:
+        spec = format_spec(spec, config)
+    if spec.startswith("opponent:"):
+        from odg_env.eval.opponents import opponent_path
+        from odg_env.eval.weights import load_mlp_policy
+
+        return load_mlp_policy(opponent_path(spec.removeprefix("opponent:"), config, team), config, team)
+    if os.path.isdir(spec):
+        return _load_run_folder(spec, config, team, who)
     if spec.lower().endswith((".npz", ".zip")):
         return _load_policy_file(spec, config, team, who, trust_pickle)
     if ":" not in spec:
@@ -164,6 +178,44 @@ def resolve_policy(
     if not callable(getattr(obj, "act", None)):
         raise TypeError(f"{who} {spec!r} did not give a policy with an act(obs) method")
     return obj  # type: ignore[no-any-return]
+
+
+def format_spec(spec: str, config: ODGConfig) -> str:
+    """``spec`` with ``{preset}`` (e.g. ``3v4``) and ``{crash_mode}`` replaced by ``config``'s.
+
+    Raises:
+        ValueError: for any other ``{...}`` field in the spec.
+    """
+    fields = {"preset": f"{config.n_defenders}v{config.n_attackers}", "crash_mode": config.crash_mode}
+    try:
+        return spec.format(**fields)
+    except (KeyError, IndexError, ValueError) as err:
+        raise ValueError(
+            f"policy spec {spec!r} may hold only the fields {{preset}} and {{crash_mode}}: {err!r}"
+        ) from None
+
+
+def _load_run_folder(path: str, config: ODGConfig, team: Team, who: str) -> Policy:
+    """An :mod:`fa_maddpg` run directory: its trained actors of ``team``."""
+    try:
+        from fa_maddpg.policy import load_policy
+    except ImportError as err:  # pragma: no cover - fa_maddpg is part of this distribution
+        raise ValueError(f"{who} {path!r} is a run folder, which needs fa_maddpg: {err}") from None
+    try:
+        policy = load_policy(path, team)
+    except (FileNotFoundError, KeyError, OSError) as err:
+        raise ValueError(
+            f"{who} {path!r} is a directory but not an fa_maddpg run folder (policy.npz or checkpoint.pt): {err}"
+        ) from None
+    if policy.n_agents != (config.n_defenders if team == "defender" else config.n_attackers) or (
+        policy.obs_dim != config.obs_dim
+    ):
+        raise ValueError(
+            f"{who} {path!r} was trained for {policy.n_agents} {team}s with observations of size "
+            f"{policy.obs_dim}; this game has {config.n_defenders}v{config.n_attackers} (obs_dim "
+            f"{config.obs_dim})"
+        )
+    return policy
 
 
 def _load_policy_file(path: str, config: ODGConfig, team: Team, who: str, trust_pickle: bool) -> Policy:

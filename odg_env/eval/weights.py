@@ -8,10 +8,13 @@ which holds only numbers and a JSON text:
   "obs_dim", "action_dim": 2, "hidden": [h_1, ...], "activation": "tanh" | "relu" | "identity",
   "config": {...}}`` and any metadata under ``"meta"``;
 * ``w0, b0, ..., wK, bK``: float arrays, ``w_i`` of shape ``(out, in)`` (PyTorch's ``Linear``
-  layout), the last layer mapping to the 2 action components.
+  layout), the last layer mapping to the 2 action components;
+* optionally ``"per_agent": true`` in the architecture: one MLP per agent of the team (the actors of
+  MADDPG-style trainers), ``w_i`` of shape ``(n_team, out, in)`` and ``b_i`` of ``(n_team, out)``, agent
+  ``j`` of the team (in global order) using ``w_i[j]``; and ``"output": "tanh"`` (default ``"clip"``).
 
-The policy computes, for every agent's observation row, ``a = clip(W_K f(... f(W_0 o + b_0) ...) + b_K,
--1, 1)`` with ``f`` the activation: the deterministic action of an SB3 ``MlpPolicy`` actor, for
+The policy computes, for every agent's observation row, ``a = g(W_K f(... f(W_0 o + b_0) ...) + b_K)``
+with ``f`` the activation and ``g`` the output map, ``clip(., -1, 1)`` or ``tanh``: the deterministic action of an SB3 ``MlpPolicy`` actor, for
 instance (:meth:`odg_baselines.sb3_ippo.SB3TeamPolicy.save_weights` writes one). The file is read with
 ``numpy.load(..., allow_pickle=False)``, and every array's declared shape and dtype is checked against
 the architecture before its data is read, so a malformed file is a ``ValueError``, not a huge
@@ -44,6 +47,7 @@ from odg_env.io import atomic_path
 #: ``format`` of the architecture record.
 WEIGHTS_FORMAT = "odg-mlp-policy-v1"
 ACTIVATIONS: tuple[str, ...] = ("tanh", "relu", "identity")
+OUTPUTS: tuple[str, ...] = ("clip", "tanh")
 #: Bounds on what a file may declare: layers and the width of each.
 MAX_LAYERS = 16
 MAX_WIDTH = 4096
@@ -66,6 +70,9 @@ class MLPPolicy:
         team: The team it plays.
         config: The game it was trained on (its ``obs_dim`` must be ``W_0``'s input size).
         meta: Metadata kept in the file.
+        per_agent: One MLP per agent of the team: ``W_i`` of shape ``(n_team, out, in)``, ``b_i`` of
+            ``(n_team, out)``.
+        output: The output map, ``"clip"`` (to ``[-1, 1]``) or ``"tanh"``.
     """
 
     def __init__(
@@ -75,36 +82,60 @@ class MLPPolicy:
         team: Team,
         config: ODGConfig,
         meta: dict[str, Any] | None = None,
+        *,
+        per_agent: bool = False,
+        output: str = "clip",
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
+        if output not in OUTPUTS:
+            raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
         if not isinstance(config, ODGConfig):
             raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
         self.team: Team = check_team(team)
         self.config = config
         self.activation = activation
         self.meta: dict[str, Any] = dict(meta or {})
+        self.per_agent = bool(per_agent)
+        self.output = output
         layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in weights]
         if not layers:
             raise ValueError("an MLP policy needs at least one layer")
+        rows = team_rows(config, self.team)
+        self.n_team = rows.stop - rows.start
+        lead: tuple[int, ...] = (self.n_team,) if self.per_agent else ()
         width = config.obs_dim
         for i, (w, b) in enumerate(layers):
-            if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
+            if (
+                w.ndim != 2 + len(lead)
+                or w.shape[:-2] != lead
+                or w.shape[-1] != width
+                or b.shape
+                != (
+                    *lead,
+                    w.shape[-2],
+                )
+            ):
                 raise ValueError(
-                    f"layer {i} has weight {w.shape} and bias {b.shape}; expected ({'out'}, {width}) and (out,)"
+                    f"layer {i} has weight {w.shape} and bias {b.shape}; expected {(*lead, 'out', width)} "
+                    f"and {(*lead, 'out')}"
                 )
             if not (np.isfinite(w).all() and np.isfinite(b).all()):
                 raise ValueError(f"layer {i} holds non-finite weights")
-            width = w.shape[0]
+            width = w.shape[-2]
         if width != 2:
             raise ValueError(f"the last layer must give 2 action components, gives {width}")
         self.layers = layers
-        rows = team_rows(config, self.team)
-        self.n_team = rows.stop - rows.start
+        # per agent: (n, in, out) weights and (n, 1, out) biases for batched matmuls over agents
+        self._stacked = [(np.ascontiguousarray(w.transpose(0, 2, 1)), b[:, None, :]) for w, b in layers]
 
     def __repr__(self) -> str:
-        hidden = [w.shape[0] for w, _ in self.layers[:-1]]
-        return f"MLPPolicy(team={self.team!r}, hidden={hidden}, activation={self.activation!r})"
+        hidden = [w.shape[-2] for w, _ in self.layers[:-1]]
+        extra = ", per_agent=True" if self.per_agent else ""
+        return (
+            f"MLPPolicy(team={self.team!r}, hidden={hidden}, activation={self.activation!r}, "
+            f"output={self.output!r}{extra})"
+        )
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset: the policy is deterministic and keeps no state."""
@@ -115,16 +146,35 @@ class MLPPolicy:
             raise ValueError(
                 f"MLPPolicy expects observations of shape (B, n_team, {self.config.obs_dim}), got {x.shape}"
             )
-        h = x
-        for w, b in self.layers[:-1]:
-            h = _activate(self.activation, h @ w.T + b)
-        w, b = self.layers[-1]
-        return np.clip(h @ w.T + b, -1.0, 1.0).astype(np.float32, copy=False)
+        if self.per_agent:
+            if x.shape[1] != self.n_team:
+                raise ValueError(f"MLPPolicy expects {self.n_team} agents per world, got {x.shape[1]}")
+            h = x.transpose(1, 0, 2)  # (n, B, obs_dim)
+            for w, b in self._stacked[:-1]:
+                h = _activate(self.activation, h @ w + b)
+            w, b = self._stacked[-1]
+            y = (h @ w + b).transpose(1, 0, 2)
+        else:
+            h = x
+            for w, b in self.layers[:-1]:
+                h = _activate(self.activation, h @ w.T + b)
+            w, b = self.layers[-1]
+            y = h @ w.T + b
+        out = np.tanh(y) if self.output == "tanh" else np.clip(y, -1.0, 1.0)
+        return np.ascontiguousarray(out, dtype=np.float32)
 
-    def save(self, path: str | os.PathLike[str]) -> Path:
+    def save(self, path: str | os.PathLike[str], *, compress: bool = False) -> Path:
         """Write the policy as an ``.npz`` of this format (atomically); returns the path."""
         return save_mlp_policy(
-            path, self.layers, activation=self.activation, team=self.team, config=self.config, meta=self.meta
+            path,
+            self.layers,
+            activation=self.activation,
+            team=self.team,
+            config=self.config,
+            meta=self.meta,
+            per_agent=self.per_agent,
+            output=self.output,
+            compress=compress,
         )
 
 
@@ -136,9 +186,15 @@ def save_mlp_policy(
     team: Team,
     config: ODGConfig,
     meta: dict[str, Any] | None = None,
+    per_agent: bool = False,
+    output: str = "clip",
+    compress: bool = False,
 ) -> Path:
-    """Write MLP weights and their architecture as a pickle-free ``.npz`` (``.npz`` appended if missing)."""
-    policy = MLPPolicy(weights, activation, team, config, meta)  # validates
+    """Write MLP weights and their architecture as a pickle-free ``.npz`` (``.npz`` appended if missing).
+
+    ``per_agent`` and ``output`` are those of :class:`MLPPolicy`; ``compress`` deflates the arrays.
+    """
+    policy = MLPPolicy(weights, activation, team, config, meta, per_agent=per_agent, output=output)
     out = Path(path)
     if out.suffix != ".npz":
         out = out.with_name(out.name + ".npz")
@@ -147,16 +203,20 @@ def save_mlp_policy(
         "team": policy.team,
         "obs_dim": config.obs_dim,
         "action_dim": 2,
-        "hidden": [int(w.shape[0]) for w, _ in policy.layers[:-1]],
+        "hidden": [int(w.shape[-2]) for w, _ in policy.layers[:-1]],
         "activation": activation,
         "config": config.to_dict(),
         "meta": policy.meta,
     }
+    if per_agent:
+        arch["per_agent"] = True
+    if output != "clip":
+        arch["output"] = output
     arrays: dict[str, NDArray[Any]] = {"architecture": np.array(json.dumps(arch))}
     for i, (w, b) in enumerate(policy.layers):
         arrays[f"w{i}"], arrays[f"b{i}"] = w, b
     with atomic_path(out, suffix=".npz") as tmp, open(tmp, "wb") as f:
-        np.savez(f, **arrays)  # type: ignore[arg-type]
+        (np.savez_compressed if compress else np.savez)(f, **arrays)  # type: ignore[operator, arg-type]
     return out
 
 
@@ -222,11 +282,22 @@ def load_mlp_policy(
             )
             if obs_dim != file_config.obs_dim or arch.get("action_dim") != 2:
                 raise ValueError(f"{p}: obs_dim {obs_dim!r} and action_dim must match the game's")
+            per_agent = arch.get("per_agent", False)
+            if not isinstance(per_agent, bool):
+                raise ValueError(f"{p}: per_agent must be true or false, got {per_agent!r}")
+            file_team_ = arch.get("team")
+            if file_team_ not in ("defender", "attacker"):
+                raise ValueError(f"{p}: team must be 'defender' or 'attacker', got {file_team_!r}")
+            rows = team_rows(file_config, file_team_)
+            lead: tuple[int, ...] = (rows.stop - rows.start,) if per_agent else ()
             widths = [file_config.obs_dim, *hidden, 2]
             expect = {"architecture"}
             for i in range(len(widths) - 1):
                 expect |= {f"w{i}", f"b{i}"}
-                for key, want in ((f"w{i}", (widths[i + 1], widths[i])), (f"b{i}", (widths[i + 1],))):
+                for key, want in (
+                    (f"w{i}", (*lead, widths[i + 1], widths[i])),
+                    (f"b{i}", (*lead, widths[i + 1])),
+                ):
                     if key not in names:
                         raise ValueError(f"{p} lacks the array {key!r}")
                     shape, dtype = _member_header(zf, f"{key}.npy")
@@ -253,5 +324,16 @@ def load_mlp_policy(
     activation = arch.get("activation")
     if activation not in ACTIVATIONS:
         raise ValueError(f"{p}: activation must be one of {ACTIVATIONS}, got {activation!r}")
+    output = arch.get("output", "clip")
+    if output not in OUTPUTS:
+        raise ValueError(f"{p}: output must be one of {OUTPUTS}, got {output!r}")
+    if per_agent and (game.n_defenders, game.n_attackers) != (
+        file_config.n_defenders,
+        file_config.n_attackers,
+    ):
+        raise ValueError(
+            f"{p} holds one MLP per agent of a {file_config.n_defenders}v{file_config.n_attackers} game; "
+            f"this game is {game.n_defenders}v{game.n_attackers}"
+        )
     meta = arch.get("meta") if isinstance(arch.get("meta"), dict) else {}
-    return MLPPolicy(layers, activation, file_team, game, meta)
+    return MLPPolicy(layers, activation, file_team, game, meta, per_agent=per_agent, output=output)
