@@ -53,7 +53,7 @@ MAX_LAYERS = 16
 MAX_WIDTH = 4096
 
 
-def _activate(name: str, x: NDArray[np.float32]) -> NDArray[np.float32]:
+def _activate(name: str, x: NDArray[Any]) -> NDArray[Any]:
     if name == "tanh":
         return np.tanh(x)
     if name == "relu":
@@ -127,7 +127,14 @@ class MLPPolicy:
             raise ValueError(f"the last layer must give 2 action components, gives {width}")
         self.layers = layers
         # per agent: (n, in, out) weights and (n, 1, out) biases for batched matmuls over agents
-        self._stacked = [(np.ascontiguousarray(w.transpose(0, 2, 1)), b[:, None, :]) for w, b in layers]
+        f64 = np.float64
+        if self.per_agent:
+            self._stacked = [
+                (np.ascontiguousarray(w.transpose(0, 2, 1), f64), b[:, None, :].astype(f64))
+                for w, b in layers
+            ]
+        else:
+            self._shared = [(np.ascontiguousarray(w.T, f64), b.astype(f64)) for w, b in layers]
 
     def __repr__(self) -> str:
         hidden = [w.shape[-2] for w, _ in self.layers[:-1]]
@@ -146,20 +153,22 @@ class MLPPolicy:
             raise ValueError(
                 f"MLPPolicy expects observations of shape (B, n_team, {self.config.obs_dim}), got {x.shape}"
             )
+        # In float64, rounded to float32 once at the end: BLAS picks its kernels by the batch size, and
+        # their float32 roundings would make a world's actions depend on the batch it is played in.
         if self.per_agent:
             if x.shape[1] != self.n_team:
                 raise ValueError(f"MLPPolicy expects {self.n_team} agents per world, got {x.shape[1]}")
-            h = x.transpose(1, 0, 2)  # (n, B, obs_dim)
+            h = x.transpose(1, 0, 2).astype(np.float64)  # (n, B, obs_dim)
             for w, b in self._stacked[:-1]:
                 h = _activate(self.activation, h @ w + b)
             w, b = self._stacked[-1]
             y = (h @ w + b).transpose(1, 0, 2)
         else:
-            h = x
-            for w, b in self.layers[:-1]:
-                h = _activate(self.activation, h @ w.T + b)
-            w, b = self.layers[-1]
-            y = h @ w.T + b
+            h = x.astype(np.float64)
+            for w, b in self._shared[:-1]:
+                h = _activate(self.activation, h @ w + b)
+            w, b = self._shared[-1]
+            y = h @ w + b
         out = np.tanh(y) if self.output == "tanh" else np.clip(y, -1.0, 1.0)
         return np.ascontiguousarray(out, dtype=np.float32)
 
