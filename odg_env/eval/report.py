@@ -6,19 +6,19 @@ the writers render it. The scores, defined once here (and in ``odg-env league --
 - **win rate** (per team, per scenario and overall): the team's own outcome rate
   (:mod:`odg_env.eval.metrics`) pooled over every episode against every opponent run of the population,
   with a 95% Wilson interval (:func:`odg_env.eval.stats.wilson_interval`);
-- **payoff** of a match for the defenders: ``defenders_win_rate - attackers_win_rate`` (the attackers'
-  payoff is its negative; a timeout is 0), averaged over the scenarios and runs of two entries to give
-  the cross-play matrix (defender entries x attacker entries);
+- **payoff** of a match: the defenders' score, ``defenders_win_rate + timeout_rate / 2`` (a timeout
+  counts half a win for each side; the attackers' score is ``1 - payoff``), pooled over the scenarios
+  and runs of two entries to give the cross-play matrix (defender entries x attacker entries);
 - **Nash score**: an entry's payoff against the maximum-entropy Nash mixture of the other team
-  (Nash averaging, :func:`odg_env.eval.stats.nash_averaging`): beating weak anchors adds nothing, since
-  the Nash mixture gives them no weight; the ranking is by it;
+  (Nash averaging, :func:`odg_env.eval.ratings.nash_averaging`): beating weak anchors adds nothing,
+  since the Nash mixture gives them no weight; the ranking is by it;
 - **rating**: Elo-scaled Bradley-Terry ratings fitted to the episode wins of the matrix (a timeout counts
-  half a win for each side), with bootstrap intervals (:func:`odg_env.eval.stats.bradley_terry`);
+  half a win for each side), with bootstrap intervals (:func:`odg_env.eval.ratings.bradley_terry`);
 - an entry of several runs (training seeds) also gets the IQM of its runs' win rates with a stratified
   bootstrap interval (:func:`odg_env.eval.stats.aggregate_seeds`).
 
-Ranks are shared by entries whose intervals do not separate them (``rank_with_ties``): ties are shown as
-ties (``=``), never broken by insertion order.
+Ranks follow :func:`odg_env.eval.stats.rank_with_ties` on the Nash scores (rounded to 1e-6): equal
+scores share a rank, shown as ``=k``, and tied entries are listed by name, never by insertion order.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from odg_env.eval.benchmark import ENV_ID, MatchResult
 from odg_env.eval.league import CrossPlay, Entry
 from odg_env.eval.metrics import METRICS
 from odg_env.eval.policy import Team
+from odg_env.eval.ratings import bradley_terry, nash_averaging
 from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN, TIMEOUT
 
 TEAMS: tuple[Team, ...] = ("defender", "attacker")
@@ -44,8 +45,8 @@ TEAMS: tuple[Team, ...] = ("defender", "attacker")
 #: One-line definitions of every score of the report (shown by the CLI and the pages).
 SCORES: dict[str, str] = {
     "win_rate": "the team's own outcome rate, pooled over all episodes against all opponents (Wilson 95%)",
-    "payoff": "defenders_win_rate - attackers_win_rate of a match (the attackers' payoff is its negative)",
-    "nash": "payoff against the maximum-entropy Nash mixture of the other team (Nash averaging)",
+    "payoff": "the defenders' score of a match: defenders_win_rate + timeout_rate / 2 (attackers': 1 - it)",
+    "nash": "the entry's score against the maximum-entropy Nash mixture of the other team (Nash averaging)",
     "rating": "Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), bootstrap 95%",
     "iqm": "interquartile mean of the runs' win rates over training seeds (stratified bootstrap 95%)",
 }
@@ -57,34 +58,44 @@ def _counts(r: MatchResult) -> tuple[int, int, int]:
 
 
 def _wilson(k: int, n: int) -> list[float] | None:
-    fn = getattr(stats, "wilson_interval", None)
-    if fn is None or n == 0:
+    if n == 0:
         return None
-    lo, hi = fn(k, n)
+    lo, hi = stats.wilson_interval(k, n)
     return [float(lo), float(hi)]
 
 
-def summarize_league(cp: CrossPlay) -> dict[str, Any]:
-    """The league's record: rankings per team, the cross-play matrix and per-scenario win rates."""
+def summarize_league(cp: CrossPlay, *, rating_reps: int = 1000, seed: int = 0) -> dict[str, Any]:
+    """The league's record: rankings per team, the cross-play matrix and per-scenario win rates.
+
+    Args:
+        cp: The cross-play results.
+        rating_reps: Bootstrap resamples of the ratings' and the seed aggregates' intervals.
+        seed: Seed of those resamplings.
+    """
     scen = [s.name for s in cp.definition.scenarios]
     defenders, attackers = cp.defenders(), cp.attackers()
+    d_index = {e.name: k for k, e in enumerate(defenders)}
+    a_index = {e.name: k for k, e in enumerate(attackers)}
     nd, na = len(defenders), len(attackers)
     # counts[s, i, j] = (defenders_win, attackers_win, timeout, episodes) summed over the runs of i and j
     counts = np.zeros((len(scen), nd, na, 4), dtype=np.int64)
-    run_rates: dict[tuple[str, int], list[float]] = {}  # per (team:entry, run): its win rate in each match
+    # per (team, entry, run): {(scenario, opponent, opponent run): the run's win rate in that match}
+    run_rates: dict[tuple[str, str, int], dict[tuple[str, str, int], float]] = {}
     for si, s in enumerate(scen):
         for (dn, dr, an, ar), r in cp.results.get(s, {}).items():
-            i = next((k for k, e in enumerate(defenders) if e.name == dn), None)
-            j = next((k for k, e in enumerate(attackers) if e.name == an), None)
-            if i is None or j is None:
+            if dn not in d_index or an not in a_index:
                 continue
             dw, aw, to = _counts(r)
-            counts[si, i, j] += (dw, aw, to, r.outcome.size)
-            run_rates.setdefault((f"defender:{dn}", dr), []).append(dw / r.outcome.size)
-            run_rates.setdefault((f"attacker:{an}", ar), []).append(aw / r.outcome.size)
+            n = r.outcome.size
+            counts[si, d_index[dn], a_index[an]] += (dw, aw, to, n)
+            run_rates.setdefault(("defender", dn, dr), {})[s, an, ar] = dw / n
+            run_rates.setdefault(("attacker", an, ar), {})[s, dn, dr] = aw / n
     tot = counts.sum(axis=0)  # (nd, na, 4)
+    d_score = tot[..., 0] + 0.5 * tot[..., 2]  # the defenders' wins, a timeout counting half
     with np.errstate(invalid="ignore", divide="ignore"):
-        payoff = (tot[..., 0] - tot[..., 1]) / tot[..., 3]
+        payoff = d_score / tot[..., 3]
+        per_scenario = (counts[..., 0] + 0.5 * counts[..., 2]) / counts[..., 3]
+    d_names, a_names = [e.name for e in defenders], [e.name for e in attackers]
     record: dict[str, Any] = {
         "league": cp.definition.to_dict(),
         "league_hash": cp.definition.hash,
@@ -94,31 +105,39 @@ def summarize_league(cp: CrossPlay) -> dict[str, Any]:
         "metrics": METRICS,
         "missing_matches": cp.missing(),
         "matrix": {
-            "defenders": [e.name for e in defenders],
-            "attackers": [e.name for e in attackers],
+            "defenders": d_names,
+            "attackers": a_names,
             "payoff": _json_matrix(payoff),
-            "per_scenario": {
-                s: _json_matrix((counts[si, ..., 0] - counts[si, ..., 1]) / np.maximum(counts[si, ..., 3], 1))
-                for si, s in enumerate(scen)
-            },
+            "per_scenario": {s: _json_matrix(per_scenario[si]) for si, s in enumerate(scen)},
         },
         "teams": {},
     }
-    nash = _nash(payoff)
-    ratings = _ratings(tot)
+    complete = nd > 0 and na > 0 and bool((tot[..., 3] > 0).all())
+    nash = ratings = None
+    if complete:
+        ne = nash_averaging(payoff, row_names=d_names, col_names=a_names)
+        nash = (ne.row_payoff, ne.col_payoff)
+        record["nash"] = {
+            "value": ne.value,
+            "defender_mixture": ne.row_mixture,
+            "attacker_mixture": ne.col_mixture,
+        }
+        bt = bradley_terry(
+            d_score, tot[..., 3], row_names=d_names, col_names=a_names, reps=rating_reps, seed=seed
+        )
+        ratings = (bt.rows, bt.cols)
     for t, team in enumerate(TEAMS):
         ents = defenders if team == "defender" else attackers
+        wins_col = 0 if team == "defender" else 1
         rows = []
         for k, e in enumerate(ents):
-            sl = counts[:, k, :, :] if team == "defender" else counts[:, :, k, :]
-            per = sl.sum(axis=1)  # (S, 4)
-            wins_col = 0 if team == "defender" else 1
+            per = (counts[:, k, :, :] if team == "defender" else counts[:, :, k, :]).sum(axis=1)  # (S, 4)
             per_s = {}
             for si, s in enumerate(scen):
-                n = int(per[si, 3])
-                w = int(per[si, wins_col])
+                n, w = int(per[si, 3]), int(per[si, wins_col])
                 per_s[s] = {"win_rate": w / n if n else None, "ci": _wilson(w, n), "episodes": n}
             n_all, w_all = int(per[:, 3].sum()), int(per[:, wins_col].sum())
+            rating = None if ratings is None else ratings[t].get(e.name)
             row: dict[str, Any] = {
                 "name": e.name,
                 "kind": e.kind,
@@ -127,13 +146,18 @@ def summarize_league(cp: CrossPlay) -> dict[str, Any]:
                 "win_rate_ci": _wilson(w_all, n_all),
                 "episodes": n_all,
                 "scenarios": per_s,
-                "nash": None if nash is None else _num(nash[t][k]),
-                "rating": None if ratings is None else _num(ratings[t][0][k]),
-                "rating_ci": None if ratings is None else [_num(x) for x in ratings[t][1][k]],
+                "nash": None if nash is None else _num(nash[t][e.name]),
+                "rating": None if rating is None else _num(rating.rating),
+                "rating_ci": None if rating is None else [_num(rating.low), _num(rating.high)],
+                "iqm": None,
             }
-            runs = [np.mean(v) for (who, _), v in sorted(run_rates.items()) if who == f"{team}:{e.name}"]
-            if len(runs) > 1:
-                row["iqm"] = _iqm(np.asarray(runs))
+            runs = [run_rates.get((team, e.name, r), {}) for r in range(len(e.specs(team)))]
+            tasks = sorted(set.intersection(*(set(x) for x in runs))) if runs else []
+            if len(runs) > 1 and tasks:
+                agg = stats.aggregate_seeds(
+                    np.array([[x[task] for task in tasks] for x in runs]), reps=rating_reps, seed=seed
+                )["iqm"]
+                row["iqm"] = {"estimate": agg.estimate, "low": agg.low, "high": agg.high}
             rows.append(row)
         _rank(rows)
         record["teams"][team] = rows
@@ -149,60 +173,20 @@ def _json_matrix(m: NDArray[Any]) -> list[list[float | None]]:
     return [[_num(x) for x in row] for row in np.asarray(m, dtype=np.float64)]
 
 
-def _nash(payoff: NDArray[np.float64]) -> tuple[list[float], list[float]] | None:
-    fn = getattr(stats, "nash_averaging", None)
-    if fn is None or payoff.size == 0 or not np.isfinite(payoff).all():
-        return None
-    res = fn(payoff)
-    if isinstance(res, dict):
-        return list(res["row_scores"]), list(res["col_scores"])
-    d = getattr(res, "row_scores", None)
-    if d is not None:
-        return list(d), list(res.col_scores)
-    return list(res[0]), list(res[1])
-
-
-def _ratings(tot: NDArray[np.int64]) -> Any:
-    fn = getattr(stats, "bradley_terry", None)
-    if fn is None or tot.size == 0:
-        return None
-    wins = tot[..., 0] + 0.5 * tot[..., 2]
-    games = tot[..., 3]
-    res = fn(wins, games)
-    rd, ra = np.asarray(res.row_ratings), np.asarray(res.col_ratings)
-    return (rd, np.asarray(res.row_intervals)), (ra, np.asarray(res.col_intervals))
-
-
-def _iqm(values: NDArray[np.float64]) -> dict[str, Any] | None:
-    fn = getattr(stats, "aggregate_seeds", None)
-    if fn is None:
-        return None
-    res = fn(values[None, :] if values.ndim == 1 else values)
-    return {k: _num(v) if np.ndim(v) == 0 else [_num(x) for x in np.ravel(v)] for k, v in dict(res).items()}
-
-
 def _rank(rows: list[dict[str, Any]]) -> None:
-    """Sort rows by the Nash score (else the win rate) and give shared ranks to unseparated entries."""
-    key = "nash" if rows and all(r["nash"] is not None for r in rows) else "win_rate"
-    scores = [(r[key] if r[key] is not None else -math.inf) for r in rows]
-    fn = getattr(stats, "rank_with_ties", None)
-    order = sorted(range(len(rows)), key=lambda i: -scores[i])
-    if fn is not None and key == "win_rate" and all(r["win_rate_ci"] for r in rows):
-        ranks = list(fn(np.asarray(scores), np.asarray([r["win_rate_ci"] for r in rows])))
-    else:  # exact ties share a rank
-        ranks = [0] * len(rows)
-        for pos, i in enumerate(order):
-            prev = order[pos - 1] if pos else None
-            ranks[i] = ranks[prev] if prev is not None and scores[prev] == scores[i] else pos + 1
-    for i, r in enumerate(rows):
-        r["rank"] = int(ranks[i])
-        r["rank_by"] = key
-    rows.sort(key=lambda r: (r["rank"], -(r[key] if r[key] is not None else -math.inf)))
-    counts: dict[int, int] = {}
-    for r in rows:
-        counts[r["rank"]] = counts.get(r["rank"], 0) + 1
-    for r in rows:
-        r["tied"] = counts[r["rank"]] > 1
+    """Rank rows by the Nash score (the win rate while the matrix is incomplete), ties as ties."""
+    if not rows:
+        return
+    key = "nash" if all(r["nash"] is not None for r in rows) else "win_rate"
+    scores = [round(r[key], 6) if r[key] is not None else -1.0 for r in rows]
+    ranked = stats.rank_with_ties(scores, names=[r["name"] for r in rows])
+    by_name = {r["name"]: r for r in rows}
+    order = []
+    for e in ranked:
+        r = by_name[e.name]
+        r["rank"], r["tied"], r["rank_by"] = e.rank, e.tied, key
+        order.append(r)
+    rows[:] = order
 
 
 # ---------------------------------------------------------------------- marl-eval JSON
@@ -263,7 +247,7 @@ def to_markdown(record: dict[str, Any]) -> str:
                 if r["rating"] is None
                 else f"{r['rating']:.0f} [{r['rating_ci'][0]:.0f}, {r['rating_ci'][1]:.0f}]"
             )
-            nash = "-" if r["nash"] is None else f"{r['nash']:+.3f}"
+            nash = "-" if r["nash"] is None else f"{r['nash']:.3f}"
             cells = " | ".join(_fmt_rate(r["scenarios"][s]["win_rate"], None) for s in scen)
             lines.append(
                 f"| {_rank_text(r)} | {r['name']} | {r['kind']} | {r['runs']} | {nash} | {rating} | "
@@ -272,13 +256,13 @@ def to_markdown(record: dict[str, Any]) -> str:
         lines.append("")
     m = record["matrix"]
     lines += [
-        "## Cross-play payoff (defenders' win rate minus attackers', all scenarios)",
+        "## Cross-play payoff (the defenders' score: win rate + half the timeouts, all scenarios)",
         "",
         "| defender \\ attacker | " + " | ".join(m["attackers"]) + " |",
         "|---|" + "---|" * len(m["attackers"]),
     ]
     for name, row in zip(m["defenders"], m["payoff"], strict=True):
-        lines.append(f"| {name} | " + " | ".join("-" if v is None else f"{v:+.2f}" for v in row) + " |")
+        lines.append(f"| {name} | " + " | ".join("-" if v is None else f"{v:.2f}" for v in row) + " |")
     lines += ["", "Scores:", *(f"- **{k}**: {v}" for k, v in record["scores"].items()), ""]
     return "\n".join(lines)
 
@@ -291,7 +275,7 @@ def to_text(record: dict[str, Any]) -> str:
         lines.append(f"{team}s:")
         lines.append(f"  {'rank':<5}{'entry':<24}{'nash':>8}{'rating':>8}  win rate [95%]")
         for r in record["teams"][team]:
-            nash = "-" if r["nash"] is None else f"{r['nash']:+.3f}"
+            nash = "-" if r["nash"] is None else f"{r['nash']:.3f}"
             rating = "-" if r["rating"] is None else f"{r['rating']:.0f}"
             lines.append(
                 f"  {_rank_text(r):<5}{r['name']:<24}{nash:>8}{rating:>8}  {_fmt_rate(r['win_rate'], r['win_rate_ci'])}"
@@ -303,7 +287,7 @@ def to_text(record: dict[str, Any]) -> str:
 def _color(v: float | None) -> str:
     if v is None:
         return "#dddddd"
-    t = (max(-1.0, min(1.0, v)) + 1.0) / 2.0  # 0: attackers win everything, 1: defenders do
+    t = max(0.0, min(1.0, v))  # 0: attackers win everything, 1: defenders do
     r, g, b = int(215 - 170 * t), int(70 + 90 * t), int(60 + 170 * t)
     return f"rgb({r},{g},{b})"
 
@@ -327,7 +311,7 @@ def _heatmap_svg(m: dict[str, Any]) -> str:
         )
         for j, a in enumerate(atts):
             v = m["payoff"][i][j]
-            label = "-" if v is None else f"{v:+.2f}"
+            label = "-" if v is None else f"{v:.2f}"
             parts.append(
                 f'<g class="cell" data-defender="{html.escape(d)}" data-attacker="{html.escape(a)}" '
                 f'data-payoff="{label}"><rect x="{left + j * cell}" y="{y}" width="{cell - 2}" '
@@ -389,7 +373,7 @@ def to_html(record: dict[str, Any]) -> str:
                 if r["rating"] is None
                 else f"{r['rating']:.0f} [{r['rating_ci'][0]:.0f}, {r['rating_ci'][1]:.0f}]"
             )
-            nash = "-" if r["nash"] is None else f"{r['nash']:+.3f}"
+            nash = "-" if r["nash"] is None else f"{r['nash']:.3f}"
             cells = [
                 _rank_text(r),
                 r["name"],
@@ -408,7 +392,7 @@ def to_html(record: dict[str, Any]) -> str:
         body.append("</tbody></table>")
         body.append(f"<h3>{team.capitalize()} ratings (95% intervals)</h3>" + _ratings_svg(team, rows))
     body.append(
-        "<h2>Cross-play payoff</h2><p>Defenders' win rate minus attackers' win rate, all scenarios.</p>"
+        "<h2>Cross-play payoff</h2><p>The defenders' score (win rate + half the timeouts), all scenarios; rows: defenders, columns: attackers.</p>"
     )
     body.append(_heatmap_svg(record["matrix"]))
     body.append("<h2>Scores</h2><dl>" + "".join(
