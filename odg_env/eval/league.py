@@ -164,13 +164,13 @@ def make_submission(
     Raises:
         SubmissionError: for a bad or taken name, no team, or a policy that fails its probe.
     """
+    if isinstance(name, str) and name in reserved_names():
+        raise SubmissionError(f"submission name {name!r} is taken by an anchor or a shipped opponent")
     if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         raise SubmissionError(
             f"submission name must be 1-64 letters, digits or _ . + - (starting with a letter or digit), "
             f"got {name!r}"
         )
-    if name in reserved_names():
-        raise SubmissionError(f"submission name {name!r} is taken by an anchor or a shipped opponent")
     if name in set(taken):
         raise SubmissionError(f"submission name {name!r} is taken by another submission")
     entry = Entry(name, "submission", _as_specs(defender, "defender"), _as_specs(attacker, "attacker"))
