@@ -374,24 +374,8 @@ def test_cli_runs_the_league_on_the_examples_and_exports(tmp_path: Path) -> None
         )
         == 0
     )
-    assert (
-        main(
-            [
-                "league",
-                "run",
-                "--path",
-                str(EXAMPLES),
-                "--attacker",
-                "dodger=league_submission_attacker:policy",
-                "--backend",
-                "serial",
-                "--out",
-                str(out),
-                *args,
-            ]
-        )  # fmt: skip
-        == 0
-    )
+    run = ["league", "run", "--path", str(EXAMPLES), "--attacker", "dodger=league_submission_attacker:policy"]
+    assert main([*run, "--backend", "serial", "--out", str(out), *args]) == 0
     assert sorted(p.name for p in out.iterdir()) == [
         "league.html",
         "league.json",
