@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from odg_env._argparse import OneLineParser, check_out_path, fail, int_range
 from odg_env._extras import raise_missing_extra
 from odg_env.config import PRESETS, ODGConfig, make_config
+from odg_env.eval.metrics import team_win_rate
 from odg_env.eval.policy import Policy, Team, UntrustedFileError, check_team, team_rows
 from odg_env.eval.runner import check_record_memory, evaluate
 from odg_env.io import atomic_path, write_json_atomic
@@ -395,7 +396,7 @@ def compare_with_random(
                 getattr(res, f"{policy.team}_return").low,
                 getattr(res, f"{policy.team}_return").high,
             ],
-            "win_rate": getattr(res, f"{policy.team}s_win_rate").mean,
+            "win_rate": team_win_rate(res.per_episode["outcome"], policy.team),
             "outcomes": res.outcomes,
         }
     return out

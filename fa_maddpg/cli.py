@@ -159,6 +159,8 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         num_envs=args.num_envs,
         report=None if args.report == "" else args.report,
         command=command,
+        backend=args.backend,
+        ray_address=args.ray_address,
         **_parse_env(args.set),
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
@@ -214,6 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     r.add_argument("--episodes", type=int, default=8000)
     r.add_argument("--workers", type=int, default=2)
+    r.add_argument("--backend", choices=("process", "ray", "serial"), default="process",
+                   help="the job runner: local processes (default), Ray, or this process")  # fmt: skip
+    r.add_argument(
+        "--ray-address", default=None, help="ray.init(address=...) for --backend ray (default: local)"
+    )
     r.add_argument("--eval-steps", type=int, default=50_000)
     r.add_argument("--num-envs", type=int, default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")

@@ -8,7 +8,8 @@ Table 3 (mean and 95% percentile-bootstrap confidence interval over seeds) besid
 
 Each run lives in ``<out>/runs/<scenario>/<algorithm>/seed<k>/`` (config.json, log.jsonl,
 checkpoint.pt, summary.json, eval.json, all written atomically). A run whose ``eval.json`` exists is
-skipped, and an interrupted run resumes from its last checkpoint, so the whole experiment is resumable
+skipped, and an interrupted run resumes from its last checkpoint (on any backend of the job runner,
+:mod:`odg_env.eval.jobs`: local processes or Ray), so the whole experiment is resumable
 by running the same command again. Runs are scheduled seed by seed, so that a partial experiment covers
 every scenario and algorithm.
 
@@ -293,6 +294,8 @@ def reproduce(
     num_envs: int = 1,
     report: str | os.PathLike[str] | None = "REPRODUCTION.md",
     command: str | None = None,
+    backend: str = "process",
+    ray_address: str | None = None,
     **overrides: Any,
 ) -> dict[str, Any]:
     """Train, evaluate, plot and report the whole experiment (resumable; finished runs are skipped).
@@ -306,6 +309,9 @@ def reproduce(
         num_envs: Training worlds per run (1: the paper's protocol).
         report: Where to write ``REPRODUCTION.md`` (``None``: do not write it).
         command: The command line to record in the report.
+        backend: The job runner's backend (:func:`odg_env.eval.jobs.run_jobs`): ``"process"``, ``"ray"``
+            or ``"serial"``.
+        ray_address: ``ray.init(address=...)`` of the Ray backend (``None``: a local instance).
         **overrides: Further :class:`TrainConfig` fields for every run.
     """
     t0 = time.perf_counter()
@@ -325,7 +331,7 @@ def reproduce(
         for sc in scenarios
         for alg in algorithms
     ]
-    results = run_grid(TRAINER, configs, workers)
+    results = run_grid(TRAINER, configs, workers, backend=backend, ray_address=ray_address)
     pack_results(out, TRAINER)
     plot_all(Path(out) / "runs", out)
     wall = time.perf_counter() - t0

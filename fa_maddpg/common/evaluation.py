@@ -36,6 +36,7 @@ from fa_maddpg.common.interface import RunConfig, Trainer
 from fa_maddpg.common.run_dir import EVAL
 from odg_env import OUTCOMES, BatchedODG, ODGConfig
 from odg_env.eval import stats
+from odg_env.eval.metrics import summarize
 
 EVAL_SEED_OFFSET = 10_000
 
@@ -82,8 +83,10 @@ def evaluate(act: JointAct, env_config: ODGConfig, steps: int = 50_000, seed: in
         else:
             obs = res.obs
     episodes = len(rewards)
-    count = {k: outcomes.count(k) for k in OUTCOMES[1:]}
-    frac = {k: (v / episodes if episodes else float("nan")) for k, v in count.items()}
+    # The rates and lengths of the project's one definition (odg_env.eval.metrics); average_reward is its
+    # "average_reward" too, summed here over all agents at once as in the training logs.
+    m = summarize(outcomes, lengths, d_rew, a_rew, nd, n - nd)
+    count = m["outcome_counts"]
     return {
         "steps": steps,
         "seed": seed,
@@ -92,14 +95,12 @@ def evaluate(act: JointAct, env_config: ODGConfig, steps: int = 50_000, seed: in
         "average_reward": float(np.mean(rewards)) if episodes else float("nan"),
         "defender_reward": float(np.mean(d_rew)) if episodes else float("nan"),
         "attacker_reward": float(np.mean(a_rew)) if episodes else float("nan"),
-        "completion_rate": (count["attackers_win"] + count["defenders_win"]) / episodes
-        if episodes
-        else float("nan"),
-        "attackers_win": frac["attackers_win"],
-        "defenders_win": frac["defenders_win"],
-        "timeout": frac["timeout"],
+        "completion_rate": m["completion_rate"],
+        "attackers_win": m["attackers_win_rate"],
+        "defenders_win": m["defenders_win_rate"],
+        "timeout": m["timeout_rate"],
         "outcome_counts": count,
-        "mean_length": float(np.mean(lengths)) if episodes else float("nan"),
+        "mean_length": m["length"],
         "mean_crashes": float(np.mean(crashes)) if episodes else float("nan"),
         "episode_rewards": rewards,
         "wall_s": time.perf_counter() - t0,

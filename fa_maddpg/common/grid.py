@@ -1,7 +1,8 @@
 """A grid of runs (scenarios x algorithms x seeds): trained in worker processes, resumable, aggregated.
 
 Each run lives in ``<out>/runs/<scenario>/<algorithm>/seed<k>/`` (:func:`fa_maddpg.common.run_dir.grid_run_dir`).
-:func:`run_grid` trains and evaluates the runs of a list of configs in a process pool (spawn context; a
+:func:`run_grid` trains and evaluates the runs of a list of configs through the job runner of
+:mod:`odg_env.eval.jobs` (a process pool, spawn context, by default; Ray with ``backend="ray"``; a
 trainer's config sets its own torch threads), skipping every run whose ``eval.json`` exists and resuming
 an interrupted one from its checkpoint, so a grid is resumable by running the same command again.
 :func:`pack_results` writes the small committable copies of finished runs; :func:`collect`,
@@ -14,11 +15,9 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -57,24 +56,41 @@ def run_one(trainer: Trainer[Any], config: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _run_job(job: tuple[Trainer[Any], dict[str, Any]]) -> dict[str, Any]:
+    return run_one(*job)
+
+
 def run_grid(
-    trainer: Trainer[Any], configs: Sequence[dict[str, Any]], workers: int = 2
+    trainer: Trainer[Any],
+    configs: Sequence[dict[str, Any]],
+    workers: int = 2,
+    *,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Train and evaluate every run of ``configs`` (``config.to_dict()`` data) not evaluated yet.
+
+    The runs go through the project's job runner (:func:`odg_env.eval.jobs.run_jobs`): a local process
+    pool by default, Ray with ``backend="ray"``.
 
     Args:
         trainer: The trainer of every run.
         configs: One config per run, each with its own ``out_dir``.
         workers: Parallel worker processes.
+        backend: ``"process"`` (spawn context), ``"ray"`` or ``"serial"``.
+        ray_address: ``ray.init(address=...)`` of the Ray backend (``None``: a local instance).
 
     Returns:
         :func:`run_one`'s result for each run trained now, in the order they finished.
 
     Raises:
-        ValueError: if ``workers < 1`` or two configs share an ``out_dir``.
+        ValueError: if ``workers < 1``, the backend is unknown or two configs share an ``out_dir``.
     """
+    from odg_env.eval.jobs import check_backend, run_jobs
+
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    check_backend(backend, workers)
     dirs = [c["out_dir"] for c in configs]
     if len(set(dirs)) != len(dirs):
         raise ValueError("every run of a grid needs its own out_dir")
@@ -88,18 +104,15 @@ def run_grid(
         return results
     from tqdm.auto import tqdm
 
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_one, trainer, c): c for c in todo}
-        with tqdm(total=len(todo), unit="run") as bar:
-            for fut in as_completed(futures):
-                r = fut.result()
-                results.append(r)
-                bar.update(1)
-                bar.write(
-                    f"{r['out_dir']}: {r.get('wall_s', 0):.0f} s, {r.get('episodes')} execution episodes, "
-                    f"average reward {r.get('average_reward', float('nan')):.2f}"
-                )
+    jobs = [(trainer, c) for c in todo]
+    with tqdm(total=len(todo), unit="run") as bar:
+        for _, r in run_jobs(_run_job, jobs, backend=backend, workers=workers, ray_address=ray_address):
+            results.append(r)
+            bar.update(1)
+            bar.write(
+                f"{r['out_dir']}: {r.get('wall_s', 0):.0f} s, {r.get('episodes')} execution episodes, "
+                f"average reward {r.get('average_reward', float('nan')):.2f}"
+            )
     return results
 
 

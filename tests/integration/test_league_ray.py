@@ -22,7 +22,9 @@ DEFINITION = LeagueDefinition(presets=("3v3",), crash_modes=("freeze", "continue
 
 def test_ray_backend_equals_process_backend(tmp_path: Path) -> None:
     weights = "opponent:maddpg-seed0"
-    entries = population([make_submission("weights", attacker=weights, definition=DEFINITION)], opponents=False)
+    entries = population(
+        [make_submission("weights", attacker=weights, definition=DEFINITION)], opponents=False
+    )
     got = {}
     try:
         for backend in ("process", "ray"):
