@@ -10,7 +10,8 @@ default) and are written to a fresh SQLite store, as ``odg-env league run`` does
 The full benchmark (``--episodes 1000``, all 8 scenarios) is the issue's goal (< 10 minutes on 2
 cores). ``--episodes`` and ``--scenarios`` give a reduced run; the script then extrapolates to the full
 one by the number of env-steps (the reduced run plays fewer worlds per batch, so the extrapolation is
-pessimistic), and says so.
+pessimistic), and says so; it also converts the workers' CPU time into the wall time on idle cores,
+which is what to compare with the goal on a shared machine.
 
 Usage::
 
@@ -124,6 +125,8 @@ def main() -> int:
         "cpus": os.cpu_count(),
         "full_matches": full_matches,
         "extrapolated_full_wall_s": wall * scale,
+        # the workers' CPU time spread over the workers: the wall time on otherwise idle cores
+        "extrapolated_full_idle_wall_s": (cpu1.children_user - cpu0.children_user) * scale / args.workers,
         "reduced": scale != 1.0,
     }
     print(
@@ -137,6 +140,11 @@ def main() -> int:
             f"extrapolated to the full league ({full_matches} matches x {full.episodes} episodes): "
             f"{wall * scale / 60:.1f} min (x{scale:.1f} the env-steps; an estimate, not a measurement)"
         )
+    cpu = cpu1.children_user - cpu0.children_user
+    print(
+        f"workers' CPU time {cpu:.1f} s: {cpu * scale / args.workers / 60:.1f} min for the full league on "
+        f"{args.workers} otherwise idle cores (an estimate from CPU time)"
+    )
     if args.out:
         Path(args.out).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     return 0

@@ -135,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--attackers", default="scripted", help=policy_help)
     _game_args(e)
     e.add_argument("--num-worlds", type=positive, default=256, help="episodes played at once")
-    l_ = sub.add_parser("leaderboard", help="rank team policies against the anchor opponents")
+    l_ = sub.add_parser(
+        "leaderboard", help="rank team policies against the anchor opponents (deprecated: use league)"
+    )
     l_.add_argument("--team", default="defender", choices=["defender", "attacker"])
     l_.add_argument(
         "--submit",

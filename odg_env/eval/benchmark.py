@@ -44,6 +44,10 @@ ENV_ID = "odg"
 ENV_VERSION = 0
 
 
+#: The initial states of the episode streams by ``(seed, preset index, mode index, episodes)``.
+_STREAMS: dict[tuple[int, int, int, int], list[dict[str, Any]]] = {}
+
+
 def _check_int(name: str, value: Any, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < lo:
         raise ValueError(f"{name} must be an int >= {lo}, got {value!r}")
@@ -159,10 +163,22 @@ class LeagueDefinition:
         """The spawn streams of the scenario's episodes ``0 .. episodes - 1`` (default: all)."""
         p, m = scenario.key
         n = self.episodes if episodes is None else episodes
-        return [
-            np.random.default_rng(np.random.SeedSequence(entropy=self.seed, spawn_key=(0, p, m, e)))
-            for e in range(n)
-        ]
+        key = (self.seed, p, m, n)
+        states = _STREAMS.get(key)
+        if states is None:  # hashing the seed sequences costs twice as much as loading the states
+            states = [
+                dict(np.random.PCG64(np.random.SeedSequence(entropy=self.seed, spawn_key=(0, p, m, e))).state)
+                for e in range(n)
+            ]
+            if len(_STREAMS) >= 16:
+                _STREAMS.pop(next(iter(_STREAMS)))
+            _STREAMS[key] = states
+        out = []
+        for st in states:
+            bg = np.random.PCG64(0)
+            bg.state = st  # type: ignore[assignment]
+            out.append(np.random.Generator(bg))
+        return out
 
     def policy_seed(self, scenario: Scenario, team: str) -> int:
         """The ``reset(seed)`` of the scenario's policies of ``team``."""
