@@ -1,4 +1,7 @@
-"""The leaderboard: submitted team policies ranked against the fixed anchor opponents.
+"""The leaderboard: submitted team policies ranked against the fixed anchor opponents (deprecated).
+
+Deprecated in favour of the league (:mod:`odg_env.eval.league`, ``odg-env league``), which plays every
+submission against every other and the shipped opponents on all scenarios, with honest statistics.
 
 :func:`leaderboard` evaluates submitted policies for one team against the anchor opponents (``random``,
 ``zero``, ``scripted``), beside the anchor policies themselves, and ranks them. A policy is given as a
@@ -52,6 +55,9 @@ def leaderboard(
     config = make_config(config, **config_kwargs)
     check_record_memory(episodes)
     entries: dict[str, PolicySpec] = {f"anchor:{a}": a for a in ANCHORS}
+    for name in submissions or {}:
+        if name in entries or name in ANCHORS:
+            raise ValueError(f"submission name {name!r} is taken by an anchor; choose another name")
     entries.update(submissions or {})
     rows: list[dict[str, Any]] = []
     for name, spec in entries.items():
