@@ -407,3 +407,27 @@ def test_cli_refuses_an_anchor_name(capsys: pytest.CaptureFixture[str], tmp_path
         main(["league", "submit", "scripted", "--defender", "zero", "--store", str(tmp_path / "s.sqlite")])
     assert info.value.code == 2
     assert "taken by an anchor" in capsys.readouterr().err
+
+
+def test_resolver_errors_name_the_bad_spec(tmp_path: Path) -> None:
+    c = ODGConfig.from_kwargs(preset="3v5")
+    with pytest.raises(ValueError, match=r"shipped: .*fa_maddpg"):
+        resolve_policy("opponent:nope", c, "defender")
+    with pytest.raises(ValueError, match=r"\{preset\} and \{crash_mode\}"):
+        resolve_policy("runs/{algo}/seed0", c, "defender")
+    with pytest.raises(ValueError, match="not an fa_maddpg run folder"):
+        resolve_policy(str(tmp_path), c, "defender")
+    with pytest.raises(ValueError, match="trained for 3 attackers"):
+        resolve_policy(str(ROOT / "results/runs/3v3/maddpg/seed0"), c, "attacker")
+    p = resolve_policy("opponent:maddpg-seed0", c, "attacker")
+    assert p.act(np.zeros((4, 5, c.obs_dim), np.float32)).shape == (4, 5, 2)
+
+
+def test_job_runner_refuses_bad_settings() -> None:
+    from odg_env.eval.jobs import run_jobs
+
+    with pytest.raises(ValueError, match="backend"):
+        list(run_jobs(abs, [1], backend="threads"))
+    with pytest.raises(ValueError, match="workers"):
+        list(run_jobs(abs, [1], workers=0))
+    assert sorted(run_jobs(abs, [-1, -2, 3], backend="serial")) == [(0, 1), (1, 2), (2, 3)]

@@ -196,12 +196,46 @@ def format_spec(spec: str, config: ODGConfig) -> str:
 
 
 def _load_run_folder(path: str, config: ODGConfig, team: Team, who: str) -> Policy:
-    """An :mod:`fa_maddpg` run directory: its trained actors of ``team``."""
+    """An :mod:`fa_maddpg` run directory: its trained actors of ``team``.
+
+    A folder with ``policy.npz`` (the actors only) is read with numpy alone, as a per-agent
+    :class:`~odg_env.eval.weights.MLPPolicy` (ReLU hidden layers, tanh output: the actors' network);
+    one with only ``checkpoint.pt`` is read by :func:`fa_maddpg.policy.load_policy` (torch,
+    ``weights_only=True``).
+    """
+    import json
+    from pathlib import Path
+
+    from odg_env.eval.weights import MLPPolicy
+
+    policy: Any
+    npz = Path(path) / "policy.npz"
     try:
+        if npz.is_file():
+            from fa_maddpg.config import TrainConfig
+
+            with np.load(npz, allow_pickle=False) as z:
+                train = TrainConfig.from_dict(json.loads(str(z["config_json"])))
+                arrays = {k: z[k] for k in z.files if k[0] in "wb" and k[1:].isdigit()}
+            run = train.env_config()
+            n_run = run.n_defenders if team == "defender" else run.n_attackers
+            n_game = config.n_defenders if team == "defender" else config.n_attackers
+            if (n_run, run.obs_dim) != (n_game, config.obs_dim):
+                raise ValueError(
+                    f"{who} {path!r} was trained for {n_run} {team}s with observations of size "
+                    f"{run.obs_dim}; this game has {config.n_defenders}v{config.n_attackers} (obs_dim "
+                    f"{config.obs_dim})"
+                )
+            rows = team_rows(run, team)
+            layers = [
+                (arrays[f"w{k}"][rows].transpose(0, 2, 1), arrays[f"b{k}"][rows][:, 0, :])
+                for k in range(train.layers + 1)
+            ]
+            return MLPPolicy(layers, "relu", team, config, per_agent=True, output="tanh")
+        if not (Path(path) / "checkpoint.pt").is_file():
+            raise FileNotFoundError("it holds neither")
         from fa_maddpg.policy import load_policy
-    except ImportError as err:  # pragma: no cover - fa_maddpg is part of this distribution
-        raise ValueError(f"{who} {path!r} is a run folder, which needs fa_maddpg: {err}") from None
-    try:
+
         policy = load_policy(path, team)
     except (FileNotFoundError, KeyError, OSError) as err:
         raise ValueError(
@@ -215,7 +249,7 @@ def _load_run_folder(path: str, config: ODGConfig, team: Team, who: str) -> Poli
             f"{policy.obs_dim}; this game has {config.n_defenders}v{config.n_attackers} (obs_dim "
             f"{config.obs_dim})"
         )
-    return policy
+    return policy  # type: ignore[no-any-return]
 
 
 def _load_policy_file(path: str, config: ODGConfig, team: Team, who: str, trust_pickle: bool) -> Policy:
