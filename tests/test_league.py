@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import shutil
 import sqlite3
@@ -82,7 +83,7 @@ def test_episodes_do_not_depend_on_the_batch_size() -> None:
     d = LeagueDefinition(episodes=30)
     s = Scenario("3v4", "freeze")
     c = s.config()
-    for dspec, aspec in (("scripted", "opponent:maddpg"), ("opponent:fa_maddpg", "scripted")):
+    for dspec, aspec in (("opponent:masked", "opponent:maddpg"), ("opponent:fa_maddpg", "scripted")):
         runs = [
             play_match(
                 resolve_policy(dspec, c, "defender"),
@@ -431,3 +432,18 @@ def test_job_runner_refuses_bad_settings() -> None:
     with pytest.raises(ValueError, match="workers"):
         list(run_jobs(abs, [1], workers=0))
     assert sorted(run_jobs(abs, [-1, -2, 3], backend="serial")) == [(0, 1), (1, 2), (2, 3)]
+
+
+def test_paired_differences_use_the_same_worlds(small_league: tuple[Any, dict[str, Any]]) -> None:
+    _, rec = small_league
+    pairs = rec["paired"]["defender"]
+    names = [r["name"] for r in rec["teams"]["defender"]]
+    assert [(p["a"], p["b"]) for p in pairs] == list(itertools.pairwise(names))
+    for p in pairs:
+        # 5 attacker runs (random, zero, scripted, dodger's two) x 2 scenarios x 10 episodes
+        assert p["episodes"] == 5 * 2 * 10
+        lo, hi = p["ci"]
+        assert lo <= p["mean"] <= hi
+        a = next(r for r in rec["teams"]["defender"] if r["name"] == p["a"])
+        b = next(r for r in rec["teams"]["defender"] if r["name"] == p["b"])
+        assert p["mean"] == pytest.approx(a["win_rate"] - b["win_rate"])

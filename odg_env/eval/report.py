@@ -14,6 +14,8 @@ the writers render it. The scores, defined once here (and in ``odg-env league --
   since the Nash mixture gives them no weight; the ranking is by it;
 - **rating**: Elo-scaled Bradley-Terry ratings fitted to the episode wins of the matrix (a timeout counts
   half a win for each side), with bootstrap intervals (:func:`odg_env.eval.ratings.bradley_terry`);
+- **paired**: neighbours in the ranking are compared episode by episode on the worlds both played
+  against the same opponents (:func:`odg_env.eval.stats.paired_difference`);
 - an entry of several runs (training seeds) also gets the IQM of its runs' win rates with a stratified
   bootstrap interval (:func:`odg_env.eval.stats.aggregate_seeds`).
 
@@ -24,6 +26,7 @@ scores share a rank, shown as ``=k``, and tied entries are listed by name, never
 from __future__ import annotations
 
 import html
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -49,6 +52,7 @@ SCORES: dict[str, str] = {
     "nash": "the entry's score against the maximum-entropy Nash mixture of the other team (Nash averaging)",
     "rating": "Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), bootstrap 95%",
     "iqm": "interquartile mean of the runs' win rates over training seeds (stratified bootstrap 95%)",
+    "paired": "mean paired difference of two entries' win indicators on the same worlds (t 95%, McNemar)",
 }
 
 
@@ -161,7 +165,52 @@ def summarize_league(cp: CrossPlay, *, rating_reps: int = 1000, seed: int = 0) -
             rows.append(row)
         _rank(rows)
         record["teams"][team] = rows
+        record.setdefault("paired", {})[team] = _paired(cp, team, [r["name"] for r in rows])
     return record
+
+
+def _wins(cp: CrossPlay, team: str, name: str) -> dict[tuple[str, str, int], NDArray[np.float64]]:
+    """Run 0 of entry ``name``: its per-episode wins (0/1) in every match, by (scenario, opponent, run)."""
+    code = DEFENDERS_WIN if team == "defender" else ATTACKERS_WIN
+    out = {}
+    for s, res in cp.results.items():
+        for (dn, dr, an, ar), r in res.items():
+            if team == "defender" and dn == name and dr == 0:
+                out[s, an, ar] = (r.outcome == code).astype(np.float64)
+            elif team == "attacker" and an == name and ar == 0:
+                out[s, dn, dr] = (r.outcome == code).astype(np.float64)
+    return out
+
+
+def _paired(cp: CrossPlay, team: str, ranked: list[str]) -> list[dict[str, Any]]:
+    """Paired differences of the win indicators of neighbours in the ranking, on the same worlds.
+
+    Entry ``k`` and ``k + 1`` (their first runs) are compared episode by episode on every world both
+    played against the same opponent run (:func:`odg_env.eval.stats.paired_difference`: mean difference,
+    t interval, exact McNemar p-value).
+    """
+    out = []
+    for a, b in itertools.pairwise(ranked):
+        wa, wb = _wins(cp, team, a), _wins(cp, team, b)
+        shared = sorted(set(wa) & set(wb))
+        if not shared:
+            continue
+        xa = np.concatenate([wa[k] for k in shared])
+        xb = np.concatenate([wb[k] for k in shared])
+        if xa.size < 2:
+            continue
+        d = stats.paired_difference(xa, xb)
+        out.append(
+            {
+                "a": a,
+                "b": b,
+                "mean": d.mean,
+                "ci": [d.low, d.high],
+                "mcnemar_p": d.mcnemar_p_value,
+                "episodes": d.n,
+            }
+        )
+    return out
 
 
 def _num(x: Any) -> float | None:
@@ -254,6 +303,22 @@ def to_markdown(record: dict[str, Any]) -> str:
                 f"{_fmt_rate(r['win_rate'], r['win_rate_ci'])} | {cells} |"
             )
         lines.append("")
+    for team in TEAMS:
+        pairs = record.get("paired", {}).get(team, [])
+        if pairs:
+            lines += [
+                f"Paired differences of the {team}s' win rates, neighbours in the ranking, same worlds:",
+                "",
+                "| a - b | difference [95%] | McNemar p | episodes |",
+                "|---|---|---|---|",
+            ]
+            for d in pairs:
+                p = "-" if d["mcnemar_p"] is None else f"{d['mcnemar_p']:.3g}"
+                lines.append(
+                    f"| {d['a']} - {d['b']} | {d['mean']:+.4f} [{d['ci'][0]:+.4f}, {d['ci'][1]:+.4f}] | {p} | "
+                    f"{d['episodes']} |"
+                )
+            lines.append("")
     m = record["matrix"]
     lines += [
         "## Cross-play payoff (the defenders' score: win rate + half the timeouts, all scenarios)",
