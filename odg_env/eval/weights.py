@@ -54,10 +54,11 @@ MAX_WIDTH = 4096
 
 
 def _activate(name: str, x: NDArray[Any]) -> NDArray[Any]:
+    """The activation, in place on ``x`` (a fresh intermediate)."""
     if name == "tanh":
-        return np.tanh(x)
+        return np.tanh(x, out=x)
     if name == "relu":
-        return np.maximum(x, 0.0)
+        return np.maximum(x, 0.0, out=x)
     return x
 
 
@@ -160,13 +161,17 @@ class MLPPolicy:
                 raise ValueError(f"MLPPolicy expects {self.n_team} agents per world, got {x.shape[1]}")
             h = x.transpose(1, 0, 2).astype(np.float64)  # (n, B, obs_dim)
             for w, b in self._stacked[:-1]:
-                h = _activate(self.activation, h @ w + b)
+                h = h @ w
+                h += b
+                h = _activate(self.activation, h)
             w, b = self._stacked[-1]
             y = (h @ w + b).transpose(1, 0, 2)
         else:
             h = x.astype(np.float64)
             for w, b in self._shared[:-1]:
-                h = _activate(self.activation, h @ w + b)
+                h = h @ w
+                h += b
+                h = _activate(self.activation, h)
             w, b = self._shared[-1]
             y = h @ w + b
         out = np.tanh(y) if self.output == "tanh" else np.clip(y, -1.0, 1.0)
