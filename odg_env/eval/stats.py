@@ -1,7 +1,48 @@
-"""Statistics of evaluation samples: the bootstrap confidence interval and the estimate it gives.
+"""Statistics of evaluation samples: intervals for rates, paired comparisons, seed aggregates, ranks.
 
-:func:`bootstrap_ci` is the one percentile-bootstrap interval of the project: the evaluation runner, the
-leaderboard and the reproduction tables of :mod:`fa_maddpg` all use it.
+Everything here is pure (arrays in, small frozen dataclasses or floats out), seeded through
+``np.random.Generator`` where it resamples, and numpy-only except the two rliable aggregates. The
+ratings of a league matrix (Bradley-Terry, Nash averaging, alpha-Rank) are in
+:mod:`odg_env.eval.ratings`.
+
+- :func:`bootstrap_ci` (and :class:`Estimate`): the percentile bootstrap of a mean, used by the
+  evaluation runner, the leaderboard and :mod:`fa_maddpg`'s reproduction tables. Good for means of
+  continuous returns; **not** for win rates near 0% or 100%: with 0 or ``n`` wins every resample is
+  the same and the interval has zero width. Measured coverage of a nominal 95% (2,000 simulated
+  experiments each): 0.18 at p = 0.01 and 0.63 at p = 0.05 with n = 20, 0.61 at p = 0.01 with n = 100.
+- :func:`wilson_interval`: the Wilson score interval of a binomial rate, the league's default for
+  win rates. It inverts the score test, never has zero width and is nearly centred on nominal
+  coverage; its coverage oscillates with ``p`` and dips where ``n p`` is small. On the tests' grid
+  (p in {0, 0.01, 0.05, 0.5, 0.95, 1}, n in {20, 100, 1000}) its exact coverage (a sum of binomial
+  probabilities) is 0.921 to 1.0, the lowest at n = 100, p = 0.01 and 0.925 at n = 20, p = 0.05
+  (simulated with 2,000 experiments: 0.914 to 1.0). On a fine grid of p it averages 0.95 but dips
+  to 0.84 (n = 20) and 0.86 (n = 100) in a narrow band near p = 0.2 / n and 1 - 0.2 / n: for claims
+  about cells near 0% or 100% with few episodes, prefer Clopper-Pearson.
+- :func:`clopper_pearson_interval`: the exact (beta-quantile) interval; coverage at least nominal
+  for every ``p`` and ``n`` (exact coverage on the grid 0.954 to 1.0; simulated 0.946 to 1.0), at the
+  price of width. Use it where a claim must hold conservatively (e.g. "this defender wins at least
+  x% against the anchor"). Computed with numpy
+  only: Newton steps, bracketed by bisection, on the regularized incomplete beta function (a
+  continued fraction); it matches scipy's ``beta.ppf`` to about 1e-13 for n <= 1000 (1e-9 relative at
+  n = 1e5, where the log-gamma terms lose digits).
+- :func:`paired_difference`: two submissions on the same worlds (same seeds and opponents), compared
+  per world. Pairing removes the variance the worlds share, so fewer episodes resolve a difference
+  than two separate intervals need. Binary outcomes get the Agresti-Min adjusted Wald interval of the
+  difference of paired proportions (coverage measured 0.944 to 1.0 for n in {20, 100, 1000}, rates
+  from 0.02 to 1) and the exact McNemar test; the plain t interval on 0/1 differences collapses when
+  all pairs agree (coverage 0.46 at 100% against 97% with n = 20). Real-valued outcomes get the
+  Student-t interval of the differences. Assumes the worlds are independent of each other.
+- :func:`aggregate_seeds` and :func:`probability_of_improvement`: a submission trained with several
+  seeds, summarised as rliable recommends (Agarwal et al. 2021, "Deep RL at the edge of the
+  statistical precipice"): the interquartile mean (robust to one bad seed, more efficient than the
+  median), mean, median and optimality gap, with stratified bootstrap percentile intervals, and the
+  probability that a seed of one submission beats a seed of another. Few seeds make wide intervals:
+  that is the honest answer. Needs rliable (the ``train`` extra).
+- :func:`cell_bootstrap`: an interval for any aggregate score of the league's win matrix (e.g. a
+  defender's mean win rate over attackers), resampling the episodes within every cell.
+- :func:`rank_with_ties`: a ranking that shows ties: ``rank = 1 + the number of entries whose
+  interval lies entirely above``, ordered by name among equal ranks, so that differences the data
+  cannot resolve do not become an order, and the order never depends on insertion order.
 """
 
 from __future__ import annotations
@@ -214,8 +255,9 @@ def _whole_numbers(value: object, name: str) -> NDArray[np.float64]:
     ):
         raise TypeError(f"{name} must be whole numbers (an int or an array of ints), got dtype {arr.dtype}")
     out = arr.astype(np.float64)
-    if not np.isfinite(out).all() or (out != np.round(out)).any():
-        raise ValueError(f"{name} must be whole numbers, got {value!r}")
+    bad = ~np.isfinite(out) | (out != np.round(out))
+    if bad.any():
+        raise ValueError(f"{name} must be whole numbers, got {float(out[bad].flat[0])!r}")
     return out
 
 
@@ -227,9 +269,12 @@ def _counts(successes: object, n: object) -> tuple[NDArray[np.float64], NDArray[
     except ValueError:
         raise ValueError(f"successes and n must have the same shape, got {k.shape} and {m.shape}") from None
     if (m < 1).any():
-        raise ValueError(f"n must be at least 1, got {n!r}")
-    if (k < 0).any() or (k > m).any():
-        raise ValueError(f"successes must be in [0, n], got successes={successes!r}, n={n!r}")
+        raise ValueError(f"n must be at least 1, got {m[m < 1].flat[0]:g}")
+    bad = (k < 0) | (k > m)
+    if bad.any():
+        raise ValueError(
+            f"successes must be in [0, n], got successes={k[bad].flat[0]:g}, n={m[bad].flat[0]:g}"
+        )
     return k, m, k.ndim == 0
 
 
@@ -329,8 +374,10 @@ class PairedDifference:
 
     Attributes:
         mean: Mean paired difference ``mean(a - b)``.
-        low: Lower bound of the Student-t interval of the mean difference.
+        low: Lower bound of the interval of the mean difference (see ``method``).
         high: Upper bound of that interval.
+        method: ``"agresti-min"`` for binary outcomes (the adjusted Wald interval of a difference of
+            paired proportions), ``"t"`` otherwise (the Student-t interval of the paired differences).
         p_value: Two-sided p-value of the paired t-test of "no difference".
         prob_a_better: Fraction of pairs where ``a > b``, ties counted half.
         n: Number of pairs.
@@ -344,6 +391,7 @@ class PairedDifference:
     mean: float
     low: float
     high: float
+    method: str
     p_value: float
     prob_a_better: float
     n: int
@@ -384,12 +432,14 @@ def paired_difference(
     variance that the worlds share, so a real difference shows with fewer episodes than two independent
     intervals would need.
 
-    The interval is the Student-t interval on the paired differences ``d_i = a_i - b_i`` (``n - 1``
-    degrees of freedom) and the p-value the paired t-test's; they assume the pairs are independent
-    and ``n`` large enough for the mean to be near normal (the test suite checks the coverage by
-    simulation for binary outcomes with ``n = 100``). When every difference is the same the interval
-    is that one point and the p-value 1 (all zero) or 0. For binary outcomes, the exact McNemar test
-    needs no normal approximation.
+    The interval is, for binary (0/1) outcomes, the Agresti-Min adjusted Wald interval of the
+    difference of paired proportions (half a pair added to each cell of the 2x2 table of outcomes),
+    which keeps a positive width when all pairs agree (e.g. both lose everywhere); for other outcomes
+    the Student-t interval of the paired differences ``d_i = a_i - b_i`` (``n - 1`` degrees of freedom;
+    one point when every difference is the same). The p-value is the paired t-test's (1 when all
+    differences are 0, 0 when they are all the same non-zero value). Both assume independent pairs and
+    ``n`` large enough for the mean to be near normal (the tests check the coverage by simulation);
+    for binary outcomes the exact McNemar test needs no normal approximation.
 
     Args:
         outcomes_a: Outcomes of submission ``a``, a 1-D array (or any shape, flattened) of numbers.
@@ -419,10 +469,18 @@ def paired_difference(
     binary = bool(np.isin(a, (0.0, 1.0)).all() and np.isin(b, (0.0, 1.0)).all())
     a_only = int(np.sum(d > 0)) if binary else 0
     b_only = int(np.sum(d < 0)) if binary else 0
+    if binary:
+        # Agresti-Min (2005) adjusted Wald interval for paired proportions: half a pair added to each
+        # cell of the 2x2 table. Unlike the t interval it does not collapse when all pairs agree.
+        p12, p21 = (a_only + 0.5) / (n + 2.0), (b_only + 0.5) / (n + 2.0)
+        centre = p12 - p21
+        half = _normal_quantile(conf) * math.sqrt(max(p12 + p21 - centre * centre, 0.0) / (n + 2.0))
+        low, high = max(-1.0, centre - half), min(1.0, centre + half)
     return PairedDifference(
         mean=mean,
         low=float(low),
         high=float(high),
+        method="agresti-min" if binary else "t",
         p_value=float(p_value),
         prob_a_better=prob,
         n=n,
@@ -589,7 +647,7 @@ def aggregate_seeds(
     *,
     reps: int = 2000,
     confidence: float = 0.95,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
     gamma: float = 1.0,
 ) -> dict[str, IntervalEstimate]:
     """Aggregate a submission's training seeds as rliable recommends (Agarwal et al. 2021).
@@ -607,7 +665,7 @@ def aggregate_seeds(
             configurations), already normalised so that tasks are comparable.
         reps: Bootstrap resamples.
         confidence: Coverage of the intervals.
-        seed: Seed of the resampling generator.
+        seed: Seed (or generator) of the resampling.
         gamma: Threshold of the optimality gap (scores above it count as ``gamma``).
 
     Returns:
@@ -636,7 +694,7 @@ def aggregate_seeds(
         "median": lambda v: np.median(v.mean(axis=1), axis=1),
         "optimality_gap": lambda v: g - np.minimum(v, g).mean(axis=(1, 2)),
     }
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     boot = np.concatenate(
         [
             np.stack([f(block) for f in batched.values()], axis=1)
@@ -666,7 +724,7 @@ def probability_of_improvement(
     *,
     reps: int = 2000,
     confidence: float = 0.95,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
 ) -> IntervalEstimate:
     """Probability that a seed of ``x`` scores higher than a seed of ``y``, ``P(X > Y)``, with its interval.
 
@@ -681,7 +739,7 @@ def probability_of_improvement(
         y_seeds: Scores of ``y``, shape ``(seeds_y,)`` or ``(seeds_y, tasks)``, the same tasks.
         reps: Bootstrap resamples.
         confidence: Coverage of the interval.
-        seed: Seed of the resampling generator.
+        seed: Seed (or generator) of the resampling.
 
     Raises:
         odg_env._extras.MissingExtraError: rliable (the ``train`` extra) is not installed.
@@ -693,7 +751,7 @@ def probability_of_improvement(
         raise ValueError(f"x_seeds and y_seeds must have the same tasks, got shapes {x.shape} and {y.shape}")
     reps_ = _check_reps(reps)
     conf = _check_confidence(confidence)
-    rng = np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     per_block = max(1, _ONE_DRAW // (8 * x.shape[0] * y.shape[0] * x.shape[1]))
     boot = np.concatenate(
         [
@@ -705,3 +763,73 @@ def probability_of_improvement(
         ]
     )
     return IntervalEstimate(float(metrics.probability_of_improvement(x, y)), *_percentile(boot, conf))
+
+
+# --------------------------------------------------------------------------------------------------
+# Intervals for any statistic of a league's win-rate matrix.
+# --------------------------------------------------------------------------------------------------
+
+
+def cell_bootstrap(
+    wins: ArrayLike,
+    games: ArrayLike,
+    statistic: Callable[[NDArray[np.float64]], ArrayLike],
+    *,
+    reps: int = 1000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+) -> tuple[IntervalEstimate, ...]:
+    """Percentile-bootstrap intervals of any statistic of a win-rate matrix, resampling within cells.
+
+    Each resample draws every cell's wins from ``Binomial(games, wins / games)`` (resampling the
+    cell's win/loss episodes with replacement; a draw counted half is resampled as a rate) and
+    applies ``statistic`` to the resampled rate matrix. Use it for aggregate scores, e.g. each
+    defender's mean win rate over attackers, ``statistic=lambda r: r.mean(axis=1)``, or the payoffs of
+    :func:`odg_env.eval.ratings.nash_averaging`. The episodes of different cells are assumed
+    independent. The percentile interval of a single cell collapses at 0% and 100% (use
+    :func:`wilson_interval` for one rate); an aggregate over several cells collapses only when all of
+    them sit at the same edge.
+
+    Args:
+        wins: Row players' wins, shape ``(rows, cols)``, in ``[0, games]``.
+        games: Episodes per cell, whole numbers ``>= 0`` (cells without games are NaN in the rates).
+        statistic: Maps a rate matrix to a number or a 1-D array of numbers (one per entry).
+        reps: Bootstrap resamples.
+        confidence: Coverage of the intervals.
+        seed: Seed (or generator) of the resampling.
+
+    Returns:
+        One :class:`IntervalEstimate` per entry of the statistic (the estimate: the statistic of the
+        observed rates).
+    """
+    w = _finite_vector(wins, "wins")
+    g = _finite_vector(games, "games")
+    if w.ndim != 2 or w.shape != g.shape:
+        raise ValueError(f"wins and games must be 2-D arrays of the same shape, got {w.shape} and {g.shape}")
+    if (g < 0).any() or (g != np.round(g)).any():
+        raise ValueError("games must be whole numbers >= 0")
+    if (w < 0).any() or (w > g).any():
+        raise ValueError("wins must be in [0, games] in every cell")
+    if not callable(statistic):
+        raise TypeError(f"statistic must be callable, got {type(statistic).__name__}")
+    reps_ = _check_reps(reps)
+    conf = _check_confidence(confidence)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    played = g > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = np.where(played, w / np.where(played, g, 1.0), np.nan)
+
+    def apply(r: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.asarray(statistic(r), dtype=np.float64)
+        if out.ndim > 1:
+            raise ValueError(f"statistic must return a number or a 1-D array, got shape {out.shape}")
+        return out.reshape(-1)
+
+    point = apply(rates)
+    p = np.nan_to_num(rates)
+    gi = g.astype(np.int64)
+    draws = np.where(played, rng.binomial(gi, p, size=(reps_, *g.shape)) / np.where(played, g, 1.0), np.nan)
+    boot = np.empty((reps_, point.size))
+    for r in range(reps_):
+        boot[r] = apply(draws[r])
+    return tuple(IntervalEstimate(float(point[k]), *_percentile(boot[:, k], conf)) for k in range(point.size))
