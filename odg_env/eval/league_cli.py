@@ -28,7 +28,7 @@ SCORE_HELP = (
     "the target hit; a timeout is neither) pooled over all episodes against all opponents, with a 95%% "
     "Wilson interval; payoff of a match = defenders' win rate - attackers' win rate; nash = payoff against "
     "the maximum-entropy Nash mixture of the other team (the ranking; weak opponents get no weight); "
-    "rating = Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), bootstrap 95%%; iqm = "
+    "rating = Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), Laplace 95%% interval; iqm = "
     "interquartile mean over an entry's training seeds. Tied ranks are shown as =k."
 )
 

@@ -13,7 +13,9 @@ the writers render it. The scores, defined once here (and in ``odg-env league --
   (Nash averaging, :func:`odg_env.eval.ratings.nash_averaging`): beating weak anchors adds nothing,
   since the Nash mixture gives them no weight; the ranking is by it;
 - **rating**: Elo-scaled Bradley-Terry ratings fitted to the episode wins of the matrix (a timeout counts
-  half a win for each side), with bootstrap intervals (:func:`odg_env.eval.ratings.bradley_terry`);
+  half a win for each side), with Laplace (normal approximation of the posterior) 95% intervals, which
+  keep their coverage at the edges where the bootstrap's undercover
+  (:func:`odg_env.eval.ratings.bradley_terry`);
 - **paired**: neighbours in the ranking are compared episode by episode on the worlds both played
   against the same opponents (:func:`odg_env.eval.stats.paired_difference`);
 - an entry of several runs (training seeds) also gets the IQM of its runs' win rates with a stratified
@@ -50,7 +52,7 @@ SCORES: dict[str, str] = {
     "win_rate": "the team's own outcome rate, pooled over all episodes against all opponents (Wilson 95%)",
     "payoff": "the defenders' score of a match: defenders_win_rate + timeout_rate / 2 (attackers': 1 - it)",
     "nash": "the entry's score against the maximum-entropy Nash mixture of the other team (Nash averaging)",
-    "rating": "Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), bootstrap 95%",
+    "rating": "Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), Laplace 95% interval",
     "iqm": "interquartile mean of the runs' win rates over training seeds (stratified bootstrap 95%)",
     "paired": "mean paired difference of two entries' win indicators on the same worlds (t 95%, McNemar)",
 }
@@ -73,7 +75,7 @@ def summarize_league(cp: CrossPlay, *, rating_reps: int = 1000, seed: int = 0) -
 
     Args:
         cp: The cross-play results.
-        rating_reps: Bootstrap resamples of the ratings' and the seed aggregates' intervals.
+        rating_reps: Bootstrap resamples of the seed aggregates' intervals.
         seed: Seed of those resamplings.
     """
     scen = [s.name for s in cp.definition.scenarios]
@@ -126,9 +128,7 @@ def summarize_league(cp: CrossPlay, *, rating_reps: int = 1000, seed: int = 0) -
             "defender_mixture": ne.row_mixture,
             "attacker_mixture": ne.col_mixture,
         }
-        bt = bradley_terry(
-            d_score, tot[..., 3], row_names=d_names, col_names=a_names, reps=rating_reps, seed=seed
-        )
+        bt = bradley_terry(d_score, tot[..., 3], row_names=d_names, col_names=a_names, interval="laplace")
         ratings = (bt.rows, bt.cols)
     for t, team in enumerate(TEAMS):
         ents = defenders if team == "defender" else attackers
