@@ -67,7 +67,8 @@ def test_the_package_list_names_every_package_folder_and_no_baselines_module() -
     assert all(p.split(".")[0] in {"odg_env", "fa_maddpg", "odg_baselines"} for p in listed)
     for package, data in setuptools["package-data"].items():
         folder = ROOT / setuptools["package-dir"].get(package, package.replace(".", "/"))
-        assert all((folder / name).is_file() for name in data), package
+        # a name is a file or a glob (the shipped opponents' weights) that matches at least one file
+        assert all((folder / name).is_file() or any(folder.glob(name)) for name in data), package
 
 
 def test_console_scripts_point_at_functions_that_exist() -> None:
