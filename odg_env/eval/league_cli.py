@@ -25,10 +25,10 @@ from odg_env._argparse import existing_dir, int_range
 
 SCORE_HELP = (
     "Scores: win rate = the team's own outcome rate (defenders: every attacker intercepted; attackers: "
-    "the target hit; a timeout is neither) pooled over all episodes against all opponents, with a 95%% "
-    "Wilson interval; payoff of a match = defenders' win rate - attackers' win rate; nash = payoff against "
-    "the maximum-entropy Nash mixture of the other team (the ranking; weak opponents get no weight); "
-    "rating = Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), Laplace 95%% interval; iqm = "
+    "the target hit; a timeout is neither) pooled over all episodes against all opponents, with a 95% "
+    "Wilson interval; payoff of a match = the defenders' win rate + half the timeouts (the attackers': 1 - it); nash = "
+    "the entry's payoff against the maximum-entropy Nash mixture of the other team (the ranking; weak opponents get no weight); "
+    "rating = Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), Laplace 95% interval; iqm = "
     "interquartile mean over an entry's training seeds. Tied ranks are shown as =k."
 )
 
@@ -57,10 +57,13 @@ def add_league_parser(sub: Any) -> None:
             "--definition",
             default=None,
             metavar="FILE.json",
-            help="a benchmark definition (default: odg-league-v0)",
+            help="a benchmark definition as JSON (None: odg-league-v0)",
         )
         p.add_argument(
-            "--episodes", type=int_range(1), default=None, help="override the definition's episodes per match"
+            "--episodes",
+            type=int_range(1),
+            default=None,
+            help="override the definition's episodes per match (None: 1000)",
         )
         p.add_argument(
             "--scenarios",
