@@ -217,6 +217,8 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         num_envs=args.num_envs,
         report=None if args.report == "" else args.report,
         command=command,
+        backend=args.backend,
+        ray_address=args.ray_address,
         **overrides,
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
@@ -282,6 +284,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", nargs="+", type=int_range(0), default=[0, 1, 2])
     r.add_argument("--episodes", type=int_range(1), default=8000)
     r.add_argument("--workers", type=int_range(1, 1024), default=2)
+    r.add_argument("--backend", choices=("process", "ray", "serial"), default="process",
+                   help="the job runner: local processes (default), Ray, or this process")  # fmt: skip
+    r.add_argument(
+        "--ray-address", default=None, help="ray.init(address=...) for --backend ray (default: local)"
+    )
     r.add_argument("--eval-steps", type=int_range(1), default=50_000)
     r.add_argument("--num-envs", type=int_range(1), default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")
