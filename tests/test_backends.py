@@ -8,6 +8,9 @@ is backend-independent.
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
 import pytest
 
@@ -169,3 +172,38 @@ def test_memory_estimate_bounds_the_measured_peak() -> None:
     tracemalloc.stop()
     est = estimate_memory(config, b)
     assert peak <= est <= 8 * peak, (peak, est)
+
+
+_FAULTS = """
+import resource, sys
+import numpy as np
+from odg_env.sim.backend import tune_allocator
+tune_allocator()
+n = 8 * 2**20  # 64 MiB of float64, above glibc's largest mmap threshold
+np.ones(n).sum()  # the first time, the pages are faulted in
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+np.ones(n).sum()
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the tuning is glibc's")
+def test_tune_allocator_reuses_freed_pages() -> None:
+    """A freed 64 MiB buffer is reused by the next allocation once tuned, re-faulted without the tuning."""
+    import subprocess
+
+    from odg_env.sim.backend import tune_allocator
+
+    def faults(env: dict[str, str]) -> int:
+        run = subprocess.run(
+            [sys.executable, "-c", _FAULTS], env={**os.environ, **env}, capture_output=True, text=True
+        )
+        assert run.returncode == 0, run.stderr
+        return int(run.stdout)
+
+    if not tune_allocator():
+        pytest.skip("not glibc, or the tuning is switched off by the environment")
+    untuned = faults({"ODG_ENV_MALLOC": "default"})
+    tuned = faults({})
+    assert untuned >= 16, f"the control run re-faulted only {untuned} pages"
+    assert tuned * 8 < untuned, f"{tuned} page faults tuned, {untuned} untuned"

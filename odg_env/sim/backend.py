@@ -9,6 +9,10 @@ torch is reached through ``array_api_compat.torch``, the small pure-Python adapt
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import os
+import sys
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Literal
@@ -82,6 +86,49 @@ def _numpy_namespace() -> SimpleNamespace:
 
 
 NUMPY = _numpy_namespace()
+
+
+#: ``mallopt`` parameters of glibc (``malloc.h``).
+_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4
+#: Free memory at the top of the heap that glibc keeps for the next allocations (the largest it accepts).
+_TRIM_THRESHOLD = 2**31 - 1
+_allocator_tuned: bool | None = None
+
+
+def tune_allocator() -> bool:
+    """Let glibc's ``malloc`` keep and reuse the memory of a step's temporaries (once per process).
+
+    A batched step allocates tens of megabytes of temporary arrays and frees them again. By default glibc
+    serves every block above its mmap threshold (128 KiB to 32 MiB) with a fresh ``mmap`` and returns it
+    with ``munmap`` when it is freed, and trims the top of the heap beyond 128 KiB, so every step pays a
+    page fault for each page it touches: about half the time of a 50v50 step at ``B = 1024``. Turning
+    ``mmap`` off for ``malloc`` (``M_MMAP_MAX = 0``) and raising the trim threshold keeps those pages in
+    the process, and the next step reuses them. The process's resident memory then stays at its peak
+    (it does not shrink after a large step), which is the price.
+
+    Called by :class:`~odg_env.sim.batched.BatchedODG` for CPU backends. It changes nothing off Linux
+    with glibc, nor when the environment variable ``ODG_ENV_MALLOC=default`` is set (or glibc's own
+    ``MALLOC_MMAP_MAX_`` / ``MALLOC_TRIM_THRESHOLD_`` tunables are), and never raises.
+
+    Returns:
+        Whether the allocator was tuned (by this call or an earlier one).
+    """
+    global _allocator_tuned
+    if _allocator_tuned is not None:
+        return _allocator_tuned
+    _allocator_tuned = False
+    if os.environ.get("ODG_ENV_MALLOC") == "default" or not sys.platform.startswith("linux"):
+        return False
+    if "MALLOC_MMAP_MAX_" in os.environ or "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    _allocator_tuned = bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD)) and bool(mallopt(_M_MMAP_MAX, 0))
+    return _allocator_tuned
 
 
 def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None = None) -> Backend:

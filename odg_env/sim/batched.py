@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.sim import kernels
-from odg_env.sim.backend import Array, Backend, make_backend
+from odg_env.sim.backend import Array, Backend, make_backend, tune_allocator
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
@@ -118,6 +118,8 @@ class BatchedODG:
         if num_worlds < 1:
             raise ValueError(f"num_worlds must be a positive int, got {num_worlds!r}")
         self.backend = make_backend(backend, device, dtype)
+        if self.backend.is_numpy or self.backend.device.type == "cpu":
+            tune_allocator()  # reuse the step's temporaries' pages (glibc; see tune_allocator)
         need = estimate_memory(config, int(num_worlds), 8 if self.backend.float_dtype in (np.float64,) else 4)
         free = available_memory(self.backend)
         if free is not None and need > free:
