@@ -7,11 +7,13 @@
 - :mod:`~odg_env.sim.spawn`: the initial placement and the per-world random streams;
 - :mod:`~odg_env.sim.backend`: numpy or torch under one array-API source;
 - :mod:`~odg_env.sim.batched`: :class:`BatchedODG`, the stateful shell;
+- :mod:`~odg_env.sim.sharded`: :class:`ShardedODG`, one batch sharded over worker processes (every core);
 - :mod:`~odg_env.sim.world`: :class:`WorldView`, a read-only snapshot of one world.
 """
 
 from odg_env.sim.backend import BACKENDS, Backend, make_backend
 from odg_env.sim.batched import BatchedODG, estimate_memory
+from odg_env.sim.sharded import ShardedODG
 from odg_env.sim.state import (
     ATTACKER,
     ATTACKERS_WIN,
@@ -41,6 +43,7 @@ __all__ = [
     "BatchedODG",
     "Events",
     "Params",
+    "ShardedODG",
     "State",
     "StepResult",
     "WorldView",

@@ -1,0 +1,133 @@
+"""ShardedODG: worlds sharded over worker processes, bitwise equal to one BatchedODG with the same seeds."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from odg_env import BatchedODG, ODGConfig
+from odg_env.sim.sharded import ShardedODG
+
+CONFIG = ODGConfig(n_defenders=3, n_attackers=4, max_cycles=12)
+B = 10
+
+
+@pytest.fixture(scope="module")
+def sharded() -> Iterator[ShardedODG]:
+    sim = ShardedODG(CONFIG, B, workers=2)
+    yield sim
+    sim.close()
+
+
+def assert_same(a: object, b: object) -> None:
+    for name in ("obs", "rewards", "terminated", "truncated", "acted", "outcome"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and np.array_equal(x, y), name
+    for name in ("contacts", "crashed", "hit_target", "intercepted", "defender_hit"):
+        assert np.array_equal(getattr(a.events, name), getattr(b.events, name)), name  # type: ignore[attr-defined]
+
+
+def test_bitwise_equal_to_one_batch(sharded: ShardedODG) -> None:
+    """Resets (all, masked, seeded per world), steps and masked steps: every result equals BatchedODG's."""
+    ref = BatchedODG(CONFIG, B)
+    assert sharded.bounds == [0, 5, 10]
+    assert np.array_equal(sharded.reset(seed=11), ref.reset(seed=11))
+    rng = np.random.default_rng(3)
+    ended = 0
+    for t in range(40):
+        actions = rng.uniform(-2.0, 2.0, (B, CONFIG.n_agents, 2))
+        if t % 5 == 4:  # a masked step; inactive worlds' actions need not be finite
+            active = rng.random(B) < 0.5
+            actions[~active] = np.nan
+            assert_same(sharded.step(actions, active=active), ref.step(actions, active=active))
+        else:
+            assert_same(sharded.step(actions), ref.step(actions))
+        assert np.array_equal(sharded.done, ref.done)
+        for name in ("pos", "vel", "alive", "target", "steps", "outcome"):
+            assert np.array_equal(getattr(sharded, name), getattr(ref, name)), name
+        done = ref.done
+        if done.any():
+            ended += int(done.sum())
+            seeds = [int(s) for s in rng.integers(0, 1000, int(done.sum()))]
+            assert np.array_equal(sharded.reset(seed=seeds, mask=done), ref.reset(seed=seeds, mask=done))
+    assert ended > B  # episodes ended and were reset across both shards
+    assert np.array_equal(sharded.observe(), ref.observe())
+    assert np.array_equal(sharded.state(), ref.state())
+
+
+def test_state_round_trip_with_batched(sharded: ShardedODG) -> None:
+    """get_state is BatchedODG's dict; a state moves between the two and both go on identically."""
+    ref = BatchedODG(CONFIG, B)
+    ref.reset(seed=4)
+    ref.step(np.full((B, CONFIG.n_agents, 2), 0.3))
+    sharded.set_state(ref.get_state())
+    got, want = sharded.get_state(), ref.get_state()
+    assert got.keys() == want.keys()
+    for key in want:
+        if key == "rngs":
+            assert got[key] == want[key]
+        else:
+            assert np.array_equal(got[key], want[key]), key
+    actions = np.random.default_rng(0).uniform(-1, 1, (B, CONFIG.n_agents, 2))
+    assert_same(sharded.step(actions), ref.step(actions))
+    ref.reset(mask=ref.done)
+    sharded.reset(mask=sharded.done)
+    assert np.array_equal(sharded.observe(), ref.observe())
+
+
+def test_errors_name_the_global_world(sharded: ShardedODG) -> None:
+    sharded.reset(seed=0)
+    actions = np.zeros((B, CONFIG.n_agents, 2))
+    actions[7, 2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"action of defender_2 in world 7 is not finite"):
+        sharded.step(actions)
+    with pytest.raises(ValueError, match=r"actions must have shape \(10, 7, 2\)"):
+        sharded.step(np.zeros((B, 3, 2)))
+    with pytest.raises(TypeError, match="actions must be numeric"):
+        sharded.step(np.full((B, CONFIG.n_agents, 2), "a"))
+    # A worker's own check comes back with its type and the worlds of its shard; nothing is restored.
+    before = sharded.get_state()
+    bad = sharded.get_state()
+    bad["pos"][8, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"'pos' is not finite \(in worker 1, worlds 5..9\)"):
+        sharded.set_state(bad)
+    bad = sharded.get_state()
+    bad["alive"] = bad["alive"].astype(np.float64)  # a wrong dtype in both shards
+    with pytest.raises(ValueError, match="'alive' has dtype float64"):
+        sharded.set_state(bad)
+    assert np.array_equal(sharded.pos, before["pos"])
+    with pytest.raises(ValueError, match="lacks"):
+        sharded.set_state({"pos": before["pos"]})
+    sharded.step(np.zeros((B, CONFIG.n_agents, 2)))  # still usable
+
+
+def test_bad_arguments_and_close() -> None:
+    with pytest.raises(TypeError, match="config must be an ODGConfig"):
+        ShardedODG("3v3", 4)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="workers must be a positive int"):
+        ShardedODG(CONFIG, 4, workers=0)
+    with pytest.raises(ValueError, match="num_worlds must be at least workers=3"):
+        ShardedODG(CONFIG, 2, workers=3)
+    with pytest.raises(TypeError, match="workers must be an int"):
+        ShardedODG(CONFIG, 4, workers=1.5)  # type: ignore[arg-type]
+    sim = ShardedODG(CONFIG, 3, workers=1, copy=False)
+    procs = list(sim._procs)
+    out = sim.reset(seed=1)
+    assert out.shape == (3, CONFIG.n_agents, CONFIG.obs_dim)
+    sim.close()
+    sim.close()  # idempotent
+    assert all(not p.is_alive() for p in procs)
+    with pytest.raises(RuntimeError, match="closed"):
+        sim.step(np.zeros((3, CONFIG.n_agents, 2)))
+
+
+def test_dead_worker_is_a_clear_error() -> None:
+    sim = ShardedODG(CONFIG, 2, workers=2)
+    sim.reset(seed=0)
+    sim._procs[1].kill()
+    sim._procs[1].join()
+    with pytest.raises(RuntimeError, match="worker 1 of ShardedODG exited unexpectedly"):
+        sim.step(np.zeros((2, CONFIG.n_agents, 2)))
+    assert all(not p.is_alive() for p in sim._procs)
