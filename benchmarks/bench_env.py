@@ -15,7 +15,8 @@ continuous_actions=True, max_cycles=25``) with uniformly random actions:
   ``--min-time`` seconds each; the table shows the median (and the JSON every repeat) and the
   process's CPU time over wall time during the repeats (``cpu/wall``: 1.00 is one busy core);
 * torch rows set ``torch.set_num_threads`` (recorded in the row); the "both cores" rows compare
-  torch's intra-op threads with two independent numpy processes started together (the ceiling);
+  ``ShardedODG`` (one batch over 1 and ``os.cpu_count()`` worker processes) and torch's intra-op
+  threads with independent numpy processes started together (the ceiling);
 * peak memory is measured in a fresh process per row (not timed): the :mod:`tracemalloc` peak (the
   Python heap and numpy's array buffers; it does not see torch's allocator) and the growth of the
   process's peak RSS, over building the simulator, one ``reset`` and 3 steps (with resets);
@@ -54,6 +55,7 @@ import numpy as np
 
 import odg_env
 from odg_env import BatchedODG, ODGConfig
+from odg_env.sim import ShardedODG
 
 BATCH_SIZES = (1, 32, 1024, 4096, 65536)
 MAKE_VEC_SIZES = (1, 32, 1024, 4096)
@@ -403,9 +405,51 @@ def independent_processes(num_worlds: int, processes: int, repeats: int, min_tim
     )
 
 
+def sharded_row(num_worlds: int, workers: int, repeats: int, min_time: float) -> Row:
+    """``ShardedODG`` of ``num_worlds`` worlds over ``workers`` processes (3v3), results not copied."""
+    config = ODGConfig()
+    with ShardedODG(config, num_worlds, workers=workers, copy=False) as sim:
+        rng = np.random.default_rng(0)
+        pool_size = min(ACTION_POOL, max(2, POOL_BYTES // (num_worlds * config.n_agents * 16)))
+        pool = rng.uniform(-1.0, 1.0, (pool_size, num_worlds, config.n_agents, 2))
+        sim.reset(seed=0)
+        t = 0
+
+        def run(k: int) -> int:
+            nonlocal t
+            for _ in range(k):
+                sim.step(pool[t % pool_size])
+                t += 1
+                done = sim.done
+                if done.any():
+                    sim.reset(mask=done)
+            return k * num_worlds
+
+        rates, cpu = measure(run, repeats, min_time)
+    n = config.n_agents
+    rate = statistics.median(rates)
+    return Row(
+        "both cores",
+        f"odg_env ShardedODG 3v3, numpy, {workers} worker{'s' * (workers != 1)}",
+        num_worlds,
+        n,
+        rate,
+        rates,
+        backend="numpy",
+        dtype="float64",
+        threads=1,
+        processes=workers,
+        cpu_per_wall=cpu,
+        ns_per_pair_step=1e9 / (rate * n * (n - 1)),
+        note="cpu/wall is the parent's alone (it waits while the workers step)",
+    )
+
+
 def bench_cores(repeats: int, min_time: float, sizes: tuple[int, ...], half: int) -> list[Row]:
     cores = os.cpu_count() or 1
     rows = [core_row("both cores", ODGConfig(), sizes[0], repeats, min_time)]
+    for workers in sorted({1, cores}):
+        rows.append(sharded_row(sizes[0], workers, repeats, min_time))
     try:
         import torch  # noqa: F401
     except ImportError as err:
@@ -671,7 +715,8 @@ def goals(rows: list[Row]) -> list[dict[str, Any]]:
     ]
     goal("best one-batch way to use every core at B=8192 >= 1.5M env-steps/s",
          max((r.env_steps_per_s or 0) for r in rows if r.group == "both cores" and r.num_envs == 8192
-             and r.processes == 1 and r.env_steps_per_s) if both else None, 1.5e6)  # fmt: skip
+             and (r.processes == 1 or "ShardedODG" in r.contender) and r.env_steps_per_s)
+         if both else None, 1.5e6)  # fmt: skip
     p20, p50 = pair("agents", 40), pair("agents", 100)
     goal("ns/pair-step 50v50 / 20v20 <= 1 (B=1024)", p50 / p20 if p20 and p50 else None, 1, higher=False)
     return out

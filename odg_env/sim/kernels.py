@@ -68,18 +68,25 @@ def ordered_sum(x: Array, axis: int) -> Array:
     from the same world alone; a fixed order keeps every world's result independent of the batch size
     and the backend.
     """
-    index: list[Any] = [slice(None)] * x.ndim
-    index[axis] = 0
-    total = x[tuple(index)]
+    if axis == 0:
+        total = x[0]
+        for k in range(1, x.shape[0]):
+            total = total + x[k]
+        return total
+    lead = (slice(None),) * axis
+    total = x[(*lead, 0)]
     for k in range(1, x.shape[axis]):
-        index[axis] = k
-        total = total + x[tuple(index)]
+        total = total + x[(*lead, k)]
     return total
+
+
+#: The reversed axes of an array of each rank (:func:`world_last`).
+_REVERSED = tuple(tuple(range(ndim - 1, -1, -1)) for ndim in range(8))
 
 
 def world_last(xp: Any, a: Array) -> Array:
     """``(B, N, 2)`` to ``(2, N, B)``, ``(B, N)`` to ``(N, B)``, ``(B, 2)`` to ``(2, B)``, and back (views)."""
-    return xp.permute_dims(a, tuple(range(a.ndim - 1, -1, -1)))
+    return xp.permute_dims(a, _REVERSED[a.ndim])
 
 
 def partners(xp: Any, x: Array, table: Array, width: int) -> Array:
@@ -259,7 +266,12 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
         The new state and the step's results (world-major, like the state).
     """
     xp = p.backend.xp
-    pos, vel, alive, target = (world_last(xp, a) for a in (s.pos, s.vel, s.alive, s.target))
+    pos, vel, alive, target = (
+        world_last(xp, s.pos),
+        world_last(xp, s.vel),
+        world_last(xp, s.alive),
+        world_last(xp, s.target),
+    )
     force = forces(p, pos, target, alive, world_last(xp, actions))
     pos1, vel1 = integrate(p, pos, vel, force, alive)
 

@@ -39,8 +39,11 @@ def observe(p: Params, s: State) -> Array:
     return xp.concat([obs, xp.astype(flags, xp.float32)], axis=2)
 
 
+_REVERSED = tuple(tuple(range(ndim - 1, -1, -1)) for ndim in range(8))
+
+
 def _world_last(xp: Any, a: Array) -> Array:
-    return xp.permute_dims(a, tuple(range(a.ndim - 1, -1, -1)))
+    return xp.permute_dims(a, _REVERSED[a.ndim])
 
 
 def global_state(p: Params, s: State) -> Array:
