@@ -83,6 +83,7 @@ def _views(buf: Any, layout: list[tuple[str, tuple[int, ...], str, int]]) -> dic
 
 
 _STATE_KEYS = ("pos", "vel", "alive", "target", "steps", "outcome")
+_STEPPED_KEYS = ("pos", "vel", "alive", "steps", "outcome")  # a step leaves the target as it is
 _RESULT_KEYS = ("obs", "rewards", "terminated", "truncated", "acted")
 _EVENT_KEYS = ("contacts", "crashed", "hit_target", "intercepted", "defender_hit")
 
@@ -97,9 +98,9 @@ def _worker(conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str
         views = {k: v[lo:hi] for k, v in _views(shm.buf, layout).items()}
         sim = BatchedODG(config, hi - lo)
 
-        def publish_state() -> None:
+        def publish_state(keys: Sequence[str] = _STATE_KEYS) -> None:
             s = sim.current_state
-            for key in _STATE_KEYS:
+            for key in keys:
                 views[key][...] = getattr(s, key)
 
         while True:
@@ -115,7 +116,7 @@ def _worker(conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str
                         views[key][...] = getattr(out, key)
                     for key in _EVENT_KEYS:
                         views[key][...] = getattr(out.events, key)
-                    publish_state()
+                    publish_state(_STEPPED_KEYS)
                 elif cmd == "reset":
                     mask, seeds = arg
                     views["obs"][...] = sim.reset(seed=seeds, mask=mask)
