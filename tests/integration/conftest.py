@@ -16,7 +16,12 @@ import pytest
 
 STRICT = os.environ.get("ODG_INTEGRATION_STRICT", "") not in ("", "0")
 #: Test module -> the module of the library it needs.
-_NEEDS = {"test_torchrl.py": "torchrl", "test_benchmarl.py": "benchmarl", "test_rllib.py": "ray.rllib", "test_league_ray.py": "ray"}
+_NEEDS = {
+    "test_torchrl.py": "torchrl",
+    "test_benchmarl.py": "benchmarl",
+    "test_rllib.py": "ray.rllib",
+    "test_league_ray.py": "ray",
+}
 
 
 def _installed(module: str) -> bool:
