@@ -190,8 +190,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    from fa_maddpg.reproduce import reproduce
-
     command = "fa-maddpg " + shlex.join(argv)
     for sc in args.scenarios:
         if sc not in PRESETS:
@@ -206,6 +204,8 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     except (TypeError, ValueError) as err:
         raise _fail(f"--set: {err}") from None
     _check_out_dir(args.out, "--out")
+    from fa_maddpg.reproduce import reproduce
+
     res = reproduce(
         out=args.out,
         scenarios=args.scenarios,

@@ -110,9 +110,9 @@ def assert_same_run(run: Path, reference: Path) -> None:
     assert leftovers == [f"ckpt-{EPISODES:06d}"]  # one checkpoint, no temporary files
 
 
-#: A few boundaries for the default run: mid-write of the buffer, between the rename and the switch,
-#: after the last checkpoint but before summary.json.
-FEW = ["buffer.npz:mid:2", "renamed:3", "summary:1"]
+#: A few boundaries for the default run: mid-write of the buffer, between the rename and the switch
+#: (``summary:1``, after the last checkpoint, and every other one run under ``-m slow``).
+FEW = ["buffer.npz:mid:2", "renamed:3"]
 
 
 @pytest.mark.parametrize("fault", FEW)
@@ -155,6 +155,11 @@ def test_a_run_folder_copied_elsewhere_resumes_there(
     shutil.copytree(interrupted[0], moved)
     assert main(["train", "--resume", "--out-dir", str(moved)]) == 0
     assert_same_run(moved, reference)
+    # what a kill after the last checkpoint leaves: no summary.json; --resume writes it
+    summary = (moved / "summary.json").read_text()
+    (moved / "summary.json").unlink()
+    assert main(["train", "--resume", "--out-dir", str(moved)]) == 0
+    assert (moved / "summary.json").read_text() == summary
     assert json.loads((moved / "config.json").read_text())["out_dir"] == str(moved)
     assert not (Path(interrupted[0]) / "summary.json").exists()  # the original was not touched
 
