@@ -224,6 +224,9 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from fa_maddpg.common.logs import read_log
+    from fa_maddpg.common.plots import plot_all  # (a missing extra is the first thing said)
+
     root = Path(args.root)
     if not root.is_dir():
         raise _fail(f"no such folder: {args.root}")
@@ -237,9 +240,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
             key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
         except ValueError as err:
             raise _fail(f"{RunDir(root).config}: {err}") from None
-        from fa_maddpg.common.logs import read_log
-        from fa_maddpg.common.plots import plot_all
-
         read_log(RunDir(root).log)  # a garbled log is refused naming this file, not the view's link
         with tempfile.TemporaryDirectory() as tmp:
             link = Path(tmp) / key
@@ -247,8 +247,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
             link.symlink_to(root.resolve())
             paths = plot_all(tmp, out)
     else:
-        from fa_maddpg.common.plots import plot_all
-
         paths = plot_all(root, out)
     for p in paths:
         print(p)
