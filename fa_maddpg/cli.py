@@ -190,8 +190,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    from fa_maddpg.reproduce import reproduce
-
     command = "fa-maddpg " + shlex.join(argv)
     for sc in args.scenarios:
         if sc not in PRESETS:
@@ -206,6 +204,8 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     except (TypeError, ValueError) as err:
         raise _fail(f"--set: {err}") from None
     _check_out_dir(args.out, "--out")
+    from fa_maddpg.reproduce import reproduce
+
     res = reproduce(
         out=args.out,
         scenarios=args.scenarios,
@@ -226,6 +226,9 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from fa_maddpg.common.logs import read_log
+    from fa_maddpg.common.plots import plot_all  # (a missing extra is the first thing said)
+
     root = Path(args.root)
     if not root.is_dir():
         raise _fail(f"no such folder: {args.root}")
@@ -239,9 +242,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
             key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
         except ValueError as err:
             raise _fail(f"{RunDir(root).config}: {err}") from None
-        from fa_maddpg.common.logs import read_log
-        from fa_maddpg.common.plots import plot_all
-
         read_log(RunDir(root).log)  # a garbled log is refused naming this file, not the view's link
         with tempfile.TemporaryDirectory() as tmp:
             link = Path(tmp) / key
@@ -249,8 +249,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
             link.symlink_to(root.resolve())
             paths = plot_all(tmp, out)
     else:
-        from fa_maddpg.common.plots import plot_all
-
         paths = plot_all(root, out)
     for p in paths:
         print(p)
