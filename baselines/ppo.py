@@ -74,12 +74,13 @@ from fa_maddpg.common.checkpoint import (
     atomic_write_text,
     check_same_config,
     load_checkpoint,
+    open_checkpoint,
     restore_sim,
     save_checkpoint,
     sim_state,
 )
 from fa_maddpg.common.interface import Trainer
-from fa_maddpg.common.logs import EpisodeLog, read_log, truncate_log
+from fa_maddpg.common.logs import EpisodeLog, read_log
 from fa_maddpg.common.run_dir import RunDir
 from fa_maddpg.common.seeding import seeds
 from odg_env import BatchedODG
@@ -699,6 +700,19 @@ def train(
 ) -> dict[str, Any]:
     """Train the run of ``config`` in ``config.out_dir`` (continuing its checkpoint when ``resume``).
 
+    The run folder is locked for the whole call (:meth:`fa_maddpg.common.run_dir.RunDir.lock`: a second
+    trainer on it fails at once, naming the holder's pid), and what a killed run left is cleaned first.
+    See :func:`_train` for the arguments.
+    """
+    with RunDir(config.out_dir).lock():
+        return _train(config, resume, progress=progress, stop_after=stop_after)
+
+
+def _train(
+    config: PPOConfig, resume: bool = True, *, progress: bool = False, stop_after: int | None = None
+) -> dict[str, Any]:
+    """Train the run of ``config`` in ``config.out_dir`` (continuing its checkpoint when ``resume``).
+
     Args:
         config: The run.
         resume: Continue from the run directory's checkpoint if there is one (else start afresh).
@@ -714,15 +728,15 @@ def train(
     run_dir = RunDir(config.out_dir).create()
     run = _Run(config)
     if resume and run_dir.can_resume():
-        ck = load_checkpoint(run_dir.checkpoint)
-        check_same_config(ck["config"], config.to_dict(), run_dir.checkpoint, RESUMABLE_CHANGES)
+        found = open_checkpoint(run_dir.path)  # verifies the manifest
+        ck = found.state()
+        check_same_config(ck["config"], config.to_dict(), found.path, RESUMABLE_CHANGES)
         if ck["complete"] and ck["iteration"] >= config.iterations:
             return dict(ck["summary"])
         run.load(ck)
-        truncate_log(run_dir.log, run.iteration)
+        found.restore_log(run_dir.log, run.iteration)  # the log as it was at the checkpoint
     else:
         run_dir.start_fresh()
-        run_dir.checkpoint.unlink(missing_ok=True)
     run_dir.write_config(config.to_dict())
     csv_path = run_dir.path / "progress.csv"
     writer = _tensorboard(run_dir.path / "tb") if config.tensorboard else None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -260,3 +261,12 @@ def test_compare_plays_the_shipped_policies_against_the_anchors_on_the_same_epis
     assert set(table["defenders"]["runs"][0]["vs_scripted"]) == {"attackers_win", "defenders_win"}
     with pytest.raises(ValueError, match="no policy weights"):
         compare("3v3", [str(tmp_path / "missing.npz")], episodes=1)
+
+
+def test_a_second_trainer_on_a_locked_run_folder_fails_at_once_naming_the_holder(tmp_path: Path) -> None:
+    from fa_maddpg.common.run_dir import RunDir, RunFolderError
+
+    cfg = tiny(tmp_path, "locked")
+    with RunDir(cfg.out_dir).lock(), pytest.raises(RunFolderError, match=rf"pid {os.getpid()}\b"):
+        train(cfg, resume=False)
+    assert not (Path(cfg.out_dir) / "log.jsonl").exists()  # refused before anything was written
