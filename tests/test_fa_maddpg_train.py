@@ -213,6 +213,7 @@ def test_mean_ci_brackets_the_mean():
     assert mean_ci([2.0])[0] == 2.0
 
 
+@pytest.mark.slow  # a learning check (about 30 s of CPU)
 def test_trained_attackers_beat_random_attackers(tmp_path):
     """Learning works: after a short FA-MADDPG run the attackers hit the target far more often than random ones."""
     cfg = TrainConfig(episodes=300, learning_starts=500, update_every=5, batch_size=128, hidden=32,
