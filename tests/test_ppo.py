@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -141,6 +142,39 @@ def test_an_interrupted_and_resumed_run_equals_an_uninterrupted_one(
     assert part["complete"] is False
     assert load_checkpoint(cut.out_dir)["iteration"] == 2
     train(cut, resume=True)
+    assert_same_run(straight, cut, kw)
+
+
+@pytest.mark.parametrize(
+    "fault",
+    [
+        "renamed:3",
+        pytest.param("state.pt:mid:2", marks=pytest.mark.slow),
+        pytest.param("switched:2", marks=pytest.mark.slow),
+    ],
+)
+def test_a_run_killed_at_a_checkpoint_boundary_resumes_to_the_uninterrupted_run(
+    tmp_path: Path, fault: str
+) -> None:
+    """SIGKILL inside the checkpoint writer (fa_maddpg.common.faults), then resume: the same run."""
+    kw: dict[str, object] = {"algorithm": "ippo", "team": "attacker", "opponent": "random"}
+    straight = tiny(tmp_path, "straight", **kw)
+    train(straight, resume=False)
+    cut = tiny(tmp_path, "cut", **kw)
+    script = (
+        "import json, sys\n"
+        "from odg_baselines.ppo import PPOConfig, train\n"
+        "train(PPOConfig.from_dict(json.loads(sys.argv[1])), resume=False)\n"
+    )
+    args = json.dumps(cut.to_dict())
+    env = {**os.environ, "FA_MADDPG_FAULT": fault}
+    killed = subprocess.run([sys.executable, "-c", script, args], env=env, capture_output=True, timeout=300)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr.decode()
+    train(cut, resume=True)
+    assert_same_run(straight, cut, kw)
+
+
+def assert_same_run(straight: PPOConfig, cut: PPOConfig, kw: dict[str, object]) -> None:
     a, b = load_checkpoint(straight.out_dir), load_checkpoint(cut.out_dir)
     assert a["iteration"] == b["iteration"] == straight.iterations
     la, lb = _learners(a), _learners(b)
