@@ -20,6 +20,21 @@ Frozen agents: an agent that is not alive at the start of a step is not sampled 
 and its slot is masked out of every loss term (policy, value, entropy, advantage statistics); a crash
 ends that agent's GAE chain like the end of an episode. Worlds end and restart independently.
 
+Agent identity (``agent_id``): every agent of a team shares the actor, so without more input three
+identical defenders facing the same attackers take the same decision (they all chase one attacker). With
+``agent_id`` the actor (and the IPPO critic) also gets the one-hot of the agent's index in its team after
+the normalised observation, so the shared network can give each teammate its own role; the exported
+weights record it (``"agent_id": true``, :mod:`odg_env.eval.weights`).
+
+Behaviour cloning (``bc_steps``): before PPO, the learners imitate the scripted policy of their team
+(:func:`odg_env.eval.scripted.scripted_policy`) on ``bc_steps`` environment steps of its own worlds (not
+the training worlds, not counted in ``total_steps``): chunks of ``rollout_steps`` steps in every world,
+each followed by ``epochs`` passes of ``minibatches`` regressions of the actor's mean on the scripted
+actions (squared error) and of the critic on the chunk's GAE returns. The first half of the chunks is
+played by the scripted team, the second half by the learner's own deterministic actor, still labelled by
+the scripted policy (DAgger), so that it also learns to recover from its own mistakes. PPO then
+fine-tunes from the cloned actor; ``summary.json`` gives the imitation error (``bc``).
+
 Observations are normalised by a running mean and variance per team (and the MAPPO state by its own),
 updated after each PPO update from the live agents' observations of the rollout; the statistics are in
 the checkpoint and are folded into the first layer of the exported weights.
@@ -142,6 +157,9 @@ class PPOConfig:
         checkpoint_every: Iterations between checkpoints (and one at the end).
         eval_episodes: Episodes of the final evaluation against the scripted anchors (0: none).
         eval_steps: Steps of :func:`fa_maddpg.common.evaluation.evaluate_run` (the grid's evaluation).
+        agent_id: Give the actor (and the IPPO critic) the one-hot of the agent's index in its team.
+        bc_steps: Environment steps of behaviour cloning of the team's scripted policy before PPO (0: none).
+        bc_lr: Adam step size of the behaviour cloning.
         threads: ``torch.set_num_threads``; 0 uses every core. (Not part of the run's identity: a resumed run
             may use another count, but only the same count reproduces a run bit for bit.)
         tensorboard: Also write TensorBoard events under ``<out_dir>/tb`` (needs the ``tensorboard`` package).
@@ -176,6 +194,9 @@ class PPOConfig:
     checkpoint_every: int = 25
     eval_episodes: int = 1000
     eval_steps: int = 10_000
+    agent_id: bool = False
+    bc_steps: int = 0
+    bc_lr: float = 1e-3
     threads: int = 0
     tensorboard: bool = False
     out_dir: str = "runs/ppo"
@@ -198,7 +219,7 @@ class PPOConfig:
             raise ValueError(f"opponent {self.opponent!r} needs team='both' (team is {self.team!r})")
         ints = {"seed": 0, "total_steps": 1, "num_worlds": 1, "rollout_steps": 1, "epochs": 1,
                 "minibatches": 1, "pool_every": 1, "pool_size": 1, "checkpoint_every": 1,
-                "eval_episodes": 0, "eval_steps": 1, "threads": 0}  # fmt: skip
+                "eval_episodes": 0, "eval_steps": 1, "bc_steps": 0, "threads": 0}  # fmt: skip
         for name, low in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -208,10 +229,12 @@ class PPOConfig:
         for name, lo, hi in (("lr", 0.0, 1.0), ("gamma", 0.0, 1.0), ("gae_lambda", 0.0, 1.0),
                              ("clip", 0.0, 10.0), ("vf_coef", 0.0, 1e3), ("ent_coef", 0.0, 1e3),
                              ("max_grad_norm", 0.0, 1e6), ("init_log_std", -10.0, 2.0),
-                             ("reward_scale", 0.0, 1e6), ("pool_share", 0.0, 1.0)):  # fmt: skip
+                             ("reward_scale", 0.0, 1e6), ("pool_share", 0.0, 1.0), ("bc_lr", 0.0, 1.0)):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (lo <= v <= hi) or math.isnan(v):
                 raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {v!r}")
+        if not isinstance(self.agent_id, bool):
+            raise ValueError(f"agent_id must be a bool, got {self.agent_id!r}")
         if self.crash_mode not in ("freeze", "continue"):
             raise ValueError(f"crash_mode must be 'freeze' or 'continue', got {self.crash_mode!r}")
 
@@ -313,23 +336,41 @@ class TeamLearner(nn.Module):
         rows = team_rows(env, team)
         self.team, self.rows, self.n = team, rows, rows.stop - rows.start
         self.centralised = config.algorithm == "mappo"
+        self.agent_id = config.agent_id
+        n_id = self.n if self.agent_id else 0
         h = list(config.hidden)
         self.obs_norm = RunningNorm(env.obs_dim)
-        self.actor = mlp([env.obs_dim, *h, 2], 0.01, gen)
+        self.actor = mlp([env.obs_dim + n_id, *h, 2], 0.01, gen)
         self.log_std = nn.Parameter(torch.full((2,), float(config.init_log_std)))
-        critic_in = env.state_dim + self.n if self.centralised else env.obs_dim
+        critic_in = env.state_dim + self.n if self.centralised else env.obs_dim + n_id
         self.state_norm = RunningNorm(env.state_dim)
         self.critic = mlp([critic_in, *h, 1], 1.0, gen)
         self.optim = torch.optim.Adam(self.parameters(), lr=config.lr, eps=1e-5)
 
-    def mean(self, obs: Tensor) -> Tensor:
-        """The Gaussian's mean (pre-clip action), ``(..., 2)``."""
-        return self.actor(self.obs_norm(obs))  # type: ignore[no-any-return]
+    def features(self, obs: Tensor, agent: Tensor | None = None) -> Tensor:
+        """The normalised observation, followed with ``agent_id`` by the one-hot of the agent's index.
+
+        Args:
+            obs: ``(..., n, obs_dim)`` (the whole team, in order) or, with ``agent``, ``(M, obs_dim)``.
+            agent: ``(M,)`` indices in the team of flat rows.
+        """
+        x = self.obs_norm(obs)
+        if not self.agent_id:
+            return x
+        if agent is None:
+            ident = torch.eye(self.n).expand(*x.shape[:-1], self.n)
+        else:
+            ident = torch.nn.functional.one_hot(agent, self.n).float()
+        return torch.cat([x, ident], -1)
+
+    def mean(self, obs: Tensor, agent: Tensor | None = None) -> Tensor:
+        """The Gaussian's mean (pre-clip action), ``(..., 2)`` (``agent``: see :meth:`features`)."""
+        return self.actor(self.features(obs, agent))  # type: ignore[no-any-return]
 
     def value(self, obs: Tensor, state: Tensor) -> Tensor:
         """Values ``(..., n)`` of ``obs`` ``(..., n, obs_dim)`` (IPPO) or ``state`` ``(..., state_dim)`` (MAPPO)."""
         if not self.centralised:
-            return self.critic(self.obs_norm(obs)).squeeze(-1)  # type: ignore[no-any-return]
+            return self.critic(self.features(obs)).squeeze(-1)  # type: ignore[no-any-return]
         s = self.state_norm(state)
         s = s.unsqueeze(-2).expand(*s.shape[:-1], self.n, s.shape[-1])
         ident = torch.eye(self.n).expand(*s.shape[:-1], self.n)
@@ -363,7 +404,8 @@ class TeamLearner(nn.Module):
 def fold_actor(snapshot: dict[str, Tensor], hidden: Sequence[int]) -> list[tuple[NDArray[Any], NDArray[Any]]]:
     """An actor snapshot as plain MLP layers, the observation normalisation folded into the first.
 
-    ``W ((x - mu) / sigma) + b = (W / sigma) x + (b - W (mu / sigma))``.
+    ``W ((x - mu) / sigma) + b = (W / sigma) x + (b - W (mu / sigma))``; the agent-index columns of an
+    ``agent_id`` actor (after the observation's) are not normalised and stay as they are.
     """
     n_lin = len(hidden) + 1
     layers = []
@@ -374,15 +416,22 @@ def fold_actor(snapshot: dict[str, Tensor], hidden: Sequence[int]) -> list[tuple
     mean = snapshot["obs_norm.mean"].double().numpy()
     std = np.maximum(np.sqrt(snapshot["obs_norm.var"].double().numpy() + 1e-8), 1e-4)
     w0, b0 = layers[0]
-    layers[0] = (w0 / std, b0 - w0 @ (mean / std))
+    d = mean.shape[0]
+    wo = w0[:, :d]
+    layers[0] = (np.concatenate([wo / std, w0[:, d:]], axis=1), b0 - wo @ (mean / std))
     return [(w.astype(np.float32), b.astype(np.float32)) for w, b in layers]
 
 
 def snapshot_policy(
-    snapshot: dict[str, Tensor], hidden: Sequence[int], team: Team, env: ODGConfig, meta: dict[str, Any]
+    snapshot: dict[str, Tensor],
+    hidden: Sequence[int],
+    team: Team,
+    env: ODGConfig,
+    meta: dict[str, Any],
+    agent_id: bool = False,
 ) -> MLPPolicy:
     """The deterministic policy ``clip(mean(obs), -1, 1)`` of an actor snapshot, pure numpy."""
-    return MLPPolicy(fold_actor(snapshot, hidden), "tanh", team, env, meta)
+    return MLPPolicy(fold_actor(snapshot, hidden), "tanh", team, env, meta, agent_id=agent_id)
 
 
 # ---------------------------------------------------------------------------------------------- loss
@@ -409,7 +458,7 @@ def ppo_loss(
         return torch.where(m, x, 0.0).sum() / n_live
 
     obs = torch.where(m[:, None], mb["obs"], 0.0)  # dead rows' inputs never reach the loss
-    mean = learner.mean(obs)
+    mean = learner.mean(obs, mb["agent"])
     logp = learner.log_prob(mean, torch.where(m[:, None], mb["action"], 0.0))
     log_ratio = torch.where(m, logp - mb["logp"], 0.0)
     ratio = log_ratio.exp()
@@ -424,7 +473,7 @@ def ppo_loss(
         ident = torch.nn.functional.one_hot(mb["agent"], learner.n).float()
         value = learner.critic(torch.cat([s, ident], -1)).squeeze(-1)
     else:
-        value = learner.critic(learner.obs_norm(obs)).squeeze(-1)
+        value = learner.critic(learner.features(obs, mb["agent"])).squeeze(-1)
     v_loss = 0.5 * mmean((value - torch.where(m, mb["ret"], 0.0)) ** 2)
     p_loss = mmean(pg)
     entropy = learner.entropy()
@@ -492,6 +541,7 @@ class _Run:
         self.pool: dict[Team, list[dict[str, Tensor]]] = {t: [] for t in config.learners}
         self.iteration = self.env_steps = self.episodes = 0
         self.wall_s = 0.0
+        self.bc: dict[str, Any] = {}
         b = config.num_worlds
         self.ep_ret = np.zeros(
             (b, 2)
@@ -508,6 +558,7 @@ class _Run:
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "wall_s": self.wall_s,
+            "bc": self.bc,
             "learners": {t: lr.learner_state() for t, lr in self.learners.items()},
             "pool": self.pool,
             "rng": self.rng.bit_generator.state,
@@ -519,6 +570,7 @@ class _Run:
         self.ep_ret = ck["accum"]["ep_ret"].numpy().copy()
         self.iteration, self.env_steps, self.episodes = ck["iteration"], ck["env_steps"], ck["episode"]
         self.wall_s = float(ck["wall_s"])
+        self.bc = dict(ck.get("bc", {}))
         for t, lr in self.learners.items():
             lr.load_learner_state(ck["learners"][t])
         self.pool = {t: list(ck["pool"].get(t, [])) for t in self.config.learners}
@@ -526,16 +578,135 @@ class _Run:
         self.gen.set_state(ck["torch_gen"])
 
 
-def _snapshot_act(snap: dict[str, Tensor], hidden: Sequence[int], obs: Tensor) -> Tensor:
+def _snapshot_act(
+    snap: dict[str, Tensor], hidden: Sequence[int], obs: Tensor, agent_id: bool = False
+) -> Tensor:
     """The deterministic action of a pool snapshot (torch, same maths as the exported policy)."""
     mean, std = snap["obs_norm.mean"].float(), torch.sqrt(snap["obs_norm.var"] + 1e-8).clamp_min(1e-4).float()
     h = (obs - mean) / std
+    if agent_id:
+        n = obs.shape[-2]
+        h = torch.cat([h, torch.eye(n).expand(*h.shape[:-1], n)], -1)
     n_lin = len(hidden) + 1
     for i in range(n_lin):
         h = h @ snap[f"actor.{2 * i}.weight"].T + snap[f"actor.{2 * i}.bias"]
         if i < n_lin - 1:
             h = torch.tanh(h)
     return h.clamp(-1.0, 1.0)
+
+
+def behaviour_clone(run: _Run) -> dict[str, Any]:
+    """Imitate the learners' scripted policies for ``bc_steps`` environment steps (see the module doc).
+
+    Runs on worlds of its own (seeded from the run seed), so the training worlds start where they would
+    without it. Returns the cloning record: steps, wall time and the final squared error per team.
+    """
+    from odg_env.eval.scripted import scripted_policy
+
+    cfg, env = run.config, run.env
+    b, steps = cfg.num_worlds, cfg.rollout_steps
+    t0 = time.perf_counter()
+    world_seeds = [int(x) for x in np.random.SeedSequence([cfg.seed, 0xBC]).generate_state(b)]
+    sim = BatchedODG(env, b)
+    sim.reset(seed=world_seeds)
+    teachers = {t: scripted_policy(env, t) for t in run.learners}
+    opponent: Policy | None = run.opponent
+    if cfg.team == "both":
+        opponent = None
+    optims = {t: torch.optim.Adam(lr.parameters(), lr=cfg.bc_lr, eps=1e-5) for t, lr in run.learners.items()}
+    chunks = -(-cfg.bc_steps // (b * steps))
+    done_steps = 0
+    errors: dict[str, float] = {}
+    for chunk in range(chunks):
+        dagger = chunk >= chunks // 2  # the second half: the learner acts, the script labels
+        buf: dict[str, dict[str, list[Tensor]]] = {t: {} for t in run.learners}
+        for _ in range(steps):
+            obs_np = np.asarray(sim.observe())
+            obs = torch.from_numpy(obs_np)
+            alive = torch.from_numpy(np.asarray(sim.alive).copy())
+            actions = torch.zeros(b, env.n_agents, 2)
+            for t, lr in run.learners.items():
+                o = obs[:, lr.rows]
+                target = torch.from_numpy(np.asarray(teachers[t].act(obs_np[:, lr.rows]), dtype=np.float32))
+                if dagger:
+                    with torch.no_grad():
+                        act = lr.mean(o).clamp(-1.0, 1.0)
+                else:
+                    act = target
+                actions[:, lr.rows] = torch.where(alive[:, lr.rows, None], act, 0.0)
+                with torch.no_grad():
+                    value = lr.value(o, torch.zeros(b, 0))
+                for name, v in (
+                    ("obs", o),
+                    ("target", target),
+                    ("mask", alive[:, lr.rows]),
+                    ("value", value),
+                ):
+                    buf[t].setdefault(name, []).append(v)
+            if opponent is not None:
+                rows = team_rows(env, run.opp_team)
+                opp = opponent.act(obs_np[:, rows])
+                actions[:, rows] = torch.from_numpy(check_policy_output(opp, (b, rows.stop - rows.start, 2)))
+            out = sim.step(actions.numpy().astype(np.float64))
+            rew = np.asarray(out.rewards)
+            ended = np.asarray(out.outcome) != 0
+            slot_done = torch.from_numpy(
+                np.asarray(out.terminated) | np.asarray(out.truncated) | ended[:, None]
+            )
+            for t, lr in run.learners.items():
+                buf[t].setdefault("reward", []).append(
+                    torch.from_numpy(rew[:, lr.rows]).float() * cfg.reward_scale
+                )
+                buf[t].setdefault("done", []).append(slot_done[:, lr.rows])
+            if ended.any():
+                sim.reset(mask=ended)
+            done_steps += b
+        obs_after = torch.from_numpy(np.asarray(sim.observe()))
+        for t, lr in run.learners.items():
+            data = {k: torch.stack(v) for k, v in buf[t].items()}
+            with torch.no_grad():
+                last_value = lr.value(obs_after[:, lr.rows], torch.zeros(b, 0))
+            _, ret = gae(data["reward"], data["value"], data["done"], last_value, cfg.gamma, cfg.gae_lambda)
+            n = lr.n
+            flat_obs = data["obs"].reshape(-1, env.obs_dim)
+            mask = data["mask"].reshape(-1)
+            lr.obs_norm.update(flat_obs[mask])
+            flat = {
+                "obs": flat_obs,
+                "agent": torch.arange(n).expand(steps, b, n).reshape(-1),
+                "target": data["target"].reshape(-1, 2),
+                "ret": ret.reshape(-1),
+                "mask": mask,
+            }
+            total = mask.shape[0]
+            size = -(-total // cfg.minibatches)
+            errs = []
+            for _ in range(cfg.epochs):
+                perm = torch.randperm(total, generator=run.gen)
+                for start in range(0, total, size):
+                    mb = {k: v[perm[start : start + size]] for k, v in flat.items()}
+                    m = mb["mask"]
+                    live = m.sum().clamp_min(1)
+                    err = torch.where(m, ((lr.mean(mb["obs"], mb["agent"]) - mb["target"]) ** 2).sum(-1), 0.0)
+                    a_loss = err.sum() / live
+                    loss = a_loss
+                    if not lr.centralised:
+                        v = lr.critic(lr.features(mb["obs"], mb["agent"])).squeeze(-1)
+                        loss = loss + cfg.vf_coef * 0.5 * (
+                            torch.where(m, (v - mb["ret"]) ** 2, 0.0).sum() / live
+                        )
+                    optims[t].zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(lr.parameters(), cfg.max_grad_norm)
+                    optims[t].step()
+                    errs.append(float(a_loss.detach()))
+            errors[t] = float(np.mean(errs[-cfg.minibatches :]))
+    return {
+        "env_steps": done_steps,
+        "chunks": chunks,
+        "wall_s": round(time.perf_counter() - t0, 3),
+        "final_squared_error": errors,
+    }
 
 
 def _iterate(run: _Run) -> dict[str, Any]:
@@ -577,7 +748,7 @@ def _iterate(run: _Run) -> dict[str, Any]:
             if snap is not None and sel.any():
                 idx = torch.from_numpy(np.flatnonzero(sel))
                 act[idx] = torch.where(
-                    alive[idx][:, lr.rows, None], _snapshot_act(snap, cfg.hidden, o[idx]), 0.0
+                    alive[idx][:, lr.rows, None], _snapshot_act(snap, cfg.hidden, o[idx], cfg.agent_id), 0.0
                 )
             actions[:, lr.rows] = act
             for name, v in (("obs", o), ("state", state), ("action", act), ("logp", logp), ("value", value),
@@ -723,6 +894,8 @@ def train(
     else:
         run_dir.start_fresh()
         run_dir.checkpoint.unlink(missing_ok=True)
+        if config.bc_steps:
+            run.bc = behaviour_clone(run)
     run_dir.write_config(config.to_dict())
     csv_path = run_dir.path / "progress.csv"
     writer = _tensorboard(run_dir.path / "tb") if config.tensorboard else None
@@ -789,12 +962,12 @@ def _finish(run: _Run, run_dir: RunDir) -> dict[str, Any]:
     exported = {}
     policies: dict[str, MLPPolicy] = {}
     for t, lr in run.learners.items():
-        pol = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, _meta(run, t))
+        pol = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, _meta(run, t), cfg.agent_id)
         policies[t] = pol
         exported[t] = str(pol.save(run_dir.path / f"{t}.npz"))
     for t, snaps in run.pool.items():
         for k, snap in enumerate(snaps):
-            snapshot_policy(snap, cfg.hidden, t, env, {**_meta(run, t), "pool_index": k}).save(
+            snapshot_policy(snap, cfg.hidden, t, env, {**_meta(run, t), "pool_index": k}, cfg.agent_id).save(
                 run_dir.path / "pool" / f"{t}_{k:03d}.npz"
             )
     evaluation: dict[str, Any] = {}
@@ -820,6 +993,7 @@ def _finish(run: _Run, run_dir: RunDir) -> dict[str, Any]:
         "wall_s": round(run.wall_s, 3),
         "threads": torch.get_num_threads(),
         "weights": exported,
+        **({"bc": run.bc} if run.bc else {}),
         "evaluation": evaluation,
     }
 
@@ -860,7 +1034,7 @@ def load_policy(path: str | os.PathLike[str], team: str) -> Policy:
     for t in cfg.learners:
         lr = TeamLearner(cfg, env, t, torch.Generator().manual_seed(0))
         lr.load_learner_state(ck["learners"][t])
-        parts[t] = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, {"seed": cfg.seed})
+        parts[t] = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, {"seed": cfg.seed}, cfg.agent_id)
     if team in parts:
         return parts[team]
     if team != "all":
@@ -957,6 +1131,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--eval-episodes", type=int_range(0), default=d.eval_episodes, help="0: no final evaluation"
     )
+    p.add_argument("--agent-id", action="store_true",
+                   help="give the shared actor (and IPPO critic) the one-hot of the agent's index in its team")  # fmt: skip
+    p.add_argument("--bc-steps", type=int_range(0), default=d.bc_steps,
+                   help="environment steps of behaviour cloning of the scripted team before PPO")  # fmt: skip
+    p.add_argument("--bc-lr", type=float_range(0.0, 1.0), default=d.bc_lr, help="behaviour cloning step size")
     p.add_argument("--threads", type=int_range(0), default=d.threads, help="torch threads; 0: every core")
     p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to OUT/tb")
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<team>_<preset>_s<seed>)")
@@ -981,7 +1160,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             vf_coef=args.vf_coef, init_log_std=args.init_log_std, max_grad_norm=args.max_grad_norm, hidden=tuple(args.hidden), reward_scale=args.reward_scale,
             crash_mode=args.crash_mode, pool_every=args.pool_every, pool_size=args.pool_size,
             pool_share=args.pool_share, checkpoint_every=args.checkpoint_every,
-            eval_episodes=args.eval_episodes, threads=args.threads, tensorboard=args.tensorboard, out_dir=out,
+            eval_episodes=args.eval_episodes, agent_id=args.agent_id, bc_steps=args.bc_steps,
+            bc_lr=args.bc_lr, threads=args.threads, tensorboard=args.tensorboard, out_dir=out,
         )  # fmt: skip
         summary = train(
             config, resume=not args.fresh, progress=not args.no_progress, stop_after=args.stop_after

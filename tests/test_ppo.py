@@ -260,3 +260,51 @@ def test_compare_plays_the_shipped_policies_against_the_anchors_on_the_same_epis
     assert set(table["defenders"]["runs"][0]["vs_scripted"]) == {"attackers_win", "defenders_win"}
     with pytest.raises(ValueError, match="no policy weights"):
         compare("3v3", [str(tmp_path / "missing.npz")], episodes=1)
+
+
+def test_an_agent_id_actor_exports_as_the_same_deterministic_policy(tmp_path: Path) -> None:
+    cfg = tiny(tmp_path, "ident", team="defender", opponent="scripted", agent_id=True)
+    train(cfg, resume=False)
+    ck = load_checkpoint(cfg.out_dir)
+    env = cfg.env_config()
+    learner = TeamLearner(cfg, env, "defender", torch.Generator().manual_seed(5))
+    learner.load_learner_state(ck["learners"]["defender"])
+    row = np.random.default_rng(0).normal(size=env.obs_dim).astype(np.float32)
+    obs = np.broadcast_to(row, (4, 3, env.obs_dim)).copy()  # one observation for every defender
+    with torch.no_grad():
+        expect = learner.mean(torch.from_numpy(obs)).clamp(-1, 1).numpy()
+    exported = load_mlp_policy(Path(cfg.out_dir) / "defender.npz", team="defender")
+    assert exported.agent_id
+    np.testing.assert_allclose(exported.act(obs), expect, atol=1e-5)
+    assert not np.allclose(expect[0, 0], expect[0, 1])  # the index alone separates the defenders
+
+
+def test_behaviour_cloning_brings_the_actor_close_to_the_scripted_defenders(tmp_path: Path) -> None:
+    from odg_env import BatchedODG
+    from odg_env.eval.scripted import scripted_policy
+
+    kw: dict[str, object] = dict(team="defender", opponent="scripted", num_worlds=64, rollout_steps=8,
+                                 hidden=(64, 64), agent_id=True, epochs=4, minibatches=4)  # fmt: skip
+    cloned = tiny(tmp_path, "bc", bc_steps=64 * 8 * 20, total_steps=1, **kw)
+    summary = train(cloned, resume=False)
+    assert summary["bc"]["env_steps"] == 64 * 8 * 20
+    env = cloned.env_config()
+    # Scripted-vs-scripted observations of fresh worlds; the scripted defenders' actions as the labels.
+    sim = BatchedODG(env, 128)
+    obs = np.asarray(sim.reset(seed=99))
+    teacher, attackers = scripted_policy(env, "defender"), scripted_policy(env, "attacker")
+    rows: list[np.ndarray] = []
+    for _ in range(6):
+        rows.append(obs)
+        act = np.concatenate([teacher.act(obs[:, :3]), attackers.act(obs[:, 3:])], axis=1)
+        out = sim.step(act.astype(np.float64))
+        sim.reset(mask=np.asarray(out.outcome) != 0)
+        obs = np.asarray(sim.observe())
+    data = np.concatenate(rows)[:, :3]
+    target = teacher.act(data)
+    untrained = TeamLearner(cloned, env, "defender", torch.Generator().manual_seed(0))
+    before = snapshot_policy(untrained.snapshot(), cloned.hidden, "defender", env, {}, agent_id=True)
+    after = load_mlp_policy(Path(cloned.out_dir) / "defender.npz")
+    err_before = float(((before.act(data) - target) ** 2).sum(-1).mean())
+    err_after = float(((after.act(data) - target) ** 2).sum(-1).mean())
+    assert err_after < 0.6 * err_before, (err_before, err_after)

@@ -6,9 +6,14 @@ which holds only numbers and a JSON text:
 
 * ``architecture``: a JSON object (a 0-d unicode array), ``{"format": "odg-mlp-policy-v1", "team",
   "obs_dim", "action_dim": 2, "hidden": [h_1, ...], "activation": "tanh" | "relu" | "identity",
-  "config": {...}}`` and any metadata under ``"meta"``;
+  "config": {...}}``, optionally ``"agent_id": true``, and any metadata under ``"meta"``;
 * ``w0, b0, ..., wK, bK``: float arrays, ``w_i`` of shape ``(out, in)`` (PyTorch's ``Linear``
   layout), the last layer mapping to the 2 action components.
+
+With ``"agent_id": true`` (absent means false) the input of every agent's row is its observation followed
+by the one-hot of the agent's index in its team (``n_team`` entries), so ``w0`` has ``obs_dim + n_team``
+columns: a parameter-shared actor can then give each teammate its own role. Files without the key are
+read exactly as before.
 
 The policy computes, for every agent's observation row, ``a = clip(W_K f(... f(W_0 o + b_0) ...) + b_K,
 -1, 1)`` with ``f`` the activation: the deterministic action of an SB3 ``MlpPolicy`` actor, for
@@ -66,6 +71,8 @@ class MLPPolicy:
         team: The team it plays.
         config: The game it was trained on (its ``obs_dim`` must be ``W_0``'s input size).
         meta: Metadata kept in the file.
+        agent_id: Append the one-hot of each agent's index in its team to its observation (``W_0`` then
+            has ``obs_dim + n_team`` inputs).
     """
 
     def __init__(
@@ -75,6 +82,7 @@ class MLPPolicy:
         team: Team,
         config: ODGConfig,
         meta: dict[str, Any] | None = None,
+        agent_id: bool = False,
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
@@ -84,10 +92,15 @@ class MLPPolicy:
         self.config = config
         self.activation = activation
         self.meta: dict[str, Any] = dict(meta or {})
+        if not isinstance(agent_id, bool):
+            raise TypeError(f"agent_id must be a bool, got {agent_id!r}")
+        self.agent_id = agent_id
+        rows = team_rows(config, self.team)
+        self.n_team = rows.stop - rows.start
         layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in weights]
         if not layers:
             raise ValueError("an MLP policy needs at least one layer")
-        width = config.obs_dim
+        width = config.obs_dim + (self.n_team if agent_id else 0)
         for i, (w, b) in enumerate(layers):
             if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
                 raise ValueError(
@@ -99,12 +112,11 @@ class MLPPolicy:
         if width != 2:
             raise ValueError(f"the last layer must give 2 action components, gives {width}")
         self.layers = layers
-        rows = team_rows(config, self.team)
-        self.n_team = rows.stop - rows.start
 
     def __repr__(self) -> str:
         hidden = [w.shape[0] for w, _ in self.layers[:-1]]
-        return f"MLPPolicy(team={self.team!r}, hidden={hidden}, activation={self.activation!r})"
+        ident = ", agent_id=True" if self.agent_id else ""
+        return f"MLPPolicy(team={self.team!r}, hidden={hidden}, activation={self.activation!r}{ident})"
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset: the policy is deterministic and keeps no state."""
@@ -116,6 +128,15 @@ class MLPPolicy:
                 f"MLPPolicy expects observations of shape (B, n_team, {self.config.obs_dim}), got {x.shape}"
             )
         h = x
+        if self.agent_id:
+            if x.shape[1] != self.n_team:
+                raise ValueError(
+                    f"an agent_id policy needs the whole team ({self.n_team} rows), got {x.shape[1]}"
+                )
+            ident = np.broadcast_to(
+                np.eye(self.n_team, dtype=np.float32), (x.shape[0], self.n_team, self.n_team)
+            )
+            h = np.concatenate([x, ident], axis=-1)
         for w, b in self.layers[:-1]:
             h = _activate(self.activation, h @ w.T + b)
         w, b = self.layers[-1]
@@ -124,7 +145,13 @@ class MLPPolicy:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the policy as an ``.npz`` of this format (atomically); returns the path."""
         return save_mlp_policy(
-            path, self.layers, activation=self.activation, team=self.team, config=self.config, meta=self.meta
+            path,
+            self.layers,
+            activation=self.activation,
+            team=self.team,
+            config=self.config,
+            meta=self.meta,
+            agent_id=self.agent_id,
         )
 
 
@@ -136,9 +163,14 @@ def save_mlp_policy(
     team: Team,
     config: ODGConfig,
     meta: dict[str, Any] | None = None,
+    agent_id: bool = False,
 ) -> Path:
-    """Write MLP weights and their architecture as a pickle-free ``.npz`` (``.npz`` appended if missing)."""
-    policy = MLPPolicy(weights, activation, team, config, meta)  # validates
+    """Write MLP weights and their architecture as a pickle-free ``.npz`` (``.npz`` appended if missing).
+
+    ``agent_id``: the first layer also takes the one-hot of the agent's index in its team (see
+    :class:`MLPPolicy`); recorded as ``"agent_id": true`` in the architecture.
+    """
+    policy = MLPPolicy(weights, activation, team, config, meta, agent_id=agent_id)  # validates
     out = Path(path)
     if out.suffix != ".npz":
         out = out.with_name(out.name + ".npz")
@@ -152,6 +184,8 @@ def save_mlp_policy(
         "config": config.to_dict(),
         "meta": policy.meta,
     }
+    if agent_id:
+        arch["agent_id"] = True
     arrays: dict[str, NDArray[Any]] = {"architecture": np.array(json.dumps(arch))}
     for i, (w, b) in enumerate(policy.layers):
         arrays[f"w{i}"], arrays[f"b{i}"] = w, b
@@ -222,7 +256,15 @@ def load_mlp_policy(
             )
             if obs_dim != file_config.obs_dim or arch.get("action_dim") != 2:
                 raise ValueError(f"{p}: obs_dim {obs_dim!r} and action_dim must match the game's")
-            widths = [file_config.obs_dim, *hidden, 2]
+            agent_id = arch.get("agent_id", False)
+            if not isinstance(agent_id, bool):
+                raise ValueError(f"{p}: agent_id must be true or false, got {agent_id!r}")
+            file_team = arch.get("team")
+            if file_team not in ("defender", "attacker"):
+                raise ValueError(f"{p}: team must be 'defender' or 'attacker', got {file_team!r}")
+            rows = team_rows(file_config, file_team)
+            n_ident = rows.stop - rows.start if agent_id else 0
+            widths = [file_config.obs_dim + n_ident, *hidden, 2]
             expect = {"architecture"}
             for i in range(len(widths) - 1):
                 expect |= {f"w{i}", f"b{i}"}
@@ -240,9 +282,6 @@ def load_mlp_policy(
         if isinstance(err, FileNotFoundError):
             raise
         raise ValueError(f"{p} is not a readable {WEIGHTS_FORMAT} file: {err}") from None
-    file_team = arch.get("team")
-    if file_team not in ("defender", "attacker"):
-        raise ValueError(f"{p}: team must be 'defender' or 'attacker', got {file_team!r}")
     if team is not None and check_team(team) != file_team:
         raise ValueError(f"{p} holds a {file_team} policy, asked to play the {team}s")
     game = config if config is not None else file_config
@@ -254,4 +293,7 @@ def load_mlp_policy(
     if activation not in ACTIVATIONS:
         raise ValueError(f"{p}: activation must be one of {ACTIVATIONS}, got {activation!r}")
     meta = arch.get("meta") if isinstance(arch.get("meta"), dict) else {}
-    return MLPPolicy(layers, activation, file_team, game, meta)
+    game_rows = team_rows(game, file_team)
+    if agent_id and game_rows.stop - game_rows.start != n_ident:
+        raise ValueError(f"{p} takes the agent index of a {file_team} team of {n_ident}; this game's differs")
+    return MLPPolicy(layers, activation, file_team, game, meta, agent_id=agent_id)
