@@ -308,3 +308,23 @@ def test_behaviour_cloning_brings_the_actor_close_to_the_scripted_defenders(tmp_
     err_before = float(((before.act(data) - target) ** 2).sum(-1).mean())
     err_after = float(((after.act(data) - target) ** 2).sum(-1).mean())
     assert err_after < 0.6 * err_before, (err_before, err_after)
+
+
+def test_tensorboard_events_hold_the_logged_scalars(tmp_path: Path) -> None:
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = tiny(tmp_path, "tb", tensorboard=True)
+    train(cfg, resume=False)
+    tb = Path(cfg.out_dir) / "tb"
+    assert any(p.name.startswith("events.out.tfevents") for p in tb.iterdir())
+    acc = EventAccumulator(str(tb))
+    acc.Reload()
+    records = [json.loads(line) for line in (Path(cfg.out_dir) / "log.jsonl").read_text().splitlines()]
+    assert len(records) == 4
+    for tag in ("attackers_win", "attacker_value_loss", "attacker_std"):
+        events = acc.Scalars(tag)
+        assert [e.step for e in events] == [r["env_steps"] for r in records]
+        np.testing.assert_allclose([e.value for e in events], [r[tag] for r in records], rtol=1e-6)
+    assert all(0.0 <= e.value <= 1.0 for e in acc.Scalars("attackers_win"))
+    assert acc.Scalars("attacker_value_loss")[0].value > 0.0
