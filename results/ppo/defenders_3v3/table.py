@@ -38,14 +38,15 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=20_000)
     p.add_argument("--fa-maddpg", default="results/runs/3v3/fa_maddpg/seed0")
+    p.add_argument("--no-anchors", action="store_true", help="skip the scripted rows")
     p.add_argument("--out", required=True)
     a = p.parse_args()
     env = ODGConfig.from_kwargs(preset="3v3")
     fa = load_policy(a.fa_maddpg, "attacker")
-    specs: dict[str, PolicySpec] = {
-        "scripted (assigned)": "scripted",
-        "scripted (nearest, no assignment)": InterceptDefenders(env, assignment="nearest"),
-    }
+    specs: dict[str, PolicySpec] = {}
+    if not a.no_anchors:
+        specs["scripted (assigned)"] = "scripted"
+        specs["scripted (nearest, no assignment)"] = InterceptDefenders(env, assignment="nearest")
     specs.update(dict(s.split("=", 1) for s in a.policies))
     table = {"episodes": a.episodes, "seed": a.seed, "fa_maddpg": a.fa_maddpg, "rows": {}}
     for name, spec in specs.items():
