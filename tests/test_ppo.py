@@ -188,7 +188,7 @@ def test_the_exported_weights_are_the_deterministic_policy_with_the_normalisatio
 @pytest.mark.parametrize(
     ("field", "value"),
     [("algorithm", "ppo"), ("team", "attackers"), ("num_worlds", 0), ("lr", -1.0), ("scenario", "9v9"),
-     ("hidden", ()), ("pool_share", 2.0)],
+     ("hidden", ()), ("pool_share", 2.0), ("bc_steps", -1), ("bc_lr", 2.0), ("agent_id", 1)],
 )  # fmt: skip
 def test_bad_settings_are_a_value_error_naming_them(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
