@@ -23,8 +23,9 @@ ends that agent's GAE chain like the end of an episode. Worlds end and restart i
 Agent identity (``agent_id``): every agent of a team shares the actor, so without more input three
 identical defenders facing the same attackers take the same decision (they all chase one attacker). With
 ``agent_id`` the actor (and the IPPO critic) also gets the one-hot of the agent's index in its team after
-the normalised observation, so the shared network can give each teammate its own role; the exported
-weights record it (``"agent_id": true``, :mod:`odg_env.eval.weights`).
+the normalised observation, so the shared network can give each teammate its own role; it exports as
+one MLP per agent (``per_agent`` weights of :mod:`odg_env.eval.weights`, the one-hot folded into each
+agent's first-layer bias).
 
 Behaviour cloning (``bc_steps``): before PPO, the learners imitate the scripted policy of their team
 (:func:`odg_env.eval.scripted.scripted_policy`) on ``bc_steps`` environment steps of its own worlds (not
@@ -89,12 +90,13 @@ from fa_maddpg.common.checkpoint import (
     atomic_write_text,
     check_same_config,
     load_checkpoint,
+    open_checkpoint,
     restore_sim,
     save_checkpoint,
     sim_state,
 )
 from fa_maddpg.common.interface import Trainer
-from fa_maddpg.common.logs import EpisodeLog, read_log, truncate_log
+from fa_maddpg.common.logs import EpisodeLog, read_log
 from fa_maddpg.common.run_dir import RunDir
 from fa_maddpg.common.seeding import seeds
 from odg_env import BatchedODG
@@ -430,8 +432,21 @@ def snapshot_policy(
     meta: dict[str, Any],
     agent_id: bool = False,
 ) -> MLPPolicy:
-    """The deterministic policy ``clip(mean(obs), -1, 1)`` of an actor snapshot, pure numpy."""
-    return MLPPolicy(fold_actor(snapshot, hidden), "tanh", team, env, meta, agent_id=agent_id)
+    """The deterministic policy ``clip(mean(obs), -1, 1)`` of an actor snapshot, pure numpy.
+
+    An ``agent_id`` actor becomes a ``per_agent`` policy of the weights format: agent ``j``'s first layer
+    is the observation columns with the bias ``b_0 + W_0[:, obs_dim + j]`` (the one-hot's column), its
+    other layers the shared ones, so the file needs no agent-index input.
+    """
+    layers = fold_actor(snapshot, hidden)
+    if not agent_id:
+        return MLPPolicy(layers, "tanh", team, env, meta)
+    rows = team_rows(env, team)
+    n, d = rows.stop - rows.start, env.obs_dim
+    w0, b0 = layers[0]
+    per = [(np.stack([w0[:, :d]] * n), np.stack([b0 + w0[:, d + j] for j in range(n)]))]
+    per += [(np.stack([w] * n), np.stack([b] * n)) for w, b in layers[1:]]
+    return MLPPolicy(per, "tanh", team, env, meta, per_agent=True)
 
 
 # ---------------------------------------------------------------------------------------------- loss
@@ -870,6 +885,19 @@ def train(
 ) -> dict[str, Any]:
     """Train the run of ``config`` in ``config.out_dir`` (continuing its checkpoint when ``resume``).
 
+    The run folder is locked for the whole call (:meth:`fa_maddpg.common.run_dir.RunDir.lock`: a second
+    trainer on it fails at once, naming the holder's pid), and what a killed run left is cleaned first.
+    See :func:`_train` for the arguments.
+    """
+    with RunDir(config.out_dir).lock():
+        return _train(config, resume, progress=progress, stop_after=stop_after)
+
+
+def _train(
+    config: PPOConfig, resume: bool = True, *, progress: bool = False, stop_after: int | None = None
+) -> dict[str, Any]:
+    """Train the run of ``config`` in ``config.out_dir`` (continuing its checkpoint when ``resume``).
+
     Args:
         config: The run.
         resume: Continue from the run directory's checkpoint if there is one (else start afresh).
@@ -885,15 +913,15 @@ def train(
     run_dir = RunDir(config.out_dir).create()
     run = _Run(config)
     if resume and run_dir.can_resume():
-        ck = load_checkpoint(run_dir.checkpoint)
-        check_same_config(ck["config"], config.to_dict(), run_dir.checkpoint, RESUMABLE_CHANGES)
+        found = open_checkpoint(run_dir.path)  # verifies the manifest
+        ck = found.state()
+        check_same_config(ck["config"], config.to_dict(), found.path, RESUMABLE_CHANGES)
         if ck["complete"] and ck["iteration"] >= config.iterations:
             return dict(ck["summary"])
         run.load(ck)
-        truncate_log(run_dir.log, run.iteration)
+        found.restore_log(run_dir.log, run.iteration)  # the log as it was at the checkpoint
     else:
         run_dir.start_fresh()
-        run_dir.checkpoint.unlink(missing_ok=True)
         if config.bc_steps:
             run.bc = behaviour_clone(run)
     run_dir.write_config(config.to_dict())

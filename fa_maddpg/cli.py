@@ -190,8 +190,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    from fa_maddpg.reproduce import reproduce
-
     command = "fa-maddpg " + shlex.join(argv)
     for sc in args.scenarios:
         if sc not in PRESETS:
@@ -206,6 +204,8 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     except (TypeError, ValueError) as err:
         raise _fail(f"--set: {err}") from None
     _check_out_dir(args.out, "--out")
+    from fa_maddpg.reproduce import reproduce
+
     res = reproduce(
         out=args.out,
         scenarios=args.scenarios,
@@ -217,6 +217,8 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         num_envs=args.num_envs,
         report=None if args.report == "" else args.report,
         command=command,
+        backend=args.backend,
+        ray_address=args.ray_address,
         **overrides,
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
@@ -224,6 +226,9 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from fa_maddpg.common.logs import read_log
+    from fa_maddpg.common.plots import plot_all  # (a missing extra is the first thing said)
+
     root = Path(args.root)
     if not root.is_dir():
         raise _fail(f"no such folder: {args.root}")
@@ -237,9 +242,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
             key = grid_key(cfg.get("scenario"), cfg.get("algorithm"), cfg.get("seed"))
         except ValueError as err:
             raise _fail(f"{RunDir(root).config}: {err}") from None
-        from fa_maddpg.common.logs import read_log
-        from fa_maddpg.common.plots import plot_all
-
         read_log(RunDir(root).log)  # a garbled log is refused naming this file, not the view's link
         with tempfile.TemporaryDirectory() as tmp:
             link = Path(tmp) / key
@@ -247,8 +249,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
             link.symlink_to(root.resolve())
             paths = plot_all(tmp, out)
     else:
-        from fa_maddpg.common.plots import plot_all
-
         paths = plot_all(root, out)
     for p in paths:
         print(p)
@@ -282,6 +282,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", nargs="+", type=int_range(0), default=[0, 1, 2])
     r.add_argument("--episodes", type=int_range(1), default=8000)
     r.add_argument("--workers", type=int_range(1, 1024), default=2)
+    r.add_argument("--backend", choices=("process", "ray", "serial"), default="process",
+                   help="the job runner: local processes (default), Ray, or this process")  # fmt: skip
+    r.add_argument(
+        "--ray-address", default=None, help="ray.init(address=...) for --backend ray (default: local)"
+    )
     r.add_argument("--eval-steps", type=int_range(1), default=50_000)
     r.add_argument("--num-envs", type=int_range(1), default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")

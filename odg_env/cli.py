@@ -5,6 +5,9 @@ random actions for both teams and prints an outcome table.
 
 ``odg-env gif --out episode.gif`` saves one episode as an animated GIF (needs the ``render`` extra).
 
+``odg-env league submit|run|show|export`` is the cross-play league of :mod:`odg_env.eval.league`
+(``odg-env league --help`` defines every score).
+
 ``odg-env evaluate`` and ``odg-env leaderboard`` play team policies given as specs of
 :func:`odg_env.eval.policy.resolve_policy`. Only the module a ``module:attr`` spec names is imported,
 from the usual ``sys.path``; the current folder is not searched unless given as ``--path .``. A
@@ -140,7 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--attackers", default="scripted", help=policy_help)
     _game_args(e)
     e.add_argument("--num-worlds", type=positive, default=256, help="episodes played at once")
-    l_ = sub.add_parser("leaderboard", help="rank team policies against the anchor opponents")
+    l_ = sub.add_parser(
+        "leaderboard", help="rank team policies against the anchor opponents (deprecated: use league)"
+    )
     l_.add_argument("--team", default="defender", choices=["defender", "attacker"])
     l_.add_argument(
         "--submit",
@@ -150,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"a policy to rank (repeatable); SPEC is {policy_help}",
     )
     _game_args(l_)
+    from odg_env.eval.league_cli import add_league_parser
+
+    add_league_parser(sub)
     return parser
 
 
@@ -191,6 +199,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return gif(args)
         elif args.command in ("evaluate", "leaderboard"):
             return evaluate_command(args)
+        elif args.command == "league":
+            from odg_env.eval.league_cli import league_command
+
+            return league_command(args)
     except (ValueError, TypeError, OSError) as err:
         fail("odg-env", str(err))
     return 0

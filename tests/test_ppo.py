@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -274,7 +275,7 @@ def test_an_agent_id_actor_exports_as_the_same_deterministic_policy(tmp_path: Pa
     with torch.no_grad():
         expect = learner.mean(torch.from_numpy(obs)).clamp(-1, 1).numpy()
     exported = load_mlp_policy(Path(cfg.out_dir) / "defender.npz", team="defender")
-    assert exported.agent_id
+    assert exported.per_agent
     np.testing.assert_allclose(exported.act(obs), expect, atol=1e-5)
     assert not np.allclose(expect[0, 0], expect[0, 1])  # the index alone separates the defenders
 
@@ -328,3 +329,12 @@ def test_tensorboard_events_hold_the_logged_scalars(tmp_path: Path) -> None:
         np.testing.assert_allclose([e.value for e in events], [r[tag] for r in records], rtol=1e-6)
     assert all(0.0 <= e.value <= 1.0 for e in acc.Scalars("attackers_win"))
     assert acc.Scalars("attacker_value_loss")[0].value > 0.0
+
+
+def test_a_second_trainer_on_a_locked_run_folder_fails_at_once_naming_the_holder(tmp_path: Path) -> None:
+    from fa_maddpg.common.run_dir import RunDir, RunFolderError
+
+    cfg = tiny(tmp_path, "locked")
+    with RunDir(cfg.out_dir).lock(), pytest.raises(RunFolderError, match=rf"pid {os.getpid()}\b"):
+        train(cfg, resume=False)
+    assert not (Path(cfg.out_dir) / "log.jsonl").exists()  # refused before anything was written
