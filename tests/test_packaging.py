@@ -119,23 +119,33 @@ def test_fa_maddpg_commands_without_the_train_extra_print_one_error_line(
     )
 
 
+TRAIN_EXTRA = ("fa_maddpg", "train")
+BASELINES_EXTRA = ("odg_baselines", "baselines")
+
+
 @pytest.mark.parametrize(
-    ("module", "hidden", "missing"),
+    ("module", "hidden", "missing", "extra"),
     [
-        ("fa_maddpg.train", ("torch",), "torch"),
-        ("fa_maddpg.policy", ("torch",), "torch"),
-        ("fa_maddpg.common.checkpoint", ("torch",), "torch"),
-        ("fa_maddpg.common.plots", ("matplotlib",), "matplotlib"),
+        ("fa_maddpg.train", ("torch",), "torch", TRAIN_EXTRA),
+        ("fa_maddpg.policy", ("torch",), "torch", TRAIN_EXTRA),
+        ("fa_maddpg.common.checkpoint", ("torch",), "torch", TRAIN_EXTRA),
+        ("fa_maddpg.common.plots", ("matplotlib",), "matplotlib", TRAIN_EXTRA),
+        ("odg_baselines.sb3_ippo", ("stable_baselines3",), "stable_baselines3", BASELINES_EXTRA),
+        ("odg_baselines.team_env", ("stable_baselines3",), "stable_baselines3", BASELINES_EXTRA),
+        ("odg_baselines.sb3_ippo", ("supersuit",), "supersuit", BASELINES_EXTRA),
+        ("odg_baselines.team_env", ("torch",), "torch", BASELINES_EXTRA),
     ],
 )
-def test_importing_fa_maddpg_without_the_train_extra_names_the_extra(
-    module: str, hidden: tuple[str, ...], missing: str
+def test_importing_without_the_extra_names_the_extra(
+    module: str, hidden: tuple[str, ...], missing: str, extra: tuple[str, str]
 ) -> None:
+    package, name = extra
     res = run_python(IMPORT_ERROR.format(module=module), hidden)
     assert res.returncode == 0, res.stderr
     err = json.loads(res.stdout)
     assert err == {
-        "message": f'fa_maddpg needs the train extra ({missing} is not installed): pip install "odg-env[train]"',
+        "message": f"{package} needs the {name} extra ({missing} is not installed): "
+        f'pip install "odg-env[{name}]"',
         "name": missing,
         "context_suppressed": True,
         "cause": "None",
@@ -146,30 +156,6 @@ def test_the_train_extra_is_not_needed_to_import_the_machinery_and_the_cli() -> 
     code = "import fa_maddpg.cli, fa_maddpg.common, fa_maddpg.config\nprint('ok')"
     res = run_python(code, hidden=("torch", "tqdm", "matplotlib"))
     assert (res.returncode, res.stdout) == (0, "ok\n"), res.stderr
-
-
-@pytest.mark.parametrize(
-    ("module", "hidden", "missing"),
-    [
-        ("odg_baselines.sb3_ippo", ("stable_baselines3",), "stable_baselines3"),
-        ("odg_baselines.team_env", ("stable_baselines3",), "stable_baselines3"),
-        ("odg_baselines.sb3_ippo", ("supersuit",), "supersuit"),
-        ("odg_baselines.team_env", ("torch",), "torch"),
-    ],
-)
-def test_importing_the_baselines_without_their_extra_names_the_extra(
-    module: str, hidden: tuple[str, ...], missing: str
-) -> None:
-    res = run_python(IMPORT_ERROR.format(module=module), hidden)
-    assert res.returncode == 0, res.stderr
-    err = json.loads(res.stdout)
-    assert err == {
-        "message": f"odg_baselines needs the baselines extra ({missing} is not installed): "
-        'pip install "odg-env[baselines]"',
-        "name": missing,
-        "context_suppressed": True,
-        "cause": "None",
-    }
 
 
 @pytest.mark.parametrize("args", [["--help"], ["--team", "attacker", "--timesteps", "10"]])
