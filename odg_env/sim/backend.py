@@ -82,6 +82,8 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.take = lambda x, indices, axis=None: x.take(indices, axis=axis)
     ns.astype = lambda x, dtype, copy=True: x.astype(dtype, copy=copy)
     ns.concat = lambda arrays, axis=0: np.concatenate(arrays, axis=axis)
+    ns.sum = lambda x, axis=None, dtype=None: np.add.reduce(x, axis=axis, dtype=dtype)
+    ns.clip = lambda x, min, max: np.minimum(np.maximum(x, min), max)
     return ns
 
 

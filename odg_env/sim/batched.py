@@ -459,7 +459,7 @@ class BatchedODG:
             truncated=r.truncated & on2,
             acted=r.acted & on2,
             events=Events(
-                contacts=ev.contacts & on3,
+                contacts=lambda: ev.contacts & on3,
                 crashed=ev.crashed & on2,
                 hit_target=ev.hit_target & on2,
                 intercepted=ev.intercepted & on2,

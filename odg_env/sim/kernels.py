@@ -34,7 +34,7 @@ import math
 from typing import Any
 
 from odg_env.sim.backend import Array
-from odg_env.sim.observations import observe
+from odg_env.sim.observations import observation_rows
 from odg_env.sim.state import (
     ATTACKERS_WIN,
     DEFENDERS_WIN,
@@ -56,8 +56,11 @@ _SPARSE_SOFTPLUS = 4096
 
 
 def norm(xp: Any, v: Array) -> Array:
-    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first)."""
-    return xp.sqrt(v[0] * v[0] + v[1] * v[1])
+    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first).
+
+    (A sum of two terms is one addition in every order, so ``xp.sum`` rounds it like ``x*x + y*y``.)
+    """
+    return xp.sqrt(xp.sum(v * v, axis=0))
 
 
 def ordered_sum(x: Array, axis: int) -> Array:
@@ -68,15 +71,12 @@ def ordered_sum(x: Array, axis: int) -> Array:
     from the same world alone; a fixed order keeps every world's result independent of the batch size
     and the backend.
     """
-    if axis == 0:
-        total = x[0]
-        for k in range(1, x.shape[0]):
-            total = total + x[k]
-        return total
     lead = (slice(None),) * axis
-    total = x[(*lead, 0)]
-    for k in range(1, x.shape[axis]):
-        total = total + x[(*lead, k)]
+    if x.shape[axis] == 1:
+        return x[(*lead, 0)]
+    total = x[(*lead, 0)] + x[(*lead, 1)]
+    for k in range(2, x.shape[axis]):
+        total += x[(*lead, k)]  # in place: one temporary for the whole sum
     return total
 
 
@@ -127,8 +127,8 @@ def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Arr
     """
     xp = p.backend.xp
     c = p.config
-    penetration = softplus_where(xp, (dist_min - dist) / c.contact_margin, on) * c.contact_margin
-    scale = c.contact_force * penetration / xp.where(dist > 0.0, dist, xp.inf)
+    penetration = softplus_where(xp, (dist_min - dist) / c.contact_margin, on)
+    scale = penetration * p.contact_scale / xp.where(dist > 0.0, dist, xp.inf)
     return delta * scale
 
 
@@ -145,12 +145,11 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     xp = p.backend.xp
     k = p.push_valid.shape[0]
     bodies = xp.concat([pos, target[:, None, :]], axis=1)  # (2, N + 1, B)
-    in_play = xp.concat([alive, xp.ones_like(alive[:1])], axis=0)
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
-    on = p.push_valid & alive & partners(xp, in_play, p.push, k)
+    # (The target is always in play: Params.push_alive names the agent itself in its place.)
+    on = p.push_valid & alive & partners(xp, alive, p.push_alive, k)
     push = contact_force(p, delta, norm(xp, delta), p.push_dist, on)
-    clipped = xp.minimum(xp.maximum(actions, -1.0), 1.0)
-    return clipped * p.max_force + ordered_sum(push, axis=1)
+    return xp.clip(actions, -1.0, 1.0) * p.max_force + ordered_sum(push, axis=1)
 
 
 def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> tuple[Array, Array]:
@@ -200,21 +199,27 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
         The events world-last: ``(N, B)`` flags and ``(N, N, B)`` contacts.
     """
     xp = p.backend.xp
-    n, b = alive.shape
     touching = (touch.dist < p.touch_dist) & touch.live
     duel = touching & p.touch_opponent
-    crash = touching & p.touch_crash
-    crashed = xp.any(crash, axis=0) if p.config.freeze else xp.zeros_like(alive)
+    crashed = xp.any(touching & p.touch_crash, axis=0) if p.config.freeze else xp.zeros_like(alive)
     hit_any = xp.any(duel, axis=0)
-    contacts = xp.zeros((n, n, b), dtype=xp.bool, device=p.backend.device)
-    contacts[p.touch_row, p.touch] = xp.reshape(duel | crash, (-1, b))
     return Events(
-        contacts=contacts,
+        contacts=lambda: contact_matrix(p, touching),
         crashed=crashed,
         hit_target=alive & p.is_attacker & (target_dist < p.hit_radius),
         intercepted=hit_any & p.is_attacker,
-        defender_hit=hit_any & ~p.is_attacker,
+        defender_hit=hit_any & p.is_defender,
     )
+
+
+def contact_matrix(p: Params, touching: Array) -> Array:
+    """``(N, N, B)`` contacts from the ``(M, N, B)`` touching pairs of the touch table (its entries are
+    the pairs that score or crash, so every touching pair is a contact)."""
+    xp = p.backend.xp
+    n, b = touching.shape[1:]
+    contacts = xp.zeros((n, n, b), dtype=xp.bool, device=p.backend.device)
+    contacts[p.touch_row, p.touch] = xp.reshape(touching, (-1, b))
+    return contacts
 
 
 def rewards(p: Params, touch: Touch, target_dist: Array, alive: Array, events: Events) -> Array:
@@ -254,7 +259,7 @@ def outcome(p: Params, events: Events, alive: Array, steps: Array) -> Array:
     """``(B,)`` int8 outcome codes; ``alive`` ``(N, B)`` is after the step's crashes, ``steps`` counts it."""
     xp = p.backend.xp
     code = xp.where(steps >= p.config.max_cycles, TIMEOUT, RUNNING)
-    code = xp.where(xp.any(alive & p.is_attacker, axis=0), code, DEFENDERS_WIN)
+    code = xp.where(xp.any(alive[p.config.n_defenders :], axis=0), code, DEFENDERS_WIN)
     code = xp.where(xp.any(events.hit_target, axis=0), ATTACKERS_WIN, code)
     return xp.astype(code, xp.int8)
 
@@ -276,7 +281,8 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     pos1, vel1 = integrate(p, pos, vel, force, alive)
 
     touch = Touch(p, pos1, alive)
-    target_dist = norm(xp, pos1 - target[:, None, :])
+    rel = pos1 - target[:, None, :]  # (2, N, B) offsets from the target: distances and observations
+    target_dist = norm(xp, rel)
     ev = detect_events(p, touch, target_dist, alive)
     rew = rewards(p, touch, target_dist, alive, ev)
     alive1 = alive & ~ev.crashed
@@ -286,7 +292,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
 
     won = (code == ATTACKERS_WIN) | (code == DEFENDERS_WIN)
     terminated = alive & (ev.crashed | won)
-    truncated = alive & ~terminated & (code == TIMEOUT)
+    truncated = alive1 & (code == TIMEOUT)  # a timeout is no win: the live agents that did not crash
     new = State(
         pos=world_last(xp, pos1),
         vel=world_last(xp, vel1),
@@ -296,14 +302,14 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
         outcome=code,
     )
     events = Events(
-        contacts=xp.permute_dims(ev.contacts, (2, 0, 1)),
+        contacts=lambda: xp.permute_dims(ev.contacts, (2, 0, 1)),
         crashed=world_last(xp, ev.crashed),
         hit_target=world_last(xp, ev.hit_target),
         intercepted=world_last(xp, ev.intercepted),
         defender_hit=world_last(xp, ev.defender_hit),
     )
     result = StepResult(
-        obs=observe(p, new),
+        obs=observation_rows(p, rel, vel1, alive1, new.alive),
         rewards=world_last(xp, rew),
         terminated=world_last(xp, terminated),
         truncated=world_last(xp, truncated),
@@ -318,6 +324,7 @@ __all__ = [
     "RUNNING",
     "Touch",
     "contact_force",
+    "contact_matrix",
     "detect_events",
     "forces",
     "integrate",

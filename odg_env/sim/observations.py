@@ -19,23 +19,31 @@ from odg_env.sim.state import Params, State
 
 
 def observe(p: Params, s: State) -> Array:
-    """``(B, N, obs_dim)`` float32 observations of every agent of every world of ``s``.
+    """``(B, N, obs_dim)`` float32 observations of every agent of every world of ``s``."""
+    xp = p.backend.xp
+    pos, target = _world_last(xp, s.pos), _world_last(xp, s.target)
+    return observation_rows(
+        p, pos - target[:, None, :], _world_last(xp, s.vel), _world_last(xp, s.alive), s.alive
+    )
+
+
+def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows: Array) -> Array:
+    """:func:`observe` of world-last pieces: ``(2, N, B)`` positions relative to the target and
+    velocities, ``(N, B)`` alive flags (and the same ``(B, N)``, ``alive_rows``, for the alive bits).
 
     Built by one gather: each world's pieces (relative positions, velocities, and relative positions
-    with the sentinel for frozen agents, ``3 N`` in all) are stacked as ``(B, 3 N, 2)`` rows, and
+    with the sentinel for frozen agents, ``3 N`` in all) are stacked as ``3 N`` rows of 2, and
     ``Params.obs_columns`` picks every agent's observation out of them.
     """
     xp = p.backend.xp
-    b, n = s.alive.shape
-    # The pieces are computed world-last (fast) and transposed once, by the concatenation.
-    rel = xp.astype(_world_last(xp, s.pos - s.target[:, None, :]), xp.float32)  # (2, N, B)
-    seen = xp.where(_world_last(xp, s.alive), rel, p.sentinel)  # others see frozen agents so
-    vel = xp.astype(_world_last(xp, s.vel), xp.float32)
-    pieces = xp.concat([_world_last(xp, a) for a in (rel, vel, seen)], axis=1)  # (B, 3 N, 2)
-    obs = xp.reshape(xp.take(pieces, p.obs_columns, axis=1), (b, n, 2 * n + 2))
+    n, b = alive.shape
+    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so (the sentinel is float32)
+    pieces = xp.astype(xp.concat([rel, vel, seen], axis=1), xp.float32)  # (2, 3 N, B)
+    rows = xp.take(_world_last(xp, pieces), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
+    obs = xp.reshape(rows, (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
-    flags = xp.reshape(xp.take(s.alive, p.obs_order, axis=1), (b, n, n - 1))
+    flags = xp.reshape(xp.take(alive_rows, p.obs_order, axis=1), (b, n, n - 1))
     return xp.concat([obs, xp.astype(flags, xp.float32)], axis=2)
 
 

@@ -16,6 +16,7 @@ Room for what comes next, by design:
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -52,23 +53,61 @@ class State:
     outcome: Array
 
 
-class Events(NamedTuple):
+class Events:
     """What happened in one step, per world.
 
     Attributes:
         contacts: ``(B, N, N)`` symmetric; pairs of agents alive at the start of the step that touch
             after it and either crash together or score a collision reward (defender-attacker pairs).
+            Built on first use (most callers never read it), then kept.
         crashed: ``(B, N)`` agents that crashed this step (always false in ``"continue"`` mode).
         hit_target: ``(B, N)`` attackers that touch the target after the step.
         intercepted: ``(B, N)`` attackers touching at least one defender.
         defender_hit: ``(B, N)`` defenders touching at least one attacker.
+
+    ``contacts`` may be given as an array or as a function of no arguments that returns it. Events
+    unpack, index and iterate in the order above, like a named tuple.
     """
 
-    contacts: Array
-    crashed: Array
-    hit_target: Array
-    intercepted: Array
-    defender_hit: Array
+    __slots__ = ("_contacts", "crashed", "defender_hit", "hit_target", "intercepted")
+    _fields = ("contacts", "crashed", "hit_target", "intercepted", "defender_hit")
+
+    def __init__(
+        self,
+        contacts: Array | Callable[[], Array],
+        crashed: Array,
+        hit_target: Array,
+        intercepted: Array,
+        defender_hit: Array,
+    ) -> None:
+        self._contacts = contacts
+        self.crashed = crashed
+        self.hit_target = hit_target
+        self.intercepted = intercepted
+        self.defender_hit = defender_hit
+
+    @property
+    def contacts(self) -> Array:
+        c = self._contacts
+        if callable(c):  # arrays are not callable: a builder, run once
+            c = self._contacts = c()
+        return c
+
+    def _asdict(self) -> dict[str, Array]:
+        return {k: getattr(self, k) for k in self._fields}
+
+    # Iterable, indexable and sized like the named tuple it was (in ``_fields`` order).
+    def __iter__(self) -> Iterator[Array]:
+        return (getattr(self, k) for k in self._fields)
+
+    def __getitem__(self, index: int) -> Array:
+        return getattr(self, self._fields[index])
+
+    def __len__(self) -> int:
+        return len(self._fields)
+
+    def __repr__(self) -> str:
+        return "Events(" + ", ".join(f"{k}={v!r}" for k, v in self._asdict().items()) + ")"
 
 
 class StepResult(NamedTuple):
@@ -141,6 +180,7 @@ class Params:
         team: ``(N,)`` 0 for defenders, 1 for attackers (host numpy, for the adapters).
         radius: ``(N,)`` agent radii (host numpy, for spawning and rendering).
         is_attacker: ``(N, 1)`` bool.
+        is_defender: ``(N, 1)`` bool, ``~is_attacker``.
         inv_mass_dt: ``(N, 1)`` ``dt / mass``.
         max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
         max_speed: ``(N, 1)`` speed limit.
@@ -148,8 +188,11 @@ class Params:
         push: ``(K * N,)`` the soft-contact partners of each agent (other agents of a pair kind that
             does not crash; the target, entity ``N``, for the agents that bounce off it): entry
             ``k * N + i`` is agent ``i``'s ``k``-th partner.
+        push_alive: ``(K * N,)`` like ``push`` with the target replaced by the agent itself (whose
+            ``alive`` is the pair's: the target is always in play).
         push_valid: ``(K, N, 1)`` which entries of ``push`` are real partners.
         push_dist: ``(K, N, 1)`` touching distance of each partner (sum of radii).
+        contact_scale: ``contact_force * contact_margin``, the soft contact force per unit of softplus.
         touch: ``(M * N,)`` the agents each agent can touch in a contact that scores or crashes
             (opponents, and teammates of a crashing pair kind), laid out like ``push``.
         touch_valid: ``(M, N, 1)`` real entries of ``touch``.
@@ -169,13 +212,16 @@ class Params:
     team: np.ndarray
     radius: np.ndarray
     is_attacker: Array
+    is_defender: Array
     inv_mass_dt: Array
     max_force: Array
     max_speed: Array
     hit_radius: Array
     push: Array
+    push_alive: Array
     push_valid: Array
     push_dist: Array
+    contact_scale: float
     touch: Array
     touch_valid: Array
     touch_dist: Array
@@ -239,13 +285,18 @@ class Params:
             team=team,
             radius=radius,
             is_attacker=b.asarray(is_att[:, None], dtype=xp.bool),
+            is_defender=b.asarray(~is_att[:, None], dtype=xp.bool),
             inv_mass_dt=b.asarray((c.dt / per_agent(c.mass))[:, None]),
             max_force=b.asarray(per_agent(c.max_force)[:, None]),
             max_speed=b.asarray(per_agent(c.max_speed)[:, None]),
             hit_radius=b.asarray((radius + c.target_radius)[:, None]),
             push=b.asarray(push.T.reshape(-1), dtype=xp.int64),
+            push_alive=b.asarray(
+                np.where(push == n, np.arange(n)[:, None], push).T.reshape(-1), dtype=xp.int64
+            ),
             push_valid=b.asarray(table(push_valid), dtype=xp.bool),
             push_dist=b.asarray(table(push_dist)),
+            contact_scale=c.contact_force * c.contact_margin,
             touch=b.asarray(touch.T.reshape(-1), dtype=xp.int64),
             touch_valid=b.asarray(table(touch_valid), dtype=xp.bool),
             touch_dist=b.asarray(table(radius[:, None] + radius[touch])),

@@ -1,0 +1,185 @@
+"""The work of one step, counted in ways that do not depend on the machine's load.
+
+Three measures of ``BatchedODG.step`` (and of the PettingZoo ``parallel_env`` step, ``--target
+parallel``), each in a loop with random actions that resets finished worlds by mask like
+``bench_env.py``'s core loop:
+
+* ``calls``: Python and C function calls per step, counted with ``sys.setprofile`` (the resets are not
+  counted);
+* ``time``: process time per step, the median of ``--repeats`` runs of ``--steps`` steps (CPU time, not
+  wall time: another process on the machine slows it much less);
+* ``instr``: instructions per step counted by valgrind's callgrind: the difference between a run of
+  ``2 K`` and one of ``K`` steps, divided by ``K`` (so the start-up cancels). Needs valgrind; slow.
+
+Run it with the code to measure first on the path, e.g. side by side with another checkout::
+
+    PYTHONPATH=/path/to/checkout python benchmarks/step_cost.py --worlds 1 4096 65536 --measure calls time
+
+Prints one line per measure and batch size and, with ``--json``, writes them as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+MEASURES = ("calls", "time", "instr")
+
+
+def _loop(target: str, config: Any, num_worlds: int, backend: str, dtype: str | None) -> Callable[[], None]:
+    """One step (and the resets it makes necessary) of a seeded random-action loop."""
+    rng = np.random.default_rng(0)
+    if target == "parallel":
+        from odg_env import parallel_env
+
+        env = parallel_env(config)
+        env.reset(seed=0)
+        pool = [
+            {a: rng.uniform(-1.0, 1.0, 2).astype(np.float32) for a in env.possible_agents} for _ in range(64)
+        ]
+        t = 0
+
+        def step_env() -> None:
+            nonlocal t
+            actions = pool[t % 64]
+            t += 1
+            env.step({a: actions[a] for a in env.agents})
+            if not env.agents:
+                env.reset()
+
+        return step_env
+    from odg_env import BatchedODG
+
+    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
+    size = max(2, min(16, 2**26 // (num_worlds * config.n_agents * 16)))
+    pool_b = [sim.backend.asarray(a) for a in rng.uniform(-1.0, 1.0, (size, num_worlds, config.n_agents, 2))]
+    sim.reset(seed=0)
+    t = 0
+
+    def step_core() -> None:
+        nonlocal t
+        sim.step(pool_b[t % size])
+        t += 1
+        done = sim.done
+        if done.any():
+            sim.reset(mask=done)
+
+    return step_core
+
+
+def count_calls(step: Callable[[], None], steps: int) -> tuple[float, float]:
+    """Mean ``(C calls, Python calls)`` per step over ``steps`` steps."""
+    counts = {"c_call": 0, "call": 0}
+
+    def prof(frame: Any, event: str, arg: Any) -> None:
+        if event in counts:
+            counts[event] += 1
+
+    sys.setprofile(prof)
+    try:
+        for _ in range(steps):
+            step()
+    finally:
+        sys.setprofile(None)
+    return counts["c_call"] / steps, counts["call"] / steps
+
+
+def process_time(step: Callable[[], None], steps: int, repeats: int) -> float:
+    """Median process seconds per step over ``repeats`` runs of ``steps`` steps."""
+    per = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        for _ in range(steps):
+            step()
+        per.append((time.process_time() - t0) / steps)
+    return statistics.median(per)
+
+
+def instructions(argv: list[str], steps: int) -> float:
+    """Instructions per step: callgrind runs of ``2 steps`` and ``steps`` steps, differenced."""
+    totals = []
+    for k in (steps, 2 * steps):
+        cmd = [
+            "valgrind",
+            "--tool=callgrind",
+            "--callgrind-out-file=/dev/null",
+            sys.executable,
+            __file__,
+            *argv,
+            "--run-only",
+            str(k),
+        ]
+        env = dict(os.environ, PYTHONHASHSEED="0", OMP_NUM_THREADS="1")
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+        match = re.search(r"Collected\s*:\s*(\d+)", out.stderr)
+        if not match:
+            raise RuntimeError(f"no instruction count in callgrind's output:\n{out.stderr[-2000:]}")
+        totals.append(int(match.group(1)))
+    return (totals[1] - totals[0]) / steps
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--target", choices=("core", "parallel"), default="core")
+    parser.add_argument("--worlds", type=int, nargs="+", default=[1, 4096])
+    parser.add_argument("--agents", default="3v3", help="DvA, e.g. 3v3 or 20v20")
+    parser.add_argument("--backend", default="numpy")
+    parser.add_argument("--dtype", default=None)
+    parser.add_argument("--measure", nargs="+", choices=MEASURES, default=["calls", "time"])
+    parser.add_argument("--steps", type=int, default=0, help="steps per run (0: from the batch size)")
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--warmup", type=int, default=20)
+    parser.add_argument("--json", default=None, help="also write the results to this file")
+    parser.add_argument("--run-only", type=int, default=0, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+
+    from odg_env import ODGConfig
+
+    nd, na = (int(v) for v in args.agents.lower().split("v"))
+    config = ODGConfig(n_defenders=nd, n_attackers=na)
+    if args.run_only:  # a child of ``instr``: warm up and run, nothing else
+        step = _loop(args.target, config, args.worlds[0], args.backend, args.dtype)
+        for _ in range(args.warmup + args.run_only):
+            step()
+        return 0
+    results = []
+    for b in args.worlds:
+        steps = args.steps or max(3, min(2000, 2_000_000 // (b * config.n_agents**2)))
+        row: dict[str, Any] = {"target": args.target, "agents": args.agents, "worlds": b, "steps": steps}
+        for m in args.measure:
+            if m == "instr":
+                child = [
+                    "--target", args.target, "--worlds", str(b), "--agents", args.agents,
+                    "--backend", args.backend, "--warmup", str(min(args.warmup, 5)),
+                ] + (["--dtype", args.dtype] if args.dtype else [])  # fmt: skip
+                row["instructions"] = instructions(child, max(1, steps // 10))
+                continue
+            step = _loop(args.target, config, b, args.backend, args.dtype)
+            for _ in range(args.warmup):
+                step()
+            if m == "calls":
+                row["c_calls"], row["py_calls"] = count_calls(step, min(steps, 200))
+            else:
+                row["process_s"] = process_time(step, steps, args.repeats)
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
