@@ -100,7 +100,9 @@ class Events:
     def __iter__(self) -> Iterator[Array]:
         return (getattr(self, k) for k in self._fields)
 
-    def __getitem__(self, index: int) -> Array:
+    def __getitem__(self, index: int | slice) -> Any:
+        if isinstance(index, slice):
+            return tuple(getattr(self, k) for k in self._fields[index])
         return getattr(self, self._fields[index])
 
     def __len__(self) -> int:
