@@ -425,3 +425,32 @@ def test_one_world_spawn_equals_the_batched_spawn(cfg):
         two = spawn([np.random.default_rng(seed), np.random.default_rng(seed + 1)], *args)
         np.testing.assert_array_equal(one[0][0], two[0][0])
         np.testing.assert_array_equal(one[1][0], two[1][0])
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        ODGConfig(n_defenders=3, n_attackers=3),
+        ODGConfig(n_defenders=3, n_attackers=2, crash_mode="continue", crash_pairs=("defender-defender",)),
+    ],
+    ids=["freeze", "continue-teammates"],
+)
+def test_collisions_are_the_row_sums_of_the_contacts(cfg):
+    """``Events.collisions`` counts each agent's contacts, in plain and masked steps alike."""
+    sim = BatchedODG(cfg, 64)
+    sim.reset(seed=5)
+    rng = np.random.default_rng(5)
+    seen = 0
+    for t in range(40):
+        active = rng.random(64) < 0.7 if t % 2 else None
+        out = sim.step(rng.uniform(-1, 1, (64, cfg.n_agents, 2)), active=active)
+        contacts = out.events.contacts
+        assert contacts.dtype == bool and np.array_equal(contacts, contacts.transpose(0, 2, 1))
+        want = [[sum(bool(c) for c in row) for row in world] for world in contacts]
+        assert out.events.collisions.tolist() == want
+        if active is not None:
+            assert not contacts[~active].any()
+        seen += int(contacts.sum())
+        if sim.done.any():
+            sim.reset(mask=sim.done)
+    assert seen > 0  # the run had contacts to count

@@ -239,7 +239,7 @@ from odg_env.envs._common import REAL_KINDS, OneWorldShell, check_render_mode, c
 from odg_env.envs._supersuit import check_stepped_after_end, check_supersuit_driver
 from odg_env.render.renderer import RENDER_MODES, LazyRenderer
 from odg_env.sim import BatchedODG
-from odg_env.sim.state import RUNNING, TIMEOUT
+from odg_env.sim.state import RUNNING, TIMEOUT, Events
 
 AgentID = str
 #: The keys of every ``infos[agent]`` dict, at reset and at every step (see "Step contract").
@@ -276,7 +276,7 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         # The agents of the last reset or step and their contact rows (env.collided_with reads them).
         self._last_agents: list[AgentID] = []
-        self._contacts: NDArray[np.bool_] | None = None
+        self._events: Events | None = None
         obs_space = spaces.Box(-np.inf, np.inf, (c.obs_dim,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         # One space object per agent (PettingZoo requires the same object on every call, and separate
@@ -301,7 +301,7 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
     ) -> tuple[dict[AgentID, NDArray[np.float32]], dict[AgentID, dict[str, Any]]]:
         obs = self.sim.reset(seed=check_seed(seed))[0]
         self.agents = self.possible_agents[:]
-        self._last_agents, self._contacts = self.agents, None
+        self._last_agents, self._events = self.agents, None
         infos = {a: _info(0, False, False, 0, RUNNING) for a in self.agents}
         if self.render_mode == "human":
             self.render()
@@ -338,20 +338,15 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             self._fill_actions(actions)
             batch = self._actions
         out = self.sim.step(batch)
+        ev = out.events
         obs = list(out.obs[0])  # one row view per agent
         rew = out.rewards[0].tolist()
         term = out.terminated[0].tolist()
         trunc = out.truncated[0].tolist()
-        crashed = out.events.crashed[0].tolist()
-        hit = out.events.hit_target[0].tolist()
-        contacts = out.events.contacts[0]
-        if np.count_nonzero(contacts):  # (cheaper than ndarray.any for a few elements)
-            collisions = np.count_nonzero(contacts, axis=1).tolist()
-            self._contacts = contacts
-        else:
-            collisions = [0] * len(obs)
-            self._contacts = None
-        self._last_agents = live
+        crashed = ev.crashed[0].tolist()
+        hit = ev.hit_target[0].tolist()
+        collisions = ev.collisions[0].tolist()
+        self._last_agents, self._events = live, ev  # (collided_with builds the contacts when asked)
         code = int(out.outcome[0])
         step = int(self.sim.steps[0])
         timeout = code == TIMEOUT  # every agent present is truncated, one that crashed terminated too
@@ -362,7 +357,13 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             rewards[a] = rew[i]
             terminations[a] = term[i]
             truncations[a] = timeout or trunc[i]
-            infos[a] = _info(step, crashed[i], hit[i], collisions[i], code)
+            infos[a] = {
+                "step": step,
+                "crashed": crashed[i],
+                "hit_target": hit[i],
+                "collisions": collisions[i],
+                "outcome": code,
+            }
         if True in term or True in trunc:
             self.agents = [a for a in live if not (term[index[a]] or trunc[index[a]])]
             check_supersuit_driver(
@@ -381,9 +382,9 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         The keys are the agents of the last ``step`` (or of ``reset``, all with empty lists); the names
         are in global order. ``infos[agent]["collisions"]`` is the length of each list.
         """
-        contacts = self._contacts
-        if contacts is None:
+        if self._events is None:
             return {a: [] for a in self._last_agents}
+        contacts = self._events.contacts[0]
         names = self.possible_agents
         index = self._index
         return {a: [names[j] for j in np.flatnonzero(contacts[index[a]])] for a in self._last_agents}

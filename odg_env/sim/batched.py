@@ -460,6 +460,7 @@ class BatchedODG:
             acted=r.acted & on2,
             events=Events(
                 contacts=lambda: ev.contacts & on3,
+                collisions=lambda: xp.where(on2, ev.collisions, 0),
                 crashed=ev.crashed & on2,
                 hit_target=ev.hit_target & on2,
                 intercepted=ev.intercepted & on2,

@@ -205,6 +205,7 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
     hit_any = xp.any(duel, axis=0)
     return Events(
         contacts=lambda: contact_matrix(p, touching),
+        collisions=lambda: xp.sum(touching, axis=0),
         crashed=crashed,
         hit_target=alive & p.is_attacker & (target_dist < p.hit_radius),
         intercepted=hit_any & p.is_attacker,
@@ -303,6 +304,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     )
     events = Events(
         contacts=lambda: xp.permute_dims(ev.contacts, (2, 0, 1)),
+        collisions=lambda: world_last(xp, ev.collisions),
         crashed=world_last(xp, ev.crashed),
         hit_target=world_last(xp, ev.hit_target),
         intercepted=world_last(xp, ev.intercepted),

@@ -64,12 +64,15 @@ class Events:
         hit_target: ``(B, N)`` attackers that touch the target after the step.
         intercepted: ``(B, N)`` attackers touching at least one defender.
         defender_hit: ``(B, N)`` defenders touching at least one attacker.
+        collisions: ``(B, N)`` int64, each agent's number of contacts (the row sums of ``contacts``;
+            not one of the fields below). Built on first use, then kept.
 
-    ``contacts`` may be given as an array or as a function of no arguments that returns it. Events
-    unpack, index and iterate in the order above, like a named tuple.
+    ``contacts`` and ``collisions`` may be given as arrays or as functions of no arguments that return
+    them (``collisions`` by default from ``contacts``). Events unpack, index and iterate as the named
+    tuple ``(contacts, crashed, hit_target, intercepted, defender_hit)`` they were.
     """
 
-    __slots__ = ("_contacts", "crashed", "defender_hit", "hit_target", "intercepted")
+    __slots__ = ("_collisions", "_contacts", "crashed", "defender_hit", "hit_target", "intercepted")
     _fields = ("contacts", "crashed", "hit_target", "intercepted", "defender_hit")
 
     def __init__(
@@ -79,8 +82,10 @@ class Events:
         hit_target: Array,
         intercepted: Array,
         defender_hit: Array,
+        collisions: Array | Callable[[], Array] | None = None,
     ) -> None:
         self._contacts = contacts
+        self._collisions = collisions
         self.crashed = crashed
         self.hit_target = hit_target
         self.intercepted = intercepted
@@ -91,6 +96,15 @@ class Events:
         c = self._contacts
         if callable(c):  # arrays are not callable: a builder, run once
             c = self._contacts = c()
+        return c
+
+    @property
+    def collisions(self) -> Array:
+        c = self._collisions
+        if c is None:
+            c = self._collisions = self.contacts.sum(2)  # (numpy and torch: int64 counts)
+        elif callable(c):
+            c = self._collisions = c()
         return c
 
     def _asdict(self) -> dict[str, Array]:
