@@ -107,6 +107,9 @@ def process_time(step: Callable[[], None], steps: int, repeats: int) -> float:
 
 def instructions(argv: list[str], steps: int) -> float:
     """Instructions per step: callgrind runs of ``2 steps`` and ``steps`` steps, differenced."""
+    env = dict(os.environ, PYTHONHASHSEED="0", OMP_NUM_THREADS="1")
+    # A first run outside valgrind writes the bytecode caches, which would otherwise count in one run only.
+    subprocess.run([sys.executable, __file__, *argv, "--run-only", "1"], env=env, check=True)
     totals = []
     for k in (steps, 2 * steps):
         cmd = [
@@ -119,7 +122,6 @@ def instructions(argv: list[str], steps: int) -> float:
             "--run-only",
             str(k),
         ]
-        env = dict(os.environ, PYTHONHASHSEED="0", OMP_NUM_THREADS="1")
         out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
         match = re.search(r"Collected\s*:\s*(\d+)", out.stderr)
         if not match:

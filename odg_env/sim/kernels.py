@@ -56,11 +56,8 @@ _SPARSE_SOFTPLUS = 4096
 
 
 def norm(xp: Any, v: Array) -> Array:
-    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first).
-
-    (A sum of two terms is one addition in every order, so ``xp.sum`` rounds it like ``x*x + y*y``.)
-    """
-    return xp.sqrt(xp.sum(v * v, axis=0))
+    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first)."""
+    return xp.sqrt(v[0] * v[0] + v[1] * v[1])
 
 
 def ordered_sum(x: Array, axis: int) -> Array:

@@ -32,14 +32,16 @@ def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows
     velocities, ``(N, B)`` alive flags (and the same ``(B, N)``, ``alive_rows``, for the alive bits).
 
     Built by one gather: each world's pieces (relative positions, velocities, and relative positions
-    with the sentinel for frozen agents, ``3 N`` in all) are stacked as ``3 N`` rows of 2, and
+    with the sentinel for frozen agents, ``3 N`` in all) are stacked as ``(B, 3 N, 2)`` rows, and
     ``Params.obs_columns`` picks every agent's observation out of them.
     """
     xp = p.backend.xp
     n, b = alive.shape
-    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so (the sentinel is float32)
-    pieces = xp.astype(xp.concat([rel, vel, seen], axis=1), xp.float32)  # (2, 3 N, B)
-    rows = xp.take(_world_last(xp, pieces), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
+    rel = xp.astype(rel, xp.float32)
+    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so
+    pieces = [_world_last(xp, a) for a in (rel, xp.astype(vel, xp.float32), seen)]
+    # (The world-major gather from the concatenation is faster than a world-last one and a transpose.)
+    rows = xp.take(xp.concat(pieces, axis=1), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
     obs = xp.reshape(rows, (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
