@@ -8,8 +8,9 @@ parallel``), each in a loop with random actions that resets finished worlds by m
   counted);
 * ``time``: process time per step, the median of ``--repeats`` runs of ``--steps`` steps (CPU time, not
   wall time: another process on the machine slows it much less);
-* ``instr``: instructions per step counted by valgrind's callgrind: the difference between a run of
-  ``2 K`` and one of ``K`` steps, divided by ``K`` (so the start-up cancels). Needs valgrind; slow.
+* ``instr``: instructions per step counted by valgrind's callgrind, which collects only inside the
+  ``map`` that runs the timed steps (``--toggle-collect=map_next``: start-up and warm-up are not counted).
+  Needs valgrind; slow. ``--callgrind-out FILE`` keeps the profile (``callgrind_annotate FILE``).
 
 Run it with the code to measure first on the path, e.g. side by side with another checkout::
 
@@ -105,29 +106,26 @@ def process_time(step: Callable[[], None], steps: int, repeats: int) -> float:
     return statistics.median(per)
 
 
-def instructions(argv: list[str], steps: int) -> float:
-    """Instructions per step: callgrind runs of ``2 steps`` and ``steps`` steps, differenced."""
+def instructions(argv: list[str], steps: int, out_file: str | None = None) -> float:
+    """Instructions per step of ``steps`` steps, counted by callgrind inside the loop's ``map`` only."""
     env = dict(os.environ, PYTHONHASHSEED="0", OMP_NUM_THREADS="1")
-    # A first run outside valgrind writes the bytecode caches, which would otherwise count in one run only.
-    subprocess.run([sys.executable, __file__, *argv, "--run-only", "1"], env=env, check=True)
-    totals = []
-    for k in (steps, 2 * steps):
-        cmd = [
-            "valgrind",
-            "--tool=callgrind",
-            "--callgrind-out-file=/dev/null",
-            sys.executable,
-            __file__,
-            *argv,
-            "--run-only",
-            str(k),
-        ]
-        out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
-        match = re.search(r"Collected\s*:\s*(\d+)", out.stderr)
-        if not match:
-            raise RuntimeError(f"no instruction count in callgrind's output:\n{out.stderr[-2000:]}")
-        totals.append(int(match.group(1)))
-    return (totals[1] - totals[0]) / steps
+    cmd = [
+        "valgrind",
+        "--tool=callgrind",
+        "--collect-atstart=no",
+        "--toggle-collect=map_next",
+        f"--callgrind-out-file={out_file or os.devnull}",
+        sys.executable,
+        __file__,
+        *argv,
+        "--run-only",
+        str(steps),
+    ]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+    match = re.search(r"Collected\s*:\s*(\d+)", out.stderr)
+    if not match:
+        raise RuntimeError(f"no instruction count in callgrind's output:\n{out.stderr[-2000:]}")
+    return int(match.group(1)) / steps
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--warmup", type=int, default=20)
     parser.add_argument("--json", default=None, help="also write the results to this file")
+    parser.add_argument("--callgrind-out", default=None, help="keep the callgrind profile of instr here")
     parser.add_argument("--run-only", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
@@ -153,8 +152,10 @@ def main(argv: list[str] | None = None) -> int:
     config = ODGConfig(n_defenders=nd, n_attackers=na)
     if args.run_only:  # a child of ``instr``: warm up and run, nothing else
         step = _loop(args.target, config, args.worlds[0], args.backend, args.dtype)
-        for _ in range(args.warmup + args.run_only):
+        for _ in range(args.warmup):
             step()
+        for _ in map(lambda _: step(), range(args.run_only)):  # callgrind collects inside map_next
+            pass
         return 0
     results = []
     for b in args.worlds:
@@ -166,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                     "--target", args.target, "--worlds", str(b), "--agents", args.agents,
                     "--backend", args.backend, "--warmup", str(min(args.warmup, 5)),
                 ] + (["--dtype", args.dtype] if args.dtype else [])  # fmt: skip
-                row["instructions"] = instructions(child, max(1, steps // 10))
+                row["instructions"] = instructions(child, max(1, steps // 10), args.callgrind_out)
                 continue
             step = _loop(args.target, config, b, args.backend, args.dtype)
             for _ in range(args.warmup):

@@ -75,11 +75,23 @@ def _layout(config: ODGConfig, b: int) -> tuple[list[tuple[str, tuple[int, ...],
     return out, max(offset, 64)
 
 
+#: The arrays the kernels produce world-last in memory (a step's state, rewards, flags and events): the
+#: shared block holds them so too, ``(..., B)``, and the views put the world axis first again, so that a
+#: worker's copy in and the parent's copy out run along contiguous rows of worlds instead of transposing.
+_WORLD_LAST = frozenset(
+    ("rewards", "terminated", "truncated", "acted", "contacts", "crashed", "hit_target", "intercepted")
+    + ("defender_hit", "pos", "vel", "alive")
+)
+
+
 def _views(buf: Any, layout: list[tuple[str, tuple[int, ...], str, int]]) -> dict[str, NDArray[Any]]:
-    return {
-        name: np.ndarray(shape, dtype=dtype, buffer=buf, offset=offset)
-        for name, shape, dtype, offset in layout
-    }
+    views = {}
+    for name, shape, dtype, offset in layout:
+        if name in _WORLD_LAST:
+            views[name] = np.ndarray(shape[::-1], dtype=dtype, buffer=buf, offset=offset).T
+        else:
+            views[name] = np.ndarray(shape, dtype=dtype, buffer=buf, offset=offset)
+    return views
 
 
 _STATE_KEYS = ("pos", "vel", "alive", "target", "steps", "outcome")
@@ -287,25 +299,25 @@ class ShardedODG:
     # ------------------------------------------------------------------ properties
     def _out(self, key: str) -> NDArray[Any]:
         v = self._views[key]
-        return v.copy() if self.copy else v
+        return v.copy(order="K") if self.copy else v  # (in the block's layout: no transposition)
 
     @property
     def current_state(self) -> State:
         """The state of every world (copies of the shared arrays)."""
         v = self._views
-        return State(**{key: v[key].copy() for key in _STATE_KEYS})
+        return State(**{key: v[key].copy(order="K") for key in _STATE_KEYS})
 
     @property
     def pos(self) -> NDArray[np.float64]:
-        return self._views["pos"].copy()
+        return self._views["pos"].copy(order="K")
 
     @property
     def vel(self) -> NDArray[np.float64]:
-        return self._views["vel"].copy()
+        return self._views["vel"].copy(order="K")
 
     @property
     def alive(self) -> NDArray[np.bool_]:
-        return self._views["alive"].copy()
+        return self._views["alive"].copy(order="K")
 
     @property
     def target(self) -> NDArray[np.float64]:
