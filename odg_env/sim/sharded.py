@@ -79,8 +79,8 @@ def _layout(config: ODGConfig, b: int) -> tuple[list[tuple[str, tuple[int, ...],
 #: shared block holds them so too, ``(..., B)``, and the views put the world axis first again, so that a
 #: worker's copy in and the parent's copy out run along contiguous rows of worlds instead of transposing.
 _WORLD_LAST = frozenset(
-    ("rewards", "terminated", "truncated", "acted", "contacts", "crashed", "hit_target", "intercepted")
-    + ("defender_hit", "pos", "vel", "alive")
+    {"rewards", "terminated", "truncated", "acted", "pos", "vel", "alive"}
+    | {"contacts", "crashed", "hit_target", "intercepted", "defender_hit"}
 )
 
 
