@@ -56,11 +56,8 @@ _SPARSE_SOFTPLUS = 4096
 
 
 def norm(xp: Any, v: Array) -> Array:
-    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first).
-
-    (A sum of two terms is one addition in every order, so ``xp.sum`` rounds it like ``x*x + y*y``.)
-    """
-    return xp.sqrt(xp.sum(v * v, axis=0))
+    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first)."""
+    return xp.sqrt(v[0] * v[0] + v[1] * v[1])
 
 
 def ordered_sum(x: Array, axis: int) -> Array:
@@ -205,6 +202,7 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
     hit_any = xp.any(duel, axis=0)
     return Events(
         contacts=lambda: contact_matrix(p, touching),
+        collisions=lambda: xp.sum(touching, axis=0),
         crashed=crashed,
         hit_target=alive & p.is_attacker & (target_dist < p.hit_radius),
         intercepted=hit_any & p.is_attacker,
@@ -303,6 +301,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     )
     events = Events(
         contacts=lambda: xp.permute_dims(ev.contacts, (2, 0, 1)),
+        collisions=lambda: world_last(xp, ev.collisions),
         crashed=world_last(xp, ev.crashed),
         hit_target=world_last(xp, ev.hit_target),
         intercepted=world_last(xp, ev.intercepted),
