@@ -293,18 +293,31 @@ class InterceptDefenders(TeamPolicyBase):
         # Time (in steps) until the attacker would hit the target flying straight at it.
         t_hit = np.maximum(a_dist - hit, 0.0) / (va * c.dt)  # (B, m)
         ts = np.arange(self.horizon + 1, dtype=np.float64)  # (K,)
-        tk = np.minimum(ts[None, None, :], t_hit[..., None])  # (B, m, K)
-        path = a_pos[:, :, None, :] + a_dir[:, :, None, :] * (va * c.dt * tk)[..., None]  # (B, m, K, 2)
-        gap = np.linalg.norm(path[:, None] - d_pos[:, :, None, None, :], axis=-1)  # (B, n, m, K)
+        # The attacker's predicted path, one array per coordinate: (B, m, K) each.
+        run = va * c.dt * np.minimum(ts[None, None, :], t_hit[..., None])
+        path_x = a_pos[..., 0, None] + a_dir[..., 0, None] * run
+        path_y = a_pos[..., 1, None] + a_dir[..., 1, None] * run
+        # Distance from each defender to each point of each path: (B, n, m, K). Computed per coordinate
+        # (sqrt(dx * dx + dy * dy), the same floats as a norm over a trailing axis of 2, at a fraction of
+        # the cost of the 5-d arrays).
+        dx = path_x[:, None] - d_pos[:, :, 0, None, None]
+        dy = path_y[:, None] - d_pos[:, :, 1, None, None]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        gap = np.sqrt(dx, out=dx)
         reach = vd * c.dt * ts + capture
-        ok = (gap <= reach) & (ts <= t_hit[:, None, :, None] + 1.0)
-        first = np.where(ok.any(axis=-1), ok.argmax(axis=-1), self.horizon)  # (B, n, m)
-        k_aim = np.where(ok.any(axis=-1), first, np.minimum(np.ceil(t_hit), self.horizon)[:, None, :])
+        ok = gap <= reach
+        ok &= (ts <= t_hit[..., None] + 1.0)[:, None]
+        found = ok.any(axis=-1)  # (B, n, m)
+        first = np.where(found, ok.argmax(axis=-1), self.horizon)  # (B, n, m)
+        k_aim = np.where(found, first, np.minimum(np.ceil(t_hit), self.horizon)[:, None, :])
         k_aim = k_aim.astype(np.intp)
-        b, n, m = first.shape
-        path_b = np.broadcast_to(path[:, None], (b, n, m, self.horizon + 1, 2))
-        aim = np.take_along_axis(path_b, k_aim[..., None, None], axis=3)[:, :, :, 0]
-        times = np.where(ok.any(axis=-1), first.astype(np.float64), self.horizon + gap[..., -1])
+        b, _, m = first.shape
+        w_idx = np.arange(b)[:, None, None]
+        m_idx = np.arange(m)[None, None, :]
+        aim = np.stack([path_x[w_idx, m_idx, k_aim], path_y[w_idx, m_idx, k_aim]], axis=-1)
+        times = np.where(found, first.astype(np.float64), self.horizon + gap[..., -1])
         times = np.where(a_alive[:, None, :], times, np.inf)
         return times, aim
 
