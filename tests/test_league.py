@@ -98,6 +98,33 @@ def test_episodes_do_not_depend_on_the_batch_size() -> None:
         assert runs[0].outcome.shape == (30,) and (runs[0].outcome > 0).all()
 
 
+def test_the_runs_of_a_side_share_its_episodes() -> None:
+    """Episode e of a side of S runs is run e mod S's episode e, as if that run had played alone."""
+    d = LeagueDefinition(episodes=12, num_worlds=5)
+    s = Scenario("3v4", "continue")
+    c = s.config()
+    d_specs = ["opponent:masked", "scripted", "opponent:fa_maddpg"]
+    a_specs = ["opponent:maddpg", "scripted"]
+    both = play_match(
+        [resolve_policy(x, c, "defender") for x in d_specs],
+        [resolve_policy(x, c, "attacker") for x in a_specs],
+        d,
+        s,
+    )
+    e = np.arange(12)
+    for i, ds in enumerate(d_specs):
+        for j, as_ in enumerate(a_specs):
+            alone = play_match(resolve_policy(ds, c, "defender"), resolve_policy(as_, c, "attacker"), d, s)
+            sel = (e % 3 == i) & (e % 2 == j)
+            assert sel.sum() == 2
+            for k in ("outcome", "length", "defender_return", "attacker_return"):
+                assert np.array_equal(getattr(both, k)[sel], getattr(alone, k)[sel]), (ds, as_, k)
+            # the runs play differently, so the check is not vacuous
+            assert not np.array_equal(both.defender_return, alone.defender_return)
+    with pytest.raises(ValueError, match="attackers"):
+        play_match(resolve_policy("zero", c, "defender"), [], d, s)
+
+
 def test_episode_e_starts_from_the_same_world_whoever_plays() -> None:
     d = LeagueDefinition(episodes=5)
     s = Scenario("3v3", "freeze")
@@ -205,7 +232,7 @@ def test_a_new_submission_plays_only_the_matches_it_adds(tmp_path: Path, example
     guard = make_submission("guard", defender="league_submission_defender:policy", definition=TINY)
     second = run_league([*base, guard], store, TINY, backend="serial")
     assert (second.played, second.skipped) == (3, 9)
-    assert {(m[1], m[3]) for m in second.matches} == {("guard", a) for a in ("random", "zero", "scripted")}
+    assert {(m[1], m[2]) for m in second.matches} == {("guard", a) for a in ("random", "zero", "scripted")}
     assert store.count() == 12
     assert run_league([*base, guard], store, TINY, backend="serial").played == 0
     cp = cross_play([*base, guard], store, TINY)
@@ -285,6 +312,8 @@ def test_summary_ranks_both_teams_with_intervals(small_league: tuple[Any, dict[s
         assert r["rating_ci"][0] <= r["rating"] <= r["rating_ci"][1]
         assert set(r["scenarios"]) == {"3v3-freeze", "3v3-continue"}
     assert attackers["dodger"]["runs"] == 2 and attackers["dodger"]["iqm"] is not None
+    # its two runs share the matches' episodes: as many episodes as a one-run entry
+    assert attackers["dodger"]["episodes"] == attackers["zero"]["episodes"] == 4 * 2 * 10
     ranks = [r["rank"] for r in rec["teams"]["attacker"]]
     assert ranks == sorted(ranks) and ranks[0] == 1
     marl = to_marl_eval(cp)
@@ -440,8 +469,8 @@ def test_paired_differences_use_the_same_worlds(small_league: tuple[Any, dict[st
     names = [r["name"] for r in rec["teams"]["defender"]]
     assert [(p["a"], p["b"]) for p in pairs] == list(itertools.pairwise(names))
     for p in pairs:
-        # 5 attacker runs (random, zero, scripted, dodger's two) x 2 scenarios x 10 episodes
-        assert p["episodes"] == 5 * 2 * 10
+        # 4 attacker entries (random, zero, scripted, dodger of two runs) x 2 scenarios x 10 episodes
+        assert p["episodes"] == 4 * 2 * 10
         lo, hi = p["ci"]
         assert lo <= p["mean"] <= hi
         a = next(r for r in rec["teams"]["defender"] if r["name"] == p["a"])

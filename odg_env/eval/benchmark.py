@@ -13,7 +13,13 @@ the ``e``-th child of the ``m``-th child of the ``p``-th child of the first chil
 ``seed + k``), the scenario's episodes do not depend on which other scenarios the definition holds, and
 episode ``e`` is the same world for every match of a scenario, so that two policies are *paired* on the
 same worlds. The policies of a match get ``reset(seed)`` with a seed of the same tree
-(``spawn_key=(1, p, m, team)``).
+(``spawn_key=(1, p, m, team)``; run ``r > 0`` of a team of several runs: ``(1, p, m, team, r)``).
+
+**Runs.** A side of a match may be several policies, the *runs* (training seeds) of one entry: episode
+``e`` is played by run ``e mod S`` of a side of ``S`` runs, whoever the opponent is. Each run thus plays
+every ``S``-th world of the scenario, all runs of an entry together play the definition's episodes once
+(a match costs the same whatever the number of seeds), and two entries are paired on every world
+against the same opponent run. Each run is called once per step, on the rows of the worlds it plays.
 
 **Batch size.** A match plays ``episodes`` episodes, ``num_worlds`` at a time, starting the next episode
 index in a world as soon as its episode ends. Each episode's spawn comes from its own stream, so the batch
@@ -27,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,10 +187,11 @@ class LeagueDefinition:
             out.append(np.random.Generator(bg))
         return out
 
-    def policy_seed(self, scenario: Scenario, team: str) -> int:
-        """The ``reset(seed)`` of the scenario's policies of ``team``."""
+    def policy_seed(self, scenario: Scenario, team: str, run: int = 0) -> int:
+        """The ``reset(seed)`` of the scenario's policies of ``team`` (of its run ``run``)."""
         p, m = scenario.key
-        ss = np.random.SeedSequence(entropy=self.seed, spawn_key=(1, p, m, 0 if team == "defender" else 1))
+        key: tuple[int, ...] = (1, p, m, 0 if team == "defender" else 1)
+        ss = np.random.SeedSequence(entropy=self.seed, spawn_key=key + ((run,) if run else ()))
         return int(ss.generate_state(1, np.uint32)[0])
 
 
@@ -228,9 +236,21 @@ class MatchResult:
         )
 
 
+def runs_of(episodes: NDArray[np.integer[Any]] | int, runs: int) -> NDArray[np.intp]:
+    """The run (of a side of ``runs`` runs) that plays each episode index: ``episode mod runs``."""
+    return np.asarray(episodes, dtype=np.intp) % _check_int("runs", runs, 1)
+
+
+def _as_runs(side: Policy | Sequence[Policy], what: str) -> list[Policy]:
+    runs = [side] if callable(getattr(side, "act", None)) else list(side)  # type: ignore[arg-type]
+    if not runs:
+        raise ValueError(f"{what} must be a policy or a non-empty list of policies (one per run)")
+    return runs  # type: ignore[return-value]
+
+
 def play_match(
-    defenders: Policy,
-    attackers: Policy,
+    defenders: Policy | Sequence[Policy],
+    attackers: Policy | Sequence[Policy],
     definition: LeagueDefinition,
     scenario: Scenario,
     *,
@@ -241,12 +261,14 @@ def play_match(
     """Play the scenario's episodes ``0 .. episodes - 1`` between two team policies.
 
     Args:
-        defenders, attackers: Team policies (resolved; see :func:`odg_env.eval.policy.resolve_policy`).
+        defenders, attackers: Team policies (resolved; see :func:`odg_env.eval.policy.resolve_policy`),
+            or a list of policies each, the runs of a side: episode ``e`` is played by run
+            ``e mod len(runs)`` (see the module docs).
         definition: The benchmark definition (seed tree, episodes, batch size).
         scenario: The scenario played.
         episodes: Episodes to play (default: the definition's).
         num_worlds: Episodes at once (default: the definition's; see the module docs).
-        names: How error messages name the two policies.
+        names: How error messages name the two sides.
     """
     from odg_env.sim import BatchedODG
 
@@ -254,10 +276,12 @@ def play_match(
     n_ep = definition.episodes if episodes is None else _check_int("episodes", episodes, 1)
     b = min(definition.num_worlds if num_worlds is None else _check_int("num_worlds", num_worlds, 1), n_ep)
     nd, na = config.n_defenders, config.n_attackers
-    for pol, team in ((defenders, "defender"), (attackers, "attacker")):
-        reset = getattr(pol, "reset", None)
-        if callable(reset):
-            reset(definition.policy_seed(scenario, team))
+    sides = (_as_runs(defenders, "defenders"), _as_runs(attackers, "attackers"))
+    for runs, team in zip(sides, ("defender", "attacker"), strict=True):
+        for r, pol in enumerate(runs):
+            reset = getattr(pol, "reset", None)
+            if callable(reset):
+                reset(definition.policy_seed(scenario, team, r))
     streams = definition.episode_streams(scenario, n_ep)
     sim = BatchedODG(config, b)
     obs = sim.reset(generators=streams[:b])
@@ -269,10 +293,19 @@ def play_match(
     d_ret, a_ret = np.zeros(n_ep), np.zeros(n_ep)
     ret = np.zeros((b, 2))
     actions = np.zeros((b, nd + na, 2))
+    cols = (slice(0, nd), slice(nd, nd + na))
     env_steps = 0
     while running.any():
-        actions[:, :nd] = check_policy_output(defenders.act(obs[:, :nd]), (b, nd, 2), names[0])
-        actions[:, nd:] = check_policy_output(attackers.act(obs[:, nd:]), (b, na, 2), names[1])
+        for runs, c, n, who in zip(sides, cols, (nd, na), names, strict=True):
+            if len(runs) == 1:
+                actions[:, c] = check_policy_output(runs[0].act(obs[:, c]), (b, n, 2), who)
+                continue
+            run_of = runs_of(episode_of, len(runs))
+            for r, pol in enumerate(runs):
+                rows = np.flatnonzero(run_of == r)
+                if rows.size:
+                    out_r = pol.act(obs[rows, c])
+                    actions[rows, c] = check_policy_output(out_r, (rows.size, n, 2), f"{who} run {r}")
         all_running = bool(running.all())
         out = sim.step(actions, active=None if all_running else running)
         env_steps += int(running.sum())

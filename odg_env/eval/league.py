@@ -2,9 +2,14 @@
 
 An :class:`Entry` is a named defender policy, attacker policy, or both, each given as one spec per
 training seed (a *run*; several runs of one method are one entry, aggregated over seeds in the report).
+A match is between two entries: the runs of a side share its episodes (episode ``e`` is played by run
+``e mod S`` of a side of ``S`` runs; :func:`odg_env.eval.benchmark.play_match`), so a match costs the same
+whatever the number of seeds, every run plays every ``S``-th world, and two entries are paired on every
+world against the same opponent run. The entry's win rate is the mean of its runs' (each plays the same
+number of worlds, up to one) and its per-run win rates feed the seed aggregates (IQM) of the report.
 The league's population is the scripted anchors (``random``, ``zero``, ``scripted``), the reference
 opponents shipped with the package (:mod:`odg_env.eval.opponents`) and the submissions. :func:`run_league`
-plays every defender run against every attacker run on every scenario of the
+plays every defender entry against every attacker entry on every scenario of the
 :class:`~odg_env.eval.benchmark.LeagueDefinition` through the job runner of :mod:`odg_env.eval.jobs`,
 appends each match to the :class:`~odg_env.eval.store.ResultsStore` as it finishes, and skips every match
 whose key is stored already, so a new submission plays only the matches it adds.
@@ -31,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from odg_env.eval.benchmark import (
     ENV_ID,
@@ -40,6 +46,7 @@ from odg_env.eval.benchmark import (
     Scenario,
     config_hash,
     play_match,
+    runs_of,
 )
 from odg_env.eval.jobs import run_jobs
 from odg_env.eval.policy import PolicySpec, Team, UntrustedFileError, format_spec, resolve_policy
@@ -264,14 +271,23 @@ def policy_hash(spec: PolicySpec, scenario: Scenario, team: Team) -> str:
     return h.hexdigest()[:16]
 
 
+def entry_hash(specs: Sequence[PolicySpec], scenario: Scenario, team: Team) -> str:
+    """The hash of one side of a match: its run's :func:`policy_hash`, or for several runs the hash of
+    their hashes in run order (a changed, added or reordered run is a new side, played again)."""
+    hashes = [policy_hash(s, scenario, team) for s in specs]
+    if len(hashes) == 1:
+        return hashes[0]
+    return hashlib.sha256(("runs:" + ",".join(hashes)).encode()).hexdigest()[:16]
+
+
 @dataclass(frozen=True)
 class MatchJob:
-    """One match for a worker: picklable, self-contained."""
+    """One match for a worker: picklable, self-contained (each side a tuple of specs, one per run)."""
 
     definition: dict[str, Any]
     scenario: str
-    defender: PolicySpec
-    attacker: PolicySpec
+    defender: tuple[PolicySpec, ...]
+    attacker: tuple[PolicySpec, ...]
     trust_pickle: bool = False
     names: tuple[str, str] = ("defender", "attacker")
     #: The submitting process's ``sys.path``, so that a worker imports ``module:attr`` specs alike.
@@ -287,8 +303,8 @@ def play_job(job: MatchJob) -> tuple[MatchResult, float]:
     definition = LeagueDefinition.from_dict(job.definition)
     scenario = Scenario.parse(job.scenario)
     config = scenario.config()
-    d = resolve_policy(job.defender, config, "defender", trust_pickle=job.trust_pickle)
-    a = resolve_policy(job.attacker, config, "attacker", trust_pickle=job.trust_pickle)
+    d = [resolve_policy(s, config, "defender", trust_pickle=job.trust_pickle) for s in job.defender]
+    a = [resolve_policy(s, config, "attacker", trust_pickle=job.trust_pickle) for s in job.attacker]
     result = play_match(d, a, definition, scenario, names=job.names)
     return result, time.perf_counter() - t0
 
@@ -301,7 +317,8 @@ class LeagueRun:
     skipped: int = 0
     env_steps: int = 0
     wall_s: float = 0.0
-    matches: list[tuple[str, str, int, str, int]] = field(default_factory=list)
+    #: ``(scenario, defender entry, attacker entry)`` of every match played now.
+    matches: list[tuple[str, str, str]] = field(default_factory=list)
 
 
 def population(submissions: Sequence[Entry] = (), *, opponents: bool = True) -> list[Entry]:
@@ -347,13 +364,13 @@ def run_league(
     run = LeagueRun()
     for scenario in definition.scenarios:
         chash = config_hash(scenario.config())
-        defenders = [(e.name, r, s) for e in entries for r, s in enumerate(e.defender)]
-        attackers = [(e.name, r, s) for e in entries for r, s in enumerate(e.attacker)]
-        d_hash = {(n, r): policy_hash(s, scenario, "defender") for n, r, s in defenders}
-        a_hash = {(n, r): policy_hash(s, scenario, "attacker") for n, r, s in attackers}
-        for dn, dr, ds in defenders:
-            for an, ar, as_ in attackers:
-                key = (definition.hash, scenario.name, chash, d_hash[dn, dr], a_hash[an, ar])
+        defenders = [(e.name, e.defender) for e in entries if e.defender]
+        attackers = [(e.name, e.attacker) for e in entries if e.attacker]
+        d_hash = {n: entry_hash(s, scenario, "defender") for n, s in defenders}
+        a_hash = {n: entry_hash(s, scenario, "attacker") for n, s in attackers}
+        for dn, ds in defenders:
+            for an, as_ in attackers:
+                key = (definition.hash, scenario.name, chash, d_hash[dn], a_hash[an])
                 if key in have:
                     run.skipped += 1
                     continue
@@ -361,13 +378,13 @@ def run_league(
                 job = MatchJob(
                     definition.to_dict(),
                     scenario.name,
-                    ds,
-                    as_,
+                    tuple(ds),
+                    tuple(as_),
                     trust_pickle,
                     (f"defender {dn}", f"attacker {an}"),
                     tuple(sys.path),
                 )
-                meta = (scenario.name, chash, (dn, dr, d_hash[dn, dr]), (an, ar, a_hash[an, ar]))
+                meta = (scenario.name, chash, (dn, len(ds), d_hash[dn]), (an, len(as_), a_hash[an]))
                 todo.append((job, meta))
     t0 = time.perf_counter()
     for i, (result, wall) in run_jobs(
@@ -388,11 +405,9 @@ def run_league(
         )
         run.played += 1
         run.env_steps += result.env_steps
-        run.matches.append((scenario_name, d[0], d[1], a[0], a[1]))
+        run.matches.append((scenario_name, d[0], a[0]))
         if progress is not None:
-            progress(
-                f"[{run.played}/{len(todo)}] {scenario_name}: {d[0]}#{d[1]} vs {a[0]}#{a[1]} ({wall:.1f} s)"
-            )
+            progress(f"[{run.played}/{len(todo)}] {scenario_name}: {d[0]} vs {a[0]} ({wall:.1f} s)")
     run.wall_s = time.perf_counter() - t0
     return run
 
@@ -401,12 +416,13 @@ def run_league(
 class CrossPlay:
     """The full cross-play matrix of a population on a definition, read from the store.
 
-    ``results[scenario][(defender, d_run, attacker, a_run)]`` is the match's :class:`MatchResult`.
+    ``results[scenario][(defender, attacker)]`` is the match's :class:`MatchResult` (every episode of the
+    definition; episode ``e`` played by run ``e mod S`` of a side of ``S`` runs, :meth:`run_mask`).
     """
 
     definition: LeagueDefinition
     entries: list[Entry]
-    results: dict[str, dict[tuple[str, int, str, int], MatchResult]]
+    results: dict[str, dict[tuple[str, str], MatchResult]]
 
     def defenders(self) -> list[Entry]:
         return [e for e in self.entries if e.defender]
@@ -414,38 +430,41 @@ class CrossPlay:
     def attackers(self) -> list[Entry]:
         return [e for e in self.entries if e.attacker]
 
+    def runs(self, name: str, team: Team) -> int:
+        """The number of runs of entry ``name`` for ``team``."""
+        return len(next(e for e in self.entries if e.name == name).specs(team))
+
+    def run_mask(self, name: str, team: Team, run: int, episodes: int) -> NDArray[np.bool_]:
+        """Which of episodes ``0 .. episodes - 1`` run ``run`` of entry ``name`` plays."""
+        return runs_of(np.arange(episodes), self.runs(name, team)) == run
+
     def missing(self) -> int:
         n = 0
         for s in self.definition.scenarios:
             got = self.results.get(s.name, {})
-            for d in self.defenders():
-                for a in self.attackers():
-                    for dr in range(len(d.defender)):
-                        for ar in range(len(a.attacker)):
-                            n += (d.name, dr, a.name, ar) not in got
+            n += sum((d.name, a.name) not in got for d in self.defenders() for a in self.attackers())
         return n
 
 
 def cross_play(
     entries: Sequence[Entry], store: ResultsStore, definition: LeagueDefinition | None = None
 ) -> CrossPlay:
-    """The stored matches between ``entries`` (matched by policy hash: a changed file is not reused)."""
+    """The stored matches between ``entries`` (matched by side hash: a changed file is not reused)."""
     definition = definition or LeagueDefinition()
-    # Entries whose policies hash alike (the same file under two names) share their matches.
-    wanted: dict[tuple[str, str, str], list[tuple[str, int]]] = {}
+    # Entries whose sides hash alike (the same files under two names) share their matches.
+    wanted: dict[tuple[str, str, str], list[str]] = {}
     for scenario in definition.scenarios:
         for e in entries:
             for team in ("defender", "attacker"):
-                for r, s in enumerate(e.specs(team)):  # type: ignore[arg-type]
-                    key = (scenario.name, team, policy_hash(s, scenario, team))  # type: ignore[arg-type]
-                    wanted.setdefault(key, []).append((e.name, r))
-    results: dict[str, dict[tuple[str, int, str, int], MatchResult]] = {
-        s.name: {} for s in definition.scenarios
-    }
+                specs = e.specs(team)  # type: ignore[arg-type]
+                if specs:
+                    key = (scenario.name, team, entry_hash(specs, scenario, team))  # type: ignore[arg-type]
+                    wanted.setdefault(key, []).append(e.name)
+    results: dict[str, dict[tuple[str, str], MatchResult]] = {s.name: {} for s in definition.scenarios}
     for m in store.matches(definition.hash):
         if m.scenario not in results:
             continue
-        for dn, dr in wanted.get((m.scenario, "defender", m.defender_hash), []):
-            for an, ar in wanted.get((m.scenario, "attacker", m.attacker_hash), []):
-                results[m.scenario][(dn, dr, an, ar)] = m.result
+        for dn in wanted.get((m.scenario, "defender", m.defender_hash), []):
+            for an in wanted.get((m.scenario, "attacker", m.attacker_hash), []):
+                results[m.scenario][(dn, an)] = m.result
     return CrossPlay(definition, list(entries), results)

@@ -83,19 +83,26 @@ def summarize_league(cp: CrossPlay, *, rating_reps: int = 1000, seed: int = 0) -
     d_index = {e.name: k for k, e in enumerate(defenders)}
     a_index = {e.name: k for k, e in enumerate(attackers)}
     nd, na = len(defenders), len(attackers)
-    # counts[s, i, j] = (defenders_win, attackers_win, timeout, episodes) summed over the runs of i and j
+    # counts[s, i, j] = (defenders_win, attackers_win, timeout, episodes) of the match of i and j
     counts = np.zeros((len(scen), nd, na, 4), dtype=np.int64)
-    # per (team, entry, run): {(scenario, opponent, opponent run): the run's win rate in that match}
-    run_rates: dict[tuple[str, str, int], dict[tuple[str, str, int], float]] = {}
+    # per (team, entry, run): {(scenario, opponent): the run's win rate on the match's worlds it played}
+    run_rates: dict[tuple[str, str, int], dict[tuple[str, str], float]] = {}
     for si, s in enumerate(scen):
-        for (dn, dr, an, ar), r in cp.results.get(s, {}).items():
+        for (dn, an), r in cp.results.get(s, {}).items():
             if dn not in d_index or an not in a_index:
                 continue
             dw, aw, to = _counts(r)
             n = r.outcome.size
             counts[si, d_index[dn], a_index[an]] += (dw, aw, to, n)
-            run_rates.setdefault(("defender", dn, dr), {})[s, an, ar] = dw / n
-            run_rates.setdefault(("attacker", an, ar), {})[s, dn, dr] = aw / n
+            sides: tuple[tuple[Team, str, str, int], ...] = (
+                ("defender", dn, an, DEFENDERS_WIN),
+                ("attacker", an, dn, ATTACKERS_WIN),
+            )
+            for team, name, opp, code in sides:
+                for run in range(cp.runs(name, team)):
+                    played = r.outcome[cp.run_mask(name, team, run, n)]
+                    if played.size:
+                        run_rates.setdefault((team, name, run), {})[s, opp] = float((played == code).mean())
     tot = counts.sum(axis=0)  # (nd, na, 4)
     d_score = tot[..., 0] + 0.5 * tot[..., 2]  # the defenders' wins, a timeout counting half
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -169,24 +176,24 @@ def summarize_league(cp: CrossPlay, *, rating_reps: int = 1000, seed: int = 0) -
     return record
 
 
-def _wins(cp: CrossPlay, team: str, name: str) -> dict[tuple[str, str, int], NDArray[np.float64]]:
-    """Run 0 of entry ``name``: its per-episode wins (0/1) in every match, by (scenario, opponent, run)."""
+def _wins(cp: CrossPlay, team: str, name: str) -> dict[tuple[str, str], NDArray[np.float64]]:
+    """Entry ``name``'s per-episode wins (0/1) in every match, by (scenario, opponent), in episode order."""
     code = DEFENDERS_WIN if team == "defender" else ATTACKERS_WIN
     out = {}
     for s, res in cp.results.items():
-        for (dn, dr, an, ar), r in res.items():
-            if team == "defender" and dn == name and dr == 0:
-                out[s, an, ar] = (r.outcome == code).astype(np.float64)
-            elif team == "attacker" and an == name and ar == 0:
-                out[s, dn, dr] = (r.outcome == code).astype(np.float64)
+        for (dn, an), r in res.items():
+            if team == "defender" and dn == name:
+                out[s, an] = (r.outcome == code).astype(np.float64)
+            elif team == "attacker" and an == name:
+                out[s, dn] = (r.outcome == code).astype(np.float64)
     return out
 
 
 def _paired(cp: CrossPlay, team: str, ranked: list[str]) -> list[dict[str, Any]]:
     """Paired differences of the win indicators of neighbours in the ranking, on the same worlds.
 
-    Entry ``k`` and ``k + 1`` (their first runs) are compared episode by episode on every world both
-    played against the same opponent run (:func:`odg_env.eval.stats.paired_difference`: mean difference,
+    Entry ``k`` and ``k + 1`` are compared episode by episode on every world both played against the
+    same opponent entry (the same opponent run on each world, see :mod:`odg_env.eval.league`) (:func:`odg_env.eval.stats.paired_difference`: mean difference,
     t interval, exact McNemar p-value).
     """
     out = []
@@ -244,20 +251,30 @@ def to_marl_eval(cp: CrossPlay) -> dict[str, Any]:
 
     ``task`` is the scenario, ``algo`` ``<entry>/<team>``, ``run`` ``run_<k>`` (a training seed),
     ``step`` ``absolute_metrics``; each metric is the list of the run's per-match values against every
-    opponent run (its win rate, the team's return and the episode length), in a fixed opponent order.
+    opponent entry (its win rate, the team's return and the episode length over the worlds the run
+    played), in a fixed opponent order.
     """
     out: dict[str, Any] = {ENV_ID: {}}
     for s in cp.definition.scenarios:
         task: dict[str, Any] = {}
         res = cp.results.get(s.name, {})
-        for (dn, dr, an, ar), r in sorted(res.items()):
-            for team, name, run in (("defender", dn, dr), ("attacker", an, ar)):
-                m = r.summary(s.config())
-                cell = task.setdefault(f"{name}/{team}", {}).setdefault(f"run_{run}", {})
-                step = cell.setdefault("absolute_metrics", {"win_rate": [], "return": [], "length": []})
-                step["win_rate"].append(m[f"{team}s_win_rate"])
-                step["return"].append(m[f"{team}_return"])
-                step["length"].append(m["length"])
+        for (dn, an), r in sorted(res.items()):
+            n = r.outcome.size
+            pairs: tuple[tuple[Team, str], ...] = (("defender", dn), ("attacker", an))
+            for team, name in pairs:
+                for run in range(cp.runs(name, team)):
+                    sel = cp.run_mask(name, team, run, n)
+                    if not sel.any():
+                        continue
+                    part = MatchResult(
+                        r.outcome[sel], r.length[sel], r.defender_return[sel], r.attacker_return[sel], 0
+                    )
+                    m = part.summary(s.config())
+                    cell = task.setdefault(f"{name}/{team}", {}).setdefault(f"run_{run}", {})
+                    step = cell.setdefault("absolute_metrics", {"win_rate": [], "return": [], "length": []})
+                    step["win_rate"].append(m[f"{team}s_win_rate"])
+                    step["return"].append(m[f"{team}_return"])
+                    step["length"].append(m["length"])
         out[ENV_ID][s.name] = task
     return out
 

@@ -1,10 +1,10 @@
 """The league's results store: an append-only SQLite database of played matches.
 
-One row of ``matches`` per match played: who (the entry names, the run index of a multi-seed entry and
-each policy's hash), where (scenario, env id and version, config hash, league name and definition hash),
+One row of ``matches`` per match played: who (the entry names, the number of runs of each side and
+each side's hash, :func:`odg_env.eval.league.entry_hash`), where (scenario, env id and version, config hash, league name and definition hash),
 with what (package version, git commit, hardware, timestamp) and the per-episode records as numpy
 arrays (``.npy`` bytes, read back with ``allow_pickle=False``). A match is identified by its *key*:
-league hash, scenario, config hash and the two policy hashes, so a new submission plays only the pairs
+league hash, scenario, config hash and the two side hashes, so a new submission plays only the pairs
 it adds, and a changed policy (a new hash) is played again. Rows are never updated or deleted; when a
 key appears twice (two stores merged by hand), the newest row counts.
 
@@ -43,10 +43,10 @@ CREATE TABLE IF NOT EXISTS matches (
     env_version INTEGER NOT NULL,
     config_hash TEXT NOT NULL,
     defender TEXT NOT NULL,
-    defender_run INTEGER NOT NULL,
+    defender_runs INTEGER NOT NULL,
     defender_hash TEXT NOT NULL,
     attacker TEXT NOT NULL,
-    attacker_run INTEGER NOT NULL,
+    attacker_runs INTEGER NOT NULL,
     attacker_hash TEXT NOT NULL,
     episodes INTEGER NOT NULL,
     outcome BLOB NOT NULL,
@@ -119,10 +119,10 @@ class StoredMatch:
 
     scenario: str
     defender: str
-    defender_run: int
+    defender_runs: int
     defender_hash: str
     attacker: str
-    attacker_run: int
+    attacker_runs: int
     attacker_hash: str
     result: MatchResult
     record: dict[str, Any]
@@ -140,6 +140,13 @@ class ResultsStore:
         if self.path.parent and not self.path.parent.exists():
             raise ValueError(f"the store's folder {self.path.parent} does not exist")
         self._con = sqlite3.connect(self.path, timeout=60)
+        cols = {r[1] for r in self._con.execute("PRAGMA table_info(matches)")}
+        if "defender_run" in cols:
+            self._con.close()
+            raise ValueError(
+                f"{self.path} was written by an earlier layout of the league (one match per pair of runs); "
+                "start a new store (--store) and play the league again"
+            )
         with self._con:
             self._con.executescript(SCHEMA)
         self._provenance = {
@@ -194,11 +201,11 @@ class ResultsStore:
         result: MatchResult,
         wall_s: float,
     ) -> None:
-        """Append one match (``defender``/``attacker``: ``(entry name, run index, policy hash)``)."""
+        """Append one match (``defender``/``attacker``: ``(entry name, number of runs, side hash)``)."""
         with self._con:
             self._con.execute(
                 "INSERT INTO matches (league, league_hash, scenario, env_id, env_version, config_hash, "
-                "defender, defender_run, defender_hash, attacker, attacker_run, attacker_hash, episodes, "
+                "defender, defender_runs, defender_hash, attacker, attacker_runs, attacker_hash, episodes, "
                 "outcome, length, defender_return, attacker_return, env_steps, wall_s, package_version, "
                 "git_commit, hardware, timestamp) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
                 "?, ?, ?, ?, ?, ?, ?)",
@@ -258,10 +265,10 @@ class ResultsStore:
             yield StoredMatch(
                 scenario=r["scenario"],
                 defender=r["defender"],
-                defender_run=int(r["defender_run"]),
+                defender_runs=int(r["defender_runs"]),
                 defender_hash=r["defender_hash"],
                 attacker=r["attacker"],
-                attacker_run=int(r["attacker_run"]),
+                attacker_runs=int(r["attacker_runs"]),
                 attacker_hash=r["attacker_hash"],
                 result=result,
                 record=r,
