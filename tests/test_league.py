@@ -164,7 +164,7 @@ def test_shipped_opponents_act_like_the_trained_runs() -> None:
     from odg_env.eval.opponents import OPPONENTS_DIR, algorithms
 
     assert {"fa_maddpg", "maddpg", "masked"} <= set(algorithms())
-    assert sum(p.stat().st_size for p in OPPONENTS_DIR.glob("*.npz")) < 3 * 2**20
+    assert sum(p.stat().st_size for p in OPPONENTS_DIR.glob("*.npz")) < 6 * 2**20
     c = ODGConfig.from_kwargs(preset="4v3")
     obs = np.asarray(BatchedODG(c, 16).reset(seed=3), dtype=np.float32)
     # the run's actors, straight from its policy.npz: per agent relu(o W0 + b0) ... tanh(h W2 + b2)
@@ -178,6 +178,26 @@ def test_shipped_opponents_act_like_the_trained_runs() -> None:
     for team, rows in (("defender", slice(0, 4)), ("attacker", slice(4, None))):
         shipped = load_mlp_policy(OPPONENTS_DIR / f"masked-4v3-seed0-{team}.npz", c, team)
         np.testing.assert_allclose(shipped.act(obs[:, rows]), expected[:, rows], atol=1e-6)
+
+
+def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
+    from odg_env.eval.league import opponent_entries
+
+    full = {e.name: e for e in opponent_entries()}
+    assert {"fa_maddpg", "maddpg", "masked"} <= set(full) and not {"ippo", "ippo_bc"} & set(full)
+    assert all(len(e.defender) == len(e.attacker) >= 1 for e in full.values())
+    small = {e.name: e for e in opponent_entries(LeagueDefinition(presets=("3v3",)))}
+    assert small["ippo"].defender == () and len(small["ippo"].attacker) == 3
+    assert small["ippo_bc"].attacker == () and len(small["ippo_bc"].defender) == 3
+    c = ODGConfig.from_kwargs(preset="3v3")
+    obs = np.asarray(BatchedODG(c, 8).reset(seed=5), dtype=np.float32)
+    for algo, stem, team, rows in (
+        ("ippo", "ippo_attacker", "attacker", slice(3, None)),
+        ("ippo_bc", "ippo_bc_defender", "defender", slice(0, 3)),
+    ):
+        src = load_mlp_policy(ROOT / f"baselines/reference/{stem}_3v3_s2.npz", c, team)  # type: ignore[arg-type]
+        got = resolve_policy(f"opponent:{algo}-seed2", c, team).act(obs[:, rows])  # type: ignore[arg-type]
+        assert np.array_equal(got, src.act(obs[:, rows]))
 
 
 # ---------------------------------------------------------------------- submissions

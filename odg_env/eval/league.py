@@ -137,14 +137,23 @@ def anchor_entries() -> list[Entry]:
     return [Entry(a, "anchor", (a,), (a,)) for a in ANCHORS]
 
 
-def opponent_entries() -> list[Entry]:
+def opponent_entries(definition: LeagueDefinition | None = None) -> list[Entry]:
+    """The shipped opponents (:mod:`odg_env.eval.opponents`) as entries of ``definition``'s league.
+
+    An algorithm plays each team for which it ships a seed in every preset of the definition (default:
+    ``odg-league-v0``), with those seeds as its runs.
+    """
     from odg_env.eval.opponents import seeds
 
+    presets = (definition or LeagueDefinition()).presets
     out = []
     for algo in _shipped_opponents():
-        runs = tuple(f"opponent:{algo}-seed{s}" for s in seeds(algo))
-        if runs:
-            out.append(Entry(algo, "opponent", runs, runs))
+        d, a = (
+            tuple(f"opponent:{algo}-seed{s}" for s in seeds(algo, team, presets))
+            for team in ("defender", "attacker")
+        )
+        if d or a:
+            out.append(Entry(algo, "opponent", d, a))
     return out
 
 
@@ -321,13 +330,18 @@ class LeagueRun:
     matches: list[tuple[str, str, str]] = field(default_factory=list)
 
 
-def population(submissions: Sequence[Entry] = (), *, opponents: bool = True) -> list[Entry]:
-    """Anchors, then shipped opponents (unless ``opponents`` is false), then ``submissions``.
+def population(
+    submissions: Sequence[Entry] = (),
+    *,
+    opponents: bool = True,
+    definition: LeagueDefinition | None = None,
+) -> list[Entry]:
+    """Anchors, then shipped opponents of ``definition`` (unless ``opponents`` is false), then ``submissions``.
 
     Raises:
         SubmissionError: for a duplicate name.
     """
-    entries = anchor_entries() + (opponent_entries() if opponents else []) + list(submissions)
+    entries = anchor_entries() + (opponent_entries(definition) if opponents else []) + list(submissions)
     seen: set[str] = set()
     for e in entries:
         if e.name in seen:

@@ -158,7 +158,7 @@ def _entries(args: argparse.Namespace, store: Any, definition: Any, extra: list[
             subs.append(
                 Entry(name, "submission", tuple(specs.get("defender", [])), tuple(specs.get("attacker", [])))
             )
-    return population([*subs, *extra], opponents=not args.no_opponents)
+    return population([*subs, *extra], opponents=not args.no_opponents, definition=definition)
 
 
 def league_command(args: argparse.Namespace) -> int:

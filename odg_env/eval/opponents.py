@@ -2,21 +2,34 @@
 
 The files live in ``odg_env/eval/opponents/`` (package data), one per algorithm, preset, training seed
 and team: ``<algorithm>-<preset>-seed<k>-<team>.npz`` in the pickle-free format of
-:mod:`odg_env.eval.weights`. They are written by ``scripts/export_reference_opponents.py`` from trained
-runs (the committed FA-MADDPG, MADDPG and masked seed-0 runs of ``results/runs``); the registry is the
-folder, so adding a file is enough to add an opponent or a seed.
+:mod:`odg_env.eval.weights` (float32 arrays, deflated). ``scripts/export_reference_opponents.py``
+rebuilds them all with one command and checks each against its source:
+
+| algorithm   | teams              | presets            | seeds | source                                         |
+|-------------|--------------------|--------------------|-------|------------------------------------------------|
+| `fa_maddpg` | both               | 3v3, 3v4, 3v5, 4v3 | see the folder | ``results/runs/<preset>/fa_maddpg/seed<k>`` |
+| `maddpg`    | both               | 3v3, 3v4, 3v5, 4v3 | see the folder | ``results/runs/<preset>/maddpg/seed<k>``    |
+| `masked`    | both               | 3v3, 3v4, 3v5, 4v3 | see the folder | ``results/runs/<preset>/masked/seed<k>``    |
+| `ippo`      | attackers          | 3v3                | 0, 1, 2 | ``baselines/reference/ippo_attacker_3v3_s<k>.npz`` |
+| `ippo_bc`   | defenders          | 3v3                | 0, 1, 2 | ``baselines/reference/ippo_bc_defender_3v3_s<k>.npz`` |
+
+The registry is the folder, so adding a file is enough to add an opponent or a seed.
 
 The spec ``"opponent:<algorithm>"`` (or ``"opponent:<algorithm>-seed<k>"``) of
-:func:`odg_env.eval.policy.resolve_policy` loads the file of the game's preset; the league uses every
-algorithm here as one entry of the background population (its seeds aggregated as training seeds).
+:func:`odg_env.eval.policy.resolve_policy` loads the file of the game's preset. The league uses every
+algorithm here as one entry of the background population (:func:`odg_env.eval.league.opponent_entries`),
+for each team it has in every preset of the league's definition, with the seeds shipped for all those
+presets as the entry's runs (they share each match's episodes; see :mod:`odg_env.eval.league`): the
+3v3-only baselines join a 3v3 league, not the full ``odg-league-v0``.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
-from odg_env.config import ODGConfig
+from odg_env.config import PRESETS, ODGConfig
 
 #: The folder of the shipped weights.
 OPPONENTS_DIR = Path(__file__).with_name("opponents")
@@ -43,12 +56,20 @@ def algorithms() -> list[str]:
     return sorted(registry())
 
 
-def seeds(algorithm: str) -> list[int]:
-    """The training seeds shipped for ``algorithm`` in every preset (those the league can use)."""
-    presets = registry().get(algorithm, {})
+def seeds(algorithm: str, team: str | None = None, presets: Iterable[str] | None = None) -> list[int]:
+    """The training seeds shipped for ``algorithm`` in every preset of ``presets``.
+
+    Args:
+        algorithm: A shipped algorithm.
+        team: ``"defender"`` or ``"attacker"``; ``None``: seeds shipped for both teams.
+        presets: Presets that must all have the seed (default: every preset of
+            :data:`odg_env.config.PRESETS`).
+    """
+    reg = registry().get(algorithm, {})
+    want = {"defender", "attacker"} if team is None else {team}
     common: set[int] | None = None
-    for by_seed in presets.values():
-        have = {s for s, teams in by_seed.items() if len(teams) == 2}
+    for preset in PRESETS if presets is None else presets:
+        have = {s for s, teams in reg.get(preset, {}).items() if want <= set(teams)}
         common = have if common is None else common & have
     return sorted(common or ())
 
