@@ -496,3 +496,38 @@ def test_paired_differences_use_the_same_worlds(small_league: tuple[Any, dict[st
         a = next(r for r in rec["teams"]["defender"] if r["name"] == p["a"])
         b = next(r for r in rec["teams"]["defender"] if r["name"] == p["b"])
         assert p["mean"] == pytest.approx(a["win_rate"] - b["win_rate"])
+
+
+def test_module_attr_hash_follows_the_behaviour_not_only_the_module_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A module that loads a weights file: new weights are a new hash, the same behaviour keeps it."""
+    from odg_env.eval.league import policy_hash
+    from odg_env.eval.opponents import OPPONENTS_DIR
+
+    (tmp_path / "reads_weights.py").write_text(
+        "from pathlib import Path\n"
+        "from odg_env.eval.weights import load_mlp_policy\n\n\n"
+        "def policy(config, team):\n"
+        "    return load_mlp_policy(Path(__file__).with_name('w.npz'), config, team)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    s = Scenario("3v3", "freeze")
+    weights = tmp_path / "w.npz"
+
+    def hash_with(src: str) -> str:
+        shutil.copyfile(OPPONENTS_DIR / src, weights)
+        return policy_hash("reads_weights:policy", s, "attacker")
+
+    first = hash_with("maddpg-3v3-seed0-attacker.npz")
+    assert hash_with("masked-3v3-seed0-attacker.npz") != first  # other weights, same module file
+    assert hash_with("maddpg-3v3-seed0-attacker.npz") == first
+    # the same weights in a file of other bytes (metadata, compression): the same behaviour, the same hash
+    p = load_mlp_policy(OPPONENTS_DIR / "maddpg-3v3-seed0-attacker.npz")
+    p.meta["note"] = "re-saved"
+    p.save(tmp_path / "resaved.npz")
+    assert (tmp_path / "resaved.npz").read_bytes() != (
+        OPPONENTS_DIR / "maddpg-3v3-seed0-attacker.npz"
+    ).read_bytes()
+    shutil.copyfile(tmp_path / "resaved.npz", weights)
+    assert policy_hash("reads_weights:policy", s, "attacker") == first

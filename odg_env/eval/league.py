@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from odg_env.config import ODGConfig
 from odg_env.eval.benchmark import (
     ENV_ID,
     ENV_VERSION,
@@ -238,9 +239,14 @@ def probe_entry(entry: Entry, definition: LeagueDefinition, *, trust_pickle: boo
 def policy_hash(spec: PolicySpec, scenario: Scenario, team: Team) -> str:
     """A content hash of the policy a spec gives on a scenario (16 hex digits).
 
-    Files (``.npz``, ``.zip``, shipped opponents, run folders) hash their bytes; ``module:attr`` hashes the
-    module's source file and the spec; an anchor hashes its name and the package version; a policy object
-    hashes its pickle.
+    Files (``.npz``, ``.zip``, shipped opponents, run folders) hash their bytes; an anchor hashes its name
+    and the package version; a policy object hashes its pickle. ``module:attr`` hashes the spec, the
+    module's source file *and* the policy's behaviour (:func:`behaviour_fingerprint`: its actions on a
+    fixed, seeded probe batch of the scenario's observations), because a module may import other files
+    or load weights, which its source does not show: a change of behaviour is a new policy, played
+    again, while a change that leaves every probe action the same (a comment, a file's metadata) keeps
+    the hash. A policy whose probe actions are not reproducible after ``reset(seed)`` gets a new hash
+    every time, so its matches are never reused.
     """
     from odg_env.eval.scripted import POLICY_NAMES
 
@@ -273,11 +279,55 @@ def policy_hash(spec: PolicySpec, scenario: Scenario, team: Team) -> str:
         if found is not None and found.origin and os.path.isfile(found.origin):
             files = [Path(found.origin)]
         h.update(text.encode())
+        h.update(b"behaviour:" + behaviour_fingerprint(spec, config, team))
     for f in files:
         h.update(f.read_bytes())
     if not files:
         h.update(text.encode())
     return h.hexdigest()[:16]
+
+
+#: The probe batch of :func:`behaviour_fingerprint`: worlds, steps of seeded random play, seed.
+FINGERPRINT_PROBE: tuple[int, int, int] = (16, 8, 20231212)
+
+
+def probe_observations(config: ODGConfig, team: Team) -> NDArray[np.float32]:
+    """A fixed batch of ``team``'s observations: the reset and the first steps of seeded random play.
+
+    :data:`FINGERPRINT_PROBE` ``(worlds, steps, seed)``: ``worlds`` worlds reset from ``seed`` and
+    stepped with uniform random actions of ``numpy.random.default_rng(seed)`` (an ended world keeps its
+    last observation), every step's observations stacked: ``(worlds * (steps + 1), n_team, obs_dim)`` (frozen agents included).
+    """
+    from odg_env.eval.policy import team_rows
+    from odg_env.sim import BatchedODG
+
+    worlds, steps, seed = FINGERPRINT_PROBE
+    sim = BatchedODG(config, worlds)
+    rng = np.random.default_rng(seed)
+    obs = [np.asarray(sim.reset(seed=seed), dtype=np.float32)]
+    for _ in range(steps):
+        actions = rng.uniform(-1.0, 1.0, (worlds, config.n_agents, 2))
+        running = np.asarray(sim.outcome) == 0  # an ended world keeps its last observation
+        out = sim.step(actions, active=running) if running.any() else None
+        obs.append(np.asarray(obs[-1] if out is None else out.obs, dtype=np.float32))
+    return np.concatenate(obs)[:, team_rows(config, team)].copy()
+
+
+def behaviour_fingerprint(spec: PolicySpec, config: ODGConfig, team: Team) -> bytes:
+    """SHA-256 of the policy's float32 actions on :func:`probe_observations` after ``reset(0)``.
+
+    A policy that fails to build or act gets the fingerprint of its error's type (the match then
+    reports the error itself).
+    """
+    try:
+        policy = resolve_policy(spec, config, team, seed=0)
+        reset = getattr(policy, "reset", None)
+        if callable(reset):
+            reset(0)
+        actions = np.ascontiguousarray(policy.act(probe_observations(config, team)), dtype=np.float32)
+    except Exception as err:
+        return f"error:{type(err).__name__}".encode()
+    return hashlib.sha256(actions.tobytes()).digest()
 
 
 def entry_hash(specs: Sequence[PolicySpec], scenario: Scenario, team: Team) -> str:
