@@ -13,11 +13,14 @@ from odg_env.eval.ratings import alpha_rank, bradley_terry, nash_averaging
 from odg_env.eval.stats import (
     aggregate_seeds,
     bootstrap_ci,
+    bootstrap_rate_interval,
     cell_bootstrap,
     clopper_pearson_interval,
+    exact_coverage,
     paired_difference,
     probability_of_improvement,
     rank_with_ties,
+    simulated_coverage,
     wilson_interval,
 )
 
@@ -30,10 +33,7 @@ MC_SE = float(np.sqrt(NOMINAL * (1 - NOMINAL) / EXPERIMENTS))
 
 
 def _coverage(interval, p: float, n: int, rng: np.random.Generator, experiments: int = EXPERIMENTS) -> float:
-    k = rng.binomial(n, p, size=experiments)
-    distinct, index = np.unique(k, return_inverse=True)
-    low, high = interval(distinct, n)
-    return float(np.mean(((low <= p) & (p <= high))[index]))
+    return simulated_coverage(interval, p, n, rng, experiments)
 
 
 @pytest.mark.parametrize("n", TRIALS)
@@ -58,9 +58,7 @@ def test_percentile_bootstrap_undercovers_near_the_edges():
     rng = np.random.default_rng(7)
     n = 20
 
-    def boot(ks, n):
-        bounds = [bootstrap_ci(np.r_[np.ones(k), np.zeros(n - k)], reps=1000, seed=int(k)) for k in ks]
-        return np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+    boot = bootstrap_rate_interval
 
     assert bootstrap_ci(np.zeros(n)) == (0.0, 0.0)
     assert _coverage(boot, 0.01, n, rng) < 0.5  # measured 0.18
@@ -70,15 +68,7 @@ def test_percentile_bootstrap_undercovers_near_the_edges():
     assert _coverage(wilson_interval, 0.01, n, rng) > 0.95
 
 
-def _exact_coverage(interval, n: int, rates: np.ndarray) -> np.ndarray:
-    """P(low <= p <= high) for X ~ Bin(n, p): a sum of binomial probabilities, no simulation."""
-    from math import lgamma
-
-    k = np.arange(n + 1)
-    log_comb = np.array([lgamma(n + 1) - lgamma(i + 1) - lgamma(n - i + 1) for i in k])
-    pmf = np.exp(log_comb + k * np.log(rates[:, None]) + (n - k) * np.log1p(-rates[:, None]))
-    low, high = interval(k, n)
-    return (pmf * ((low <= rates[:, None]) & (rates[:, None] <= high))).sum(axis=1)
+_exact_coverage = exact_coverage
 
 
 @pytest.mark.parametrize("n", [20, 100])
@@ -605,9 +595,7 @@ def test_interval_coverage_with_more_experiments_and_the_bootstrap_grid():
             assert _coverage(clopper_pearson_interval, p, n, rng, many) >= NOMINAL - 3 * se, (p, n)
             assert _coverage(wilson_interval, p, n, rng, many) >= NOMINAL - 0.04, (p, n)
 
-    def boot(ks, n):
-        bounds = [bootstrap_ci(np.r_[np.ones(k), np.zeros(n - k)], reps=1000, seed=int(k)) for k in ks]
-        return np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+    boot = bootstrap_rate_interval
 
     # measured: 0.18 (n=20, p=0.01), 0.63 (n=20, p=0.05), 0.61 (n=100, p=0.01)
     assert _coverage(boot, 0.01, 100, rng) < 0.75

@@ -401,6 +401,43 @@ class PairedDifference:
     b_only: int
 
 
+#: An interval of a rate: ``(successes, n) -> (low, high)``, vectorised over ``successes``.
+RateInterval = Callable[[NDArray[np.int64], int], tuple[Any, Any]]
+
+
+def simulated_coverage(
+    interval: RateInterval, p: float, n: int, rng: np.random.Generator, experiments: int = 2000
+) -> float:
+    """The fraction of ``experiments`` simulated experiments (``k ~ Bin(n, p)``) whose interval holds ``p``.
+
+    The interval is computed once per distinct ``k``, so a resampling interval stays cheap.
+    """
+    k = rng.binomial(n, p, size=experiments)
+    distinct, index = np.unique(k, return_inverse=True)
+    low, high = interval(distinct, n)
+    return float(np.mean(((np.asarray(low) <= p) & (p <= np.asarray(high)))[index]))
+
+
+def exact_coverage(interval: RateInterval, n: int, rates: ArrayLike) -> NDArray[np.float64]:
+    """``P(low <= p <= high)`` for ``X ~ Bin(n, p)`` at every ``p`` of ``rates`` in (0, 1): no simulation."""
+    from math import lgamma
+
+    r = np.asarray(rates, dtype=np.float64)
+    k = np.arange(n + 1)
+    log_comb = np.array([lgamma(n + 1) - lgamma(i + 1) - lgamma(n - i + 1) for i in k])
+    pmf = np.exp(log_comb + k * np.log(r[:, None]) + (n - k) * np.log1p(-r[:, None]))
+    low, high = interval(k, n)
+    return (pmf * ((np.asarray(low) <= r[:, None]) & (r[:, None] <= np.asarray(high)))).sum(axis=1)  # type: ignore[no-any-return]
+
+
+def bootstrap_rate_interval(successes: NDArray[np.int64], n: int, reps: int = 1000) -> tuple[Any, Any]:
+    """The percentile bootstrap (:func:`bootstrap_ci`) of ``k`` successes in ``n``, for every ``k``."""
+    bounds = [
+        bootstrap_ci(np.r_[np.ones(int(k)), np.zeros(n - int(k))], reps=reps, seed=int(k)) for k in successes
+    ]
+    return np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+
 def _finite_vector(value: object, name: str) -> NDArray[np.float64]:
     arr = np.asarray(value)
     if arr.dtype == np.bool_:
