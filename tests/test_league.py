@@ -448,6 +448,10 @@ def test_cli_help_shows_defaults_and_scores(capsys: pytest.CaptureFixture[str]) 
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: process)" in text and "(default: league.sqlite)" in text
     assert "Wilson" in text and "Nash" in text and "Bradley-Terry" in text
+    from odg_env.eval.report import SCORES
+
+    for score in SCORES:  # every score of the report is defined in the help
+        assert f"{score.replace('_', ' ')} = " in text, score
 
 
 def test_cli_refuses_an_anchor_name(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

@@ -26,10 +26,13 @@ from odg_env._argparse import existing_dir, int_range
 SCORE_HELP = (
     "Scores: win rate = the team's own outcome rate (defenders: every attacker intercepted; attackers: "
     "the target hit; a timeout is neither) pooled over all episodes against all opponents, with a 95% "
-    "Wilson interval; payoff of a match = the defenders' win rate + half the timeouts (the attackers': 1 - it); nash = "
-    "the entry's payoff against the maximum-entropy Nash mixture of the other team (the ranking; weak opponents get no weight); "
-    "rating = Elo-scaled Bradley-Terry rating of the episode wins (timeouts half), Laplace 95% interval; iqm = "
-    "interquartile mean over an entry's training seeds. Tied ranks are shown as =k."
+    "Wilson interval; payoff = a match's defenders' win rate + half its timeouts (the attackers': "
+    "1 - it); nash = the entry's payoff against the maximum-entropy Nash mixture of the other team (the "
+    "ranking; weak opponents get no weight); rating = Elo-scaled Bradley-Terry rating of the episode wins "
+    "(timeouts half), Laplace 95% interval; iqm = interquartile mean of the win rates of an entry's "
+    "training seeds (runs), stratified-bootstrap 95% interval; paired = mean difference of two "
+    "neighbours' win indicators on the same worlds (t 95% interval, McNemar p-value). The runs of an "
+    "entry share each match's episodes (run e mod S plays episode e). Tied ranks are shown as =k."
 )
 
 

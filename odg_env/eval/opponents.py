@@ -5,13 +5,20 @@ and team: ``<algorithm>-<preset>-seed<k>-<team>.npz`` in the pickle-free format 
 :mod:`odg_env.eval.weights` (float32 arrays, deflated). ``scripts/export_reference_opponents.py``
 rebuilds them all with one command and checks each against its source:
 
-| algorithm   | teams              | presets            | seeds | source                                         |
-|-------------|--------------------|--------------------|-------|------------------------------------------------|
-| `fa_maddpg` | both               | 3v3, 3v4, 3v5, 4v3 | see the folder | ``results/runs/<preset>/fa_maddpg/seed<k>`` |
-| `maddpg`    | both               | 3v3, 3v4, 3v5, 4v3 | see the folder | ``results/runs/<preset>/maddpg/seed<k>``    |
-| `masked`    | both               | 3v3, 3v4, 3v5, 4v3 | see the folder | ``results/runs/<preset>/masked/seed<k>``    |
-| `ippo`      | attackers          | 3v3                | 0, 1, 2 | ``baselines/reference/ippo_attacker_3v3_s<k>.npz`` |
-| `ippo_bc`   | defenders          | 3v3                | 0, 1, 2 | ``baselines/reference/ippo_bc_defender_3v3_s<k>.npz`` |
+| algorithm   | teams     | presets            | seeds | source                                              |
+|-------------|-----------|--------------------|-------|-----------------------------------------------------|
+| `fa_maddpg` | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/fa_maddpg/seed<k>``         |
+| `maddpg`    | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/maddpg/seed<k>``            |
+| `masked`    | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/masked/seed<k>``            |
+| `ippo`      | attackers | 3v3                | 0-2   | ``baselines/reference/ippo_attacker_3v3_s<k>.npz``  |
+| `ippo_bc`   | defenders | 3v3                | 0-2   | ``baselines/reference/ippo_bc_defender_3v3_s<k>.npz`` |
+
+Only seed 0 of the trained runs keeps its weights (``policy.npz``) in the repository; the script
+exports every seed of ``--seeds`` (default 0, 1, 2) whose weights are there: retrain the others into a
+fresh folder (``fa-maddpg reproduce --out /tmp/repro --seeds 1 2 --report ''``, which keeps each run's
+``policy.npz``; 24 runs of 8,000 episodes, about a minute each on an idle core), then
+``python scripts/export_reference_opponents.py --runs /tmp/repro/runs`` ships them too (about 75 KB
+per file: 4.3 MB for the 72 files of three seeds, plus 0.6 MB of baselines).
 
 The registry is the folder, so adding a file is enough to add an opponent or a seed.
 
