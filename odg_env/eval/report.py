@@ -18,8 +18,10 @@ the writers render it. The scores, defined once here (and in ``odg-env league --
   (:func:`odg_env.eval.ratings.bradley_terry`);
 - **paired**: neighbours in the ranking are compared episode by episode on the worlds both played
   against the same opponents (:func:`odg_env.eval.stats.paired_difference`);
-- an entry of several runs (training seeds) also gets the IQM of its runs' win rates with a stratified
-  bootstrap interval (:func:`odg_env.eval.stats.aggregate_seeds`).
+- an entry of several runs (training seeds) also gets the IQM of its runs' win rates (each over the
+  worlds the run played: the runs share a match's episodes, run ``e mod S`` playing episode ``e``) with a
+  stratified bootstrap interval over the tasks (scenario, opponent entry)
+  (:func:`odg_env.eval.stats.aggregate_seeds`).
 
 Ranks follow :func:`odg_env.eval.stats.rank_with_ties` on the Nash scores (rounded to 1e-6): equal
 scores share a rank, shown as ``=k``, and tied entries are listed by name, never by insertion order.
