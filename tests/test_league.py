@@ -79,6 +79,17 @@ def test_episode_streams_are_the_seed_sequence_spawn_tree_and_do_not_overlap() -
     assert len(set(firsts)) == len(firsts)
 
 
+def test_pooled_episode_streams_are_the_fresh_streams() -> None:
+    d = LeagueDefinition(episodes=6)
+    s = Scenario("3v3", "freeze")
+    fresh = [g.random(3) for g in d.episode_streams(s)]
+    other = d.episode_streams(Scenario("3v5", "continue"), reuse=True)  # the pool, used and advanced
+    [g.random(11) for g in other]
+    pooled = d.episode_streams(s, reuse=True)
+    assert pooled[0] is other[0]  # the same objects, new states
+    assert all(np.array_equal(a, g.random(3)) for a, g in zip(fresh, pooled, strict=True))
+
+
 def test_episodes_do_not_depend_on_the_batch_size() -> None:
     d = LeagueDefinition(episodes=30)
     s = Scenario("3v4", "freeze")

@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -53,6 +54,8 @@ ENV_VERSION = 0
 
 #: The initial states of the episode streams by ``(seed, preset index, mode index, episodes)``.
 _STREAMS: dict[tuple[int, int, int, int], list[dict[str, Any]]] = {}
+#: Each thread's pool of generators for ``episode_streams(reuse=True)``.
+_POOL = threading.local()
 
 
 def _check_int(name: str, value: Any, lo: int) -> int:
@@ -166,8 +169,18 @@ class LeagueDefinition:
             raise ValueError("a league definition is a JSON object")
         return cls.from_dict(data)
 
-    def episode_streams(self, scenario: Scenario, episodes: int | None = None) -> list[np.random.Generator]:
-        """The spawn streams of the scenario's episodes ``0 .. episodes - 1`` (default: all)."""
+    def episode_streams(
+        self, scenario: Scenario, episodes: int | None = None, *, reuse: bool = False
+    ) -> list[np.random.Generator]:
+        """The spawn streams of the scenario's episodes ``0 .. episodes - 1`` (default: all).
+
+        Args:
+            scenario: The scenario.
+            episodes: How many (default: the definition's).
+            reuse: Set the states of this thread's pooled generators instead of building new ones (8x
+                cheaper, the same streams); they are valid only until the next ``reuse`` call of the
+                thread (what :func:`play_match` does, one match at a time).
+        """
         p, m = scenario.key
         n = self.episodes if episodes is None else episodes
         key = (self.seed, p, m, n)
@@ -180,6 +193,13 @@ class LeagueDefinition:
             if len(_STREAMS) >= 16:
                 _STREAMS.pop(next(iter(_STREAMS)))
             _STREAMS[key] = states
+        if reuse:
+            pool: list[np.random.Generator] = getattr(_POOL, "generators", [])
+            _POOL.generators = pool
+            pool.extend(np.random.Generator(np.random.PCG64(0)) for _ in range(len(states) - len(pool)))
+            for g, st in zip(pool, states, strict=False):
+                g.bit_generator.state = st
+            return pool[: len(states)]
         out = []
         for st in states:
             bg = np.random.PCG64(0)
@@ -282,7 +302,7 @@ def play_match(
             reset = getattr(pol, "reset", None)
             if callable(reset):
                 reset(definition.policy_seed(scenario, team, r))
-    streams = definition.episode_streams(scenario, n_ep)
+    streams = definition.episode_streams(scenario, n_ep, reuse=True)
     sim = BatchedODG(config, b)
     obs = sim.reset(generators=streams[:b])
     episode_of = np.arange(b)  # the episode index each world plays
