@@ -277,6 +277,16 @@ def test_a_new_submission_plays_only_the_matches_it_adds(tmp_path: Path, example
     assert row[0] == "odg-league-v0" and row[1] == "odg" and all(row)
 
 
+def test_a_store_of_the_per_run_layout_is_refused(tmp_path: Path) -> None:
+    old = tmp_path / "old.sqlite"
+    con = sqlite3.connect(old)
+    con.execute("CREATE TABLE matches (id INTEGER PRIMARY KEY, defender_run INTEGER, attacker_run INTEGER)")
+    con.commit()
+    con.close()
+    with pytest.raises(ValueError, match="earlier layout"):
+        ResultsStore(old)
+
+
 class FailsLater:
     """Passes the probe (batch of 2), fails in a match (a batch of 12)."""
 
