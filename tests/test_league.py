@@ -79,6 +79,17 @@ def test_episode_streams_are_the_seed_sequence_spawn_tree_and_do_not_overlap() -
     assert len(set(firsts)) == len(firsts)
 
 
+def test_pooled_episode_streams_are_the_fresh_streams() -> None:
+    d = LeagueDefinition(episodes=6)
+    s = Scenario("3v3", "freeze")
+    fresh = [g.random(3) for g in d.episode_streams(s)]
+    other = d.episode_streams(Scenario("3v5", "continue"), reuse=True)  # the pool, used and advanced
+    [g.random(11) for g in other]
+    pooled = d.episode_streams(s, reuse=True)
+    assert pooled[0] is other[0]  # the same objects, new states
+    assert all(np.array_equal(a, g.random(3)) for a, g in zip(fresh, pooled, strict=True))
+
+
 def test_episodes_do_not_depend_on_the_batch_size() -> None:
     d = LeagueDefinition(episodes=30)
     s = Scenario("3v4", "freeze")
@@ -96,6 +107,33 @@ def test_episodes_do_not_depend_on_the_batch_size() -> None:
         ]
         assert all(runs[0].equals(r) for r in runs[1:]), (dspec, aspec)
         assert runs[0].outcome.shape == (30,) and (runs[0].outcome > 0).all()
+
+
+def test_the_runs_of_a_side_share_its_episodes() -> None:
+    """Episode e of a side of S runs is run e mod S's episode e, as if that run had played alone."""
+    d = LeagueDefinition(episodes=12, num_worlds=5)
+    s = Scenario("3v4", "continue")
+    c = s.config()
+    d_specs = ["opponent:masked", "scripted", "opponent:fa_maddpg"]
+    a_specs = ["opponent:maddpg", "scripted"]
+    both = play_match(
+        [resolve_policy(x, c, "defender") for x in d_specs],
+        [resolve_policy(x, c, "attacker") for x in a_specs],
+        d,
+        s,
+    )
+    e = np.arange(12)
+    for i, ds in enumerate(d_specs):
+        for j, as_ in enumerate(a_specs):
+            alone = play_match(resolve_policy(ds, c, "defender"), resolve_policy(as_, c, "attacker"), d, s)
+            sel = (e % 3 == i) & (e % 2 == j)
+            assert sel.sum() == 2
+            for k in ("outcome", "length", "defender_return", "attacker_return"):
+                assert np.array_equal(getattr(both, k)[sel], getattr(alone, k)[sel]), (ds, as_, k)
+            # the runs play differently, so the check is not vacuous
+            assert not np.array_equal(both.defender_return, alone.defender_return)
+    with pytest.raises(ValueError, match="attackers"):
+        play_match(resolve_policy("zero", c, "defender"), [], d, s)
 
 
 def test_episode_e_starts_from_the_same_world_whoever_plays() -> None:
@@ -137,7 +175,7 @@ def test_shipped_opponents_act_like_the_trained_runs() -> None:
     from odg_env.eval.opponents import OPPONENTS_DIR, algorithms
 
     assert {"fa_maddpg", "maddpg", "masked"} <= set(algorithms())
-    assert sum(p.stat().st_size for p in OPPONENTS_DIR.glob("*.npz")) < 3 * 2**20
+    assert sum(p.stat().st_size for p in OPPONENTS_DIR.glob("*.npz")) < 6 * 2**20
     c = ODGConfig.from_kwargs(preset="4v3")
     obs = np.asarray(BatchedODG(c, 16).reset(seed=3), dtype=np.float32)
     # the run's actors, straight from its policy.npz: per agent relu(o W0 + b0) ... tanh(h W2 + b2)
@@ -151,6 +189,26 @@ def test_shipped_opponents_act_like_the_trained_runs() -> None:
     for team, rows in (("defender", slice(0, 4)), ("attacker", slice(4, None))):
         shipped = load_mlp_policy(OPPONENTS_DIR / f"masked-4v3-seed0-{team}.npz", c, team)
         np.testing.assert_allclose(shipped.act(obs[:, rows]), expected[:, rows], atol=1e-6)
+
+
+def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
+    from odg_env.eval.league import opponent_entries
+
+    full = {e.name: e for e in opponent_entries()}
+    assert {"fa_maddpg", "maddpg", "masked"} <= set(full) and not {"ippo", "ippo_bc"} & set(full)
+    assert all(len(e.defender) == len(e.attacker) >= 1 for e in full.values())
+    small = {e.name: e for e in opponent_entries(LeagueDefinition(presets=("3v3",)))}
+    assert small["ippo"].defender == () and len(small["ippo"].attacker) == 3
+    assert small["ippo_bc"].attacker == () and len(small["ippo_bc"].defender) == 3
+    c = ODGConfig.from_kwargs(preset="3v3")
+    obs = np.asarray(BatchedODG(c, 8).reset(seed=5), dtype=np.float32)
+    for algo, stem, team, rows in (
+        ("ippo", "ippo_attacker", "attacker", slice(3, None)),
+        ("ippo_bc", "ippo_bc_defender", "defender", slice(0, 3)),
+    ):
+        src = load_mlp_policy(ROOT / f"baselines/reference/{stem}_3v3_s2.npz", c, team)  # type: ignore[arg-type]
+        got = resolve_policy(f"opponent:{algo}-seed2", c, team).act(obs[:, rows])  # type: ignore[arg-type]
+        assert np.array_equal(got, src.act(obs[:, rows]))
 
 
 # ---------------------------------------------------------------------- submissions
@@ -205,7 +263,7 @@ def test_a_new_submission_plays_only_the_matches_it_adds(tmp_path: Path, example
     guard = make_submission("guard", defender="league_submission_defender:policy", definition=TINY)
     second = run_league([*base, guard], store, TINY, backend="serial")
     assert (second.played, second.skipped) == (3, 9)
-    assert {(m[1], m[3]) for m in second.matches} == {("guard", a) for a in ("random", "zero", "scripted")}
+    assert {(m[1], m[2]) for m in second.matches} == {("guard", a) for a in ("random", "zero", "scripted")}
     assert store.count() == 12
     assert run_league([*base, guard], store, TINY, backend="serial").played == 0
     cp = cross_play([*base, guard], store, TINY)
@@ -217,6 +275,16 @@ def test_a_new_submission_plays_only_the_matches_it_adds(tmp_path: Path, example
         .fetchone()
     )
     assert row[0] == "odg-league-v0" and row[1] == "odg" and all(row)
+
+
+def test_a_store_of_the_per_run_layout_is_refused(tmp_path: Path) -> None:
+    old = tmp_path / "old.sqlite"
+    con = sqlite3.connect(old)
+    con.execute("CREATE TABLE matches (id INTEGER PRIMARY KEY, defender_run INTEGER, attacker_run INTEGER)")
+    con.commit()
+    con.close()
+    with pytest.raises(ValueError, match="earlier layout"):
+        ResultsStore(old)
 
 
 class FailsLater:
@@ -285,6 +353,8 @@ def test_summary_ranks_both_teams_with_intervals(small_league: tuple[Any, dict[s
         assert r["rating_ci"][0] <= r["rating"] <= r["rating_ci"][1]
         assert set(r["scenarios"]) == {"3v3-freeze", "3v3-continue"}
     assert attackers["dodger"]["runs"] == 2 and attackers["dodger"]["iqm"] is not None
+    # its two runs share the matches' episodes: as many episodes as a one-run entry
+    assert attackers["dodger"]["episodes"] == attackers["zero"]["episodes"] == 4 * 2 * 10
     ranks = [r["rank"] for r in rec["teams"]["attacker"]]
     assert ranks == sorted(ranks) and ranks[0] == 1
     marl = to_marl_eval(cp)
@@ -399,6 +469,10 @@ def test_cli_help_shows_defaults_and_scores(capsys: pytest.CaptureFixture[str]) 
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: process)" in text and "(default: league.sqlite)" in text
     assert "Wilson" in text and "Nash" in text and "Bradley-Terry" in text
+    from odg_env.eval.report import SCORES
+
+    for score in SCORES:  # every score of the report is defined in the help
+        assert f"{score.replace('_', ' ')} = " in text, score
 
 
 def test_cli_refuses_an_anchor_name(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -440,10 +514,45 @@ def test_paired_differences_use_the_same_worlds(small_league: tuple[Any, dict[st
     names = [r["name"] for r in rec["teams"]["defender"]]
     assert [(p["a"], p["b"]) for p in pairs] == list(itertools.pairwise(names))
     for p in pairs:
-        # 5 attacker runs (random, zero, scripted, dodger's two) x 2 scenarios x 10 episodes
-        assert p["episodes"] == 5 * 2 * 10
+        # 4 attacker entries (random, zero, scripted, dodger of two runs) x 2 scenarios x 10 episodes
+        assert p["episodes"] == 4 * 2 * 10
         lo, hi = p["ci"]
         assert lo <= p["mean"] <= hi
         a = next(r for r in rec["teams"]["defender"] if r["name"] == p["a"])
         b = next(r for r in rec["teams"]["defender"] if r["name"] == p["b"])
         assert p["mean"] == pytest.approx(a["win_rate"] - b["win_rate"])
+
+
+def test_module_attr_hash_follows_the_behaviour_not_only_the_module_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A module that loads a weights file: new weights are a new hash, the same behaviour keeps it."""
+    from odg_env.eval.league import policy_hash
+    from odg_env.eval.opponents import OPPONENTS_DIR
+
+    (tmp_path / "reads_weights.py").write_text(
+        "from pathlib import Path\n"
+        "from odg_env.eval.weights import load_mlp_policy\n\n\n"
+        "def policy(config, team):\n"
+        "    return load_mlp_policy(Path(__file__).with_name('w.npz'), config, team)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    s = Scenario("3v3", "freeze")
+    weights = tmp_path / "w.npz"
+
+    def hash_with(src: str) -> str:
+        shutil.copyfile(OPPONENTS_DIR / src, weights)
+        return policy_hash("reads_weights:policy", s, "attacker")
+
+    first = hash_with("maddpg-3v3-seed0-attacker.npz")
+    assert hash_with("masked-3v3-seed0-attacker.npz") != first  # other weights, same module file
+    assert hash_with("maddpg-3v3-seed0-attacker.npz") == first
+    # the same weights in a file of other bytes (metadata, compression): the same behaviour, the same hash
+    p = load_mlp_policy(OPPONENTS_DIR / "maddpg-3v3-seed0-attacker.npz")
+    p.meta["note"] = "re-saved"
+    p.save(tmp_path / "resaved.npz")
+    assert (tmp_path / "resaved.npz").read_bytes() != (
+        OPPONENTS_DIR / "maddpg-3v3-seed0-attacker.npz"
+    ).read_bytes()
+    shutil.copyfile(tmp_path / "resaved.npz", weights)
+    assert policy_hash("reads_weights:policy", s, "attacker") == first
