@@ -150,10 +150,14 @@ class SB3TeamPolicy:
         self.n_team = rows.stop - rows.start
         self.deterministic = bool(deterministic)
         self.record: dict[str, Any] = dict(record or {})
-        expected = (config.obs_dim,)
-        if tuple(model.observation_space.shape) != expected:
+        # A shared per-agent model observes one agent's row; a joint team model (trained on the native
+        # vector env, :mod:`odg_baselines.sb3_team`) observes the team's (n_team, obs_dim) block.
+        shape = tuple(model.observation_space.shape)
+        self.joint = shape == (self.n_team, config.obs_dim)
+        if not self.joint and shape != (config.obs_dim,):
             raise ValueError(
-                f"the model observes shape {model.observation_space.shape}, the game gives {expected}"
+                f"the model observes shape {model.observation_space.shape}, the game gives "
+                f"{(config.obs_dim,)} per agent or {(self.n_team, config.obs_dim)} per team"
             )
 
     def __repr__(self) -> str:
@@ -169,7 +173,7 @@ class SB3TeamPolicy:
                 f"SB3TeamPolicy expects observations of shape (B, {self.n_team}, {self.config.obs_dim}), "
                 f"got {a.shape}"
             )
-        flat = a.reshape(-1, self.config.obs_dim)
+        flat = a if self.joint else a.reshape(-1, self.config.obs_dim)
         actions, _ = self.model.predict(flat, deterministic=self.deterministic)
         out = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
         return out.reshape(a.shape[0], self.n_team, 2)
@@ -196,31 +200,51 @@ class SB3TeamPolicy:
         write_json_atomic(record_path(out), record)
         return out
 
-    def mlp_weights(self) -> tuple[list[tuple[NDArray[np.float32], NDArray[np.float32]]], str]:
-        """The actor's layers ``[(W, b), ...]`` (``W`` of shape ``(out, in)``) and hidden activation.
+    def mlp_weights(self) -> tuple[list[tuple[NDArray[np.float32], NDArray[np.float32]]], str, str]:
+        """The deterministic actor's layers ``[(W, b), ...]`` (``W`` of shape ``(out, in)``), hidden
+        activation and output map (``"clip"`` or ``"tanh"``, :mod:`odg_env.eval.weights`).
+
+        PPO (``MlpPolicy``): the mean of the Gaussian, clipped; SAC: the mean of the squashed Gaussian,
+        ``tanh(mu(latent_pi(o)))``; TD3: the deterministic actor, whose last layer is a tanh.
 
         Raises:
             ValueError: for a model that is not SB3's plain ``MlpPolicy`` actor (a custom features
-                extractor, or activations other than tanh or ReLU).
+                extractor, gSDE, or activations other than tanh or ReLU).
         """
         import torch
         from stable_baselines3.common.torch_layers import FlattenExtractor
 
         policy = self.model.policy
-        if not isinstance(policy.pi_features_extractor, FlattenExtractor):
-            raise ValueError(f"cannot export a {type(policy.pi_features_extractor).__name__} extractor")
         names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}
-        if policy.activation_fn not in names:
-            raise ValueError(f"cannot export the activation {policy.activation_fn.__name__}")
+        if hasattr(policy, "action_net"):  # on-policy ActorCriticPolicy
+            extractor, activation = policy.pi_features_extractor, policy.activation_fn
+            modules, output = [*policy.mlp_extractor.policy_net, policy.action_net], "clip"
+        elif hasattr(policy.actor, "latent_pi"):  # SAC
+            actor = policy.actor
+            if actor.use_sde:
+                raise ValueError("cannot export a gSDE actor")
+            extractor, activation = actor.features_extractor, actor.activation_fn
+            modules, output = [*actor.latent_pi, actor.mu], "tanh"
+        else:  # TD3: mu ends with the squashing tanh
+            actor = policy.actor
+            extractor, activation = actor.features_extractor, actor.activation_fn
+            modules = list(actor.mu)
+            if not modules or not isinstance(modules[-1], torch.nn.Tanh):
+                raise ValueError("cannot export a TD3 actor without its tanh output")
+            modules, output = modules[:-1], "tanh"
+        if not isinstance(extractor, FlattenExtractor):
+            raise ValueError(f"cannot export a {type(extractor).__name__} extractor")
+        if activation not in names:
+            raise ValueError(f"cannot export the activation {activation.__name__}")
         layers = []
-        for module in [*policy.mlp_extractor.policy_net, policy.action_net]:
+        for module in modules:
             if isinstance(module, torch.nn.Linear):
                 w = module.weight.detach().cpu().numpy().astype(np.float32)
                 b = module.bias.detach().cpu().numpy().astype(np.float32)
                 layers.append((w, b))
-            elif not isinstance(module, policy.activation_fn):
+            elif not isinstance(module, activation):
                 raise ValueError(f"cannot export a {type(module).__name__} layer")
-        return layers, names[policy.activation_fn]
+        return layers, names[activation], output
 
     def save_weights(self, path: str | os.PathLike[str]) -> Path:
         """Save the deterministic actor as pickle-free ``.npz`` weights (:mod:`odg_env.eval.weights`).
@@ -231,11 +255,18 @@ class SB3TeamPolicy:
         """
         from odg_env.eval.weights import save_mlp_policy
 
-        layers, activation = self.mlp_weights()
+        layers, activation, output = self.mlp_weights()
         meta = {k: v for k, v in self.record.items() if k in ("timesteps", "seed", "opponent", "versions")}
         meta["algorithm"] = type(self.model).__name__
         return save_mlp_policy(
-            path, layers, activation=activation, team=self.team, config=self.config, meta=meta
+            path,
+            layers,
+            activation=activation,
+            team=self.team,
+            config=self.config,
+            meta=meta,
+            joint=self.joint,
+            output=output,
         )
 
 
@@ -278,24 +309,34 @@ def load_team_policy(
         raise ValueError(f"{rec_path} is not an {RECORD_FORMAT} record (format {record.get('format')!r})")
     cfg = record["config"]
     config = ODGConfig.from_kwargs(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
-    model = PPO.load(model_path, device=device)
+    from stable_baselines3 import SAC, TD3
+
+    algorithms: dict[str, Any] = {"PPO": PPO, "SAC": SAC, "TD3": TD3}
+    name = record.get("algorithm", "PPO")
+    if name not in algorithms:
+        raise ValueError(f"{rec_path}: unknown algorithm {name!r}, expected one of {sorted(algorithms)}")
+    model = algorithms[name].load(model_path, device=device)
     return SB3TeamPolicy(model, config, record["team"], deterministic=deterministic, record=record)
 
 
 class _TqdmCallback(BaseCallback):
     """A tqdm progress bar over environment steps."""
 
-    def __init__(self, total: int) -> None:
+    def __init__(self, total: int, initial: int = 0, desc: str = "ppo") -> None:
         super().__init__()
         self.total = total
+        self.initial = initial
+        self.desc = desc
         self.bar: Any = None
 
     def _on_training_start(self) -> None:
         from tqdm.auto import tqdm
 
-        # SB3 rounds the budget up to whole rollouts.
-        rollout = self.model.n_steps * self.training_env.num_envs  # type: ignore[attr-defined]
-        self.bar = tqdm(total=-(-self.total // rollout) * rollout, unit="step", desc="ppo")
+        # SB3 rounds the budget up to whole rollouts (one vec step for the off-policy learners).
+        rollout = getattr(self.model, "n_steps", 1) * self.training_env.num_envs  # type: ignore[attr-defined]
+        self.bar = tqdm(
+            total=-(-self.total // rollout) * rollout, initial=self.initial, unit="step", desc=self.desc
+        )
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)

@@ -11,7 +11,11 @@ which holds only numbers and a JSON text:
   layout), the last layer mapping to the 2 action components;
 * optionally ``"per_agent": true`` in the architecture: one MLP per agent of the team (the actors of
   MADDPG-style trainers), ``w_i`` of shape ``(n_team, out, in)`` and ``b_i`` of ``(n_team, out)``, agent
-  ``j`` of the team (in global order) using ``w_i[j]``; and ``"output": "tanh"`` (default ``"clip"``).
+  ``j`` of the team (in global order) using ``w_i[j]``; and ``"output": "tanh"`` (default ``"clip"``);
+* optionally ``"joint": true``: one MLP for the whole team (a team-level controller such as an SB3
+  model trained on the native vector env, :mod:`odg_baselines.sb3_team`), fed the team's observations
+  flattened in agent order (``n_team * obs_dim`` inputs) and giving the team's actions flattened
+  (``n_team * 2`` outputs, agent ``j``'s at ``2j, 2j + 1``).
 
 The policy computes, for every agent's observation row, ``a = g(W_K f(... f(W_0 o + b_0) ...) + b_K)``
 with ``f`` the activation and ``g`` the output map, ``clip(., -1, 1)`` or ``tanh``: the deterministic action of an SB3 ``MlpPolicy`` actor, for
@@ -74,6 +78,8 @@ class MLPPolicy:
         per_agent: One MLP per agent of the team: ``W_i`` of shape ``(n_team, out, in)``, ``b_i`` of
             ``(n_team, out)``.
         output: The output map, ``"clip"`` (to ``[-1, 1]``) or ``"tanh"``.
+        joint: One MLP of the whole team: ``W_0`` takes the ``n_team * obs_dim`` flattened team
+            observation and the last layer gives ``n_team * 2`` actions.
     """
 
     def __init__(
@@ -86,6 +92,7 @@ class MLPPolicy:
         *,
         per_agent: bool = False,
         output: str = "clip",
+        joint: bool = False,
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
@@ -98,6 +105,9 @@ class MLPPolicy:
         self.activation = activation
         self.meta: dict[str, Any] = dict(meta or {})
         self.per_agent = bool(per_agent)
+        self.joint = bool(joint)
+        if self.per_agent and self.joint:
+            raise ValueError("a policy is either per_agent or joint, not both")
         self.output = output
         layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in weights]
         if not layers:
@@ -105,7 +115,7 @@ class MLPPolicy:
         rows = team_rows(config, self.team)
         self.n_team = rows.stop - rows.start
         lead: tuple[int, ...] = (self.n_team,) if self.per_agent else ()
-        width = config.obs_dim
+        width = config.obs_dim * (self.n_team if self.joint else 1)
         for i, (w, b) in enumerate(layers):
             if (
                 w.ndim != 2 + len(lead)
@@ -124,8 +134,9 @@ class MLPPolicy:
             if not (np.isfinite(w).all() and np.isfinite(b).all()):
                 raise ValueError(f"layer {i} holds non-finite weights")
             width = w.shape[-2]
-        if width != 2:
-            raise ValueError(f"the last layer must give 2 action components, gives {width}")
+        n_out = 2 * self.n_team if self.joint else 2
+        if width != n_out:
+            raise ValueError(f"the last layer must give {n_out} action components, gives {width}")
         self.layers = layers
         # per agent: (n, in, out) weights and (n, 1, out) biases for batched matmuls over agents
         f64 = np.float64
@@ -139,7 +150,7 @@ class MLPPolicy:
 
     def __repr__(self) -> str:
         hidden = [w.shape[-2] for w, _ in self.layers[:-1]]
-        extra = ", per_agent=True" if self.per_agent else ""
+        extra = ", per_agent=True" if self.per_agent else ", joint=True" if self.joint else ""
         return (
             f"MLPPolicy(team={self.team!r}, hidden={hidden}, activation={self.activation!r}, "
             f"output={self.output!r}{extra})"
@@ -156,9 +167,9 @@ class MLPPolicy:
             )
         # In float64, rounded to float32 once at the end: BLAS picks its kernels by the batch size, and
         # their float32 roundings would make a world's actions depend on the batch it is played in.
+        if (self.per_agent or self.joint) and x.shape[1] != self.n_team:
+            raise ValueError(f"MLPPolicy expects {self.n_team} agents per world, got {x.shape[1]}")
         if self.per_agent:
-            if x.shape[1] != self.n_team:
-                raise ValueError(f"MLPPolicy expects {self.n_team} agents per world, got {x.shape[1]}")
             h = x.transpose(1, 0, 2).astype(np.float64)  # (n, B, obs_dim)
             for w, b in self._stacked[:-1]:
                 h = h @ w
@@ -167,13 +178,15 @@ class MLPPolicy:
             w, b = self._stacked[-1]
             y = (h @ w + b).transpose(1, 0, 2)
         else:
-            h = x.astype(np.float64)
+            h = (x.reshape(x.shape[0], -1) if self.joint else x).astype(np.float64)
             for w, b in self._shared[:-1]:
                 h = h @ w
                 h += b
                 h = _activate(self.activation, h)
             w, b = self._shared[-1]
             y = h @ w + b
+            if self.joint:
+                y = y.reshape(x.shape[0], self.n_team, 2)
         out = np.tanh(y) if self.output == "tanh" else np.clip(y, -1.0, 1.0)
         return np.ascontiguousarray(out, dtype=np.float32)
 
@@ -188,6 +201,7 @@ class MLPPolicy:
             meta=self.meta,
             per_agent=self.per_agent,
             output=self.output,
+            joint=self.joint,
             compress=compress,
         )
 
@@ -202,13 +216,17 @@ def save_mlp_policy(
     meta: dict[str, Any] | None = None,
     per_agent: bool = False,
     output: str = "clip",
+    joint: bool = False,
     compress: bool = False,
 ) -> Path:
     """Write MLP weights and their architecture as a pickle-free ``.npz`` (``.npz`` appended if missing).
 
-    ``per_agent`` and ``output`` are those of :class:`MLPPolicy`; ``compress`` deflates the arrays.
+    ``per_agent``, ``output`` and ``joint`` are those of :class:`MLPPolicy`; ``compress`` deflates the
+    arrays.
     """
-    policy = MLPPolicy(weights, activation, team, config, meta, per_agent=per_agent, output=output)
+    policy = MLPPolicy(
+        weights, activation, team, config, meta, per_agent=per_agent, output=output, joint=joint
+    )
     out = Path(path)
     if out.suffix != ".npz":
         out = out.with_name(out.name + ".npz")
@@ -224,6 +242,8 @@ def save_mlp_policy(
     }
     if per_agent:
         arch["per_agent"] = True
+    if joint:
+        arch["joint"] = True
     if output != "clip":
         arch["output"] = output
     arrays: dict[str, NDArray[Any]] = {"architecture": np.array(json.dumps(arch))}
@@ -302,9 +322,14 @@ def load_mlp_policy(
             file_team_ = arch.get("team")
             if file_team_ not in ("defender", "attacker"):
                 raise ValueError(f"{p}: team must be 'defender' or 'attacker', got {file_team_!r}")
+            joint = arch.get("joint", False)
+            if not isinstance(joint, bool) or (joint and per_agent):
+                raise ValueError(f"{p}: joint must be true or false, and not with per_agent, got {joint!r}")
             rows = team_rows(file_config, file_team_)
-            lead: tuple[int, ...] = (rows.stop - rows.start,) if per_agent else ()
-            widths = [file_config.obs_dim, *hidden, 2]
+            n_file_team = rows.stop - rows.start
+            lead: tuple[int, ...] = (n_file_team,) if per_agent else ()
+            k = n_file_team if joint else 1
+            widths = [file_config.obs_dim * k, *hidden, 2 * k]
             expect = {"architecture"}
             for i in range(len(widths) - 1):
                 expect |= {f"w{i}", f"b{i}"}
@@ -341,13 +366,16 @@ def load_mlp_policy(
     output = arch.get("output", "clip")
     if output not in OUTPUTS:
         raise ValueError(f"{p}: output must be one of {OUTPUTS}, got {output!r}")
-    if per_agent and (game.n_defenders, game.n_attackers) != (
+    if (per_agent or joint) and (game.n_defenders, game.n_attackers) != (
         file_config.n_defenders,
         file_config.n_attackers,
     ):
         raise ValueError(
-            f"{p} holds one MLP per agent of a {file_config.n_defenders}v{file_config.n_attackers} game; "
+            f"{p} holds {'a team MLP' if joint else 'one MLP per agent'} of a "
+            f"{file_config.n_defenders}v{file_config.n_attackers} game; "
             f"this game is {game.n_defenders}v{game.n_attackers}"
         )
     meta = arch.get("meta") if isinstance(arch.get("meta"), dict) else {}
-    return MLPPolicy(layers, activation, file_team, game, meta, per_agent=per_agent, output=output)
+    return MLPPolicy(
+        layers, activation, file_team, game, meta, per_agent=per_agent, output=output, joint=joint
+    )
