@@ -5,8 +5,10 @@ defender policy the scripted attackers, each over ``episodes`` episodes of
 :func:`odg_env.eval.runner.evaluate` (the same seed for all, so every row sees the same starts); the
 scripted-vs-scripted game on the same episodes is the reference row. With ``--fa-maddpg RUN_DIR`` the
 trained teams also play the FA-MADDPG run's opposite team head to head (and the FA-MADDPG teams play
-the scripted anchors, for comparison). Several policies of one team (one per training seed) are
-summarised as the mean over seeds with a 95% bootstrap interval over seeds.
+the scripted anchors, for comparison). Each rate is ``[mean, low, high]`` with a 95% bootstrap interval
+over episodes; ``wilson`` holds the 95% Wilson intervals of both rates and ``outcomes`` the counts.
+Several policies of one team (one per training seed) are summarised as the mean over seeds with a 95%
+bootstrap interval over seeds.
 
     python -m odg_baselines.compare --preset 3v3 --attackers runs/att_s*/attacker.npz \\
         --defenders runs/def_s*/defender.npz --fa-maddpg results/runs/3v3/fa_maddpg/seed0 --out table.json
@@ -25,6 +27,7 @@ from odg_env._argparse import OneLineParser, fail, int_range
 from odg_env.config import PRESETS, ODGConfig
 from odg_env.eval.policy import PolicySpec
 from odg_env.eval.runner import evaluate
+from odg_env.eval.stats import wilson_interval
 from odg_env.io import write_json_atomic
 
 
@@ -33,7 +36,16 @@ def _rate(
 ) -> dict[str, Any]:
     res = evaluate(defenders, attackers, env, episodes=episodes, seed=seed)
     a, d = res.attackers_win_rate, res.defenders_win_rate
-    return {"attackers_win": [a.mean, a.low, a.high], "defenders_win": [d.mean, d.low, d.high]}
+    wilson = {
+        k: list(wilson_interval(int(res.outcomes[k]), res.episodes))
+        for k in ("attackers_win", "defenders_win")
+    }
+    return {
+        "attackers_win": [a.mean, a.low, a.high],
+        "defenders_win": [d.mean, d.low, d.high],
+        "wilson": wilson,
+        "outcomes": dict(res.outcomes),
+    }
 
 
 def _over_seeds(rows: list[dict[str, Any]], key: str) -> list[float]:

@@ -292,7 +292,12 @@ def test_compare_plays_the_shipped_policies_against_the_anchors_on_the_same_epis
     assert runs[0]["vs_scripted"] == runs[1]["vs_scripted"]  # the same policy on the same episodes
     mean, low, high = table["attackers"]["mean_over_seeds"]["win_vs_scripted"]
     assert mean == runs[0]["vs_scripted"]["attackers_win"][0] and low == high == mean
-    assert set(table["defenders"]["runs"][0]["vs_scripted"]) == {"attackers_win", "defenders_win"}
+    row = table["defenders"]["runs"][0]["vs_scripted"]
+    assert set(row) == {"attackers_win", "defenders_win", "wilson", "outcomes"}
+    k = row["outcomes"]["defenders_win"]
+    assert row["defenders_win"][0] == k / 40
+    low, high = row["wilson"]["defenders_win"]
+    assert low <= k / 40 <= high and 0 < high - low < 0.5
     with pytest.raises(ValueError, match="no policy weights"):
         compare("3v3", [str(tmp_path / "missing.npz")], episodes=1)
 
