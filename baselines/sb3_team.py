@@ -383,6 +383,7 @@ class _Run:
             "wall_s": round(self.elapsed(), 3),
         }
         self.log.write(rec)
+        self.log.flush()  # readable while the run goes on
         if logger is not None:
             for k in ("attackers_win", "defenders_win", "team_return"):
                 if math.isfinite(rec[k]):
