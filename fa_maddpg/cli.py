@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from fa_maddpg.common.run_dir import RunDir, RunFolderError, grid_key
-from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
+from fa_maddpg.config import ALGORITHMS, CONTINUE_CONTACTS, SIM_BACKENDS, TrainConfig
 from odg_env._argparse import OneLineParser, int_range
 from odg_env._extras import MissingExtraError
 from odg_env.config import PRESETS
@@ -100,6 +100,13 @@ def _add_config_flags(p: argparse.ArgumentParser) -> None:
             )
         elif f.name == "algorithm":
             p.add_argument(flag, choices=ALGORITHMS, default=None, help=f"default {default}")
+        elif f.name == "continue_contact":
+            p.add_argument(
+                flag,
+                choices=CONTINUE_CONTACTS,
+                default=None,
+                help="MADDPG's continue mode: touching opponents pass through or bounce (default pass)",
+            )
         elif f.name == "sim_backend":
             p.add_argument(
                 flag,

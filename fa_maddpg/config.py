@@ -19,6 +19,9 @@ from odg_env import PRESETS, ODGConfig
 Algorithm = Literal["fa_maddpg", "maddpg", "masked"]
 ALGORITHMS: tuple[str, ...] = ("fa_maddpg", "maddpg", "masked")
 
+ContinueContact = Literal["pass", "bounce"]
+CONTINUE_CONTACTS: tuple[str, ...] = ("pass", "bounce")
+
 SimBackend = Literal["auto", "numpy", "torch"]
 SIM_BACKENDS: tuple[str, ...] = ("auto", "numpy", "torch")
 
@@ -81,6 +84,12 @@ class TrainConfig:
         strict_crash_transition: FA-MADDPG only. ``False`` (default) keeps the transition in which
             the first crash of an episode happens, with every agent marked done; ``True`` drops it
             (the strict reading of "only the data before the crash").
+        continue_contact: MADDPG only (its ``"continue"`` training mode, where nobody crashes): ``"pass"``
+            (default) lets opponents that touch pass through each other, as in ``"freeze"`` mode, where
+            they would crash (one physics for both modes); ``"bounce"`` makes every pair of touching
+            agents push each other apart with the MPE soft contact force (``crash_pairs`` emptied for
+            training; the collision rewards are unchanged). The execution evaluation is never affected.
+            The paper does not say which its baseline had.
         num_envs: Parallel training worlds of :class:`odg_env.BatchedODG`. ``1`` is the paper's
             protocol; more is a documented deviation (same number of episodes and updates per env
             step, but episodes run concurrently).
@@ -121,6 +130,7 @@ class TrainConfig:
     actor_reg: float = 0.0
     noise_sigma: float = 0.1
     strict_crash_transition: bool = False
+    continue_contact: ContinueContact = "pass"
     num_envs: int = 1
     eval_steps: int = 50_000
     checkpoint_every: int = 1000
@@ -162,6 +172,15 @@ class TrainConfig:
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         if not isinstance(self.device, str) or not re.fullmatch(r"cpu|mps|cuda(:\d+)?", self.device):
             raise ValueError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'mps', got {self.device!r}")
+        if self.continue_contact not in CONTINUE_CONTACTS:
+            raise ValueError(
+                f"continue_contact must be one of {CONTINUE_CONTACTS}, got {self.continue_contact!r}"
+            )
+        if self.continue_contact == "bounce" and self.train_crash_mode != "continue":
+            raise ValueError(
+                f"continue_contact='bounce' applies to the 'continue' training mode (algorithm 'maddpg'), "
+                f"not to algorithm {self.algorithm!r}"
+            )
         if self.sim_backend not in SIM_BACKENDS:
             raise ValueError(f"sim_backend must be one of {SIM_BACKENDS}, got {self.sim_backend!r}")
         if not isinstance(self.out_dir, str) or not self.out_dir:
@@ -173,10 +192,15 @@ class TrainConfig:
         return TRAIN_CRASH_MODE[self.algorithm]
 
     def env_config(self, crash_mode: str | None = None) -> ODGConfig:
-        """The game config of this run (``crash_mode`` defaults to the training crash mode)."""
-        return ODGConfig.from_kwargs(
-            preset=self.scenario, crash_mode=crash_mode or self.train_crash_mode, **self.env
-        )
+        """The game config of this run (``crash_mode`` defaults to the training crash mode).
+
+        In ``"continue"`` mode with ``continue_contact="bounce"`` no pair crashes, so every pair pushes.
+        """
+        mode = crash_mode or self.train_crash_mode
+        env = dict(self.env)
+        if mode == "continue" and self.continue_contact == "bounce":
+            env["crash_pairs"] = ()
+        return ODGConfig.from_kwargs(preset=self.scenario, crash_mode=mode, **env)
 
     @property
     def loop_backend(self) -> str:

@@ -54,7 +54,7 @@ from fa_maddpg.buffer import DeviceReplayBuffer, ReplayBuffer, insert_step
 from fa_maddpg.common import checkpoint as ckpt
 from fa_maddpg.common.episodes import EpisodeStats
 from fa_maddpg.common.faults import fault_point
-from fa_maddpg.common.logs import EpisodeLog
+from fa_maddpg.common.logs import EpisodeLog, read_log, stored_share
 from fa_maddpg.common.run_dir import RunDir
 from fa_maddpg.common.seeding import noise_seed, seeds
 from fa_maddpg.config import TrainConfig
@@ -316,6 +316,7 @@ def _train(
         "update_time_s": t_update,
         "final_reward_100": float(np.mean(recent)) if recent else math.nan,
         "buffer_size": len(buffer),
+        **stored_share(read_log(run.log)),
     }
     try:
         save(complete=episode >= config.episodes, summary=summary)

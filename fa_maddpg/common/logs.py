@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -117,6 +118,20 @@ def read_log(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
         except UnicodeDecodeError as err:
             raise RunFolderError(f"{p}: not UTF-8 text ({err})") from None
     return [_parse(line, p, i) for i, line in enumerate(lines, 1) if line.strip()]
+
+
+def stored_share(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The replay data of a run from its episode log: transitions stored and their share of all steps.
+
+    Returns ``{"stored": <transitions stored>, "stored_fraction": <stored / environment steps>}`` over the
+    logged episodes (``stored_fraction`` is NaN for a log without steps); ``stored`` is ``None`` and the
+    fraction NaN when the log predates the ``stored`` field.
+    """
+    if any("stored" not in r for r in records):
+        return {"stored": None, "stored_fraction": math.nan}
+    stored = sum(int(r["stored"]) for r in records)
+    steps = sum(int(r["length"]) for r in records)
+    return {"stored": stored, "stored_fraction": stored / steps if steps else math.nan}
 
 
 def has_log(d: str | os.PathLike[str]) -> bool:
