@@ -206,8 +206,15 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     for key in overrides:
         if key in fixed:
             raise _fail(f"--set {key}=...: {key} is set by reproduce's own flags")
-    try:
-        TrainConfig(episodes=args.episodes, eval_steps=args.eval_steps, num_envs=args.num_envs, **overrides)
+    try:  # every algorithm of the grid must accept the overrides
+        for alg in args.algorithms:
+            TrainConfig(
+                algorithm=alg,
+                episodes=args.episodes,
+                eval_steps=args.eval_steps,
+                num_envs=args.num_envs,
+                **overrides,
+            )
     except (TypeError, ValueError) as err:
         raise _fail(f"--set: {err}") from None
     _check_out_dir(args.out, "--out")

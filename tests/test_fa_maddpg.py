@@ -95,6 +95,35 @@ def test_config_defaults_are_the_papers_and_round_trip():
         TrainConfig.from_dict({**c.to_dict(), "bogus": 1})
 
 
+def _opponents_after_contact(cfg: ODGConfig) -> tuple[bool, np.ndarray]:
+    """Put a defender and an attacker in contact, step once: (intercepted, their velocities)."""
+    sim = BatchedODG(cfg, 1)
+    sim.reset(seed=0)
+    sim.pos[0] = [[0.3, 0.0], [0.38, 0.0]]
+    sim.vel[0] = 0.0
+    out = sim.step(np.zeros((1, 2, 2)))
+    return bool(out.events.intercepted[0, 1]), np.array(sim.vel[0])
+
+
+def test_continue_contact_bounce_pushes_opponents_apart_in_training_only():
+    kw = {"algorithm": "maddpg", "scenario": "3v3"}
+    one_v_one = {"n_defenders": 1, "n_attackers": 1}
+    for contact, pushed in (("pass", False), ("bounce", True)):
+        c = TrainConfig(continue_contact=contact, **kw)  # type: ignore[arg-type]
+        train_cfg = c.env_config().replace(**one_v_one)
+        hit, vel = _opponents_after_contact(train_cfg)
+        assert (vel[0, 0] < -1e-6 and vel[1, 0] > 1e-6) == pushed
+        # passing through, they overlap after the step and score the collision; bounced apart, they don't
+        assert hit != pushed
+        # the execution game (freeze) is the default one: the opponents crash there
+        assert c.env_config("freeze") == TrainConfig(**kw).env_config("freeze")
+        assert c.env_config("freeze").crash_pairs == ("defender-attacker",)
+    with pytest.raises(ValueError, match="continue_contact"):
+        TrainConfig(continue_contact="bounce")  # FA-MADDPG trains in freeze mode
+    with pytest.raises(ValueError, match="continue_contact"):
+        TrainConfig(algorithm="maddpg", continue_contact="elastic")  # type: ignore[arg-type]
+
+
 # ---------------------------------------------------------------- networks
 def test_stacked_mlp_equals_per_agent_linear_networks():
     m = StackedMLP(3, 5, 2, 8, 2, torch.Generator().manual_seed(1))

@@ -339,6 +339,7 @@ def test_plot_refuses_a_config_name_that_would_leave_the_folder(tmp_path: Path, 
         ["reproduce", "--set", "bogus=1", "--out", "{tmp}/r"],
         ["reproduce", "--set", "lr_actor=-1", "--out", "{tmp}/r"],
         ["reproduce", "--set", "out_dir=/x", "--out", "{tmp}/r"],
+        ["reproduce", "--set", "continue_contact=bounce", "--out", "{tmp}/r"],  # FA-MADDPG: freeze mode
         ["reproduce", "--out", "{tmp}/file"],
         ["train", "--out-dir", "{tmp}/file/run", "--episodes", "1"],
         ["train", "--out-dir", "{tmp}/file", "--episodes", "1"],

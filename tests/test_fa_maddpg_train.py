@@ -59,6 +59,10 @@ def test_training_writes_a_complete_run(tmp_path, algorithm):
     log = read_log(cfg)
     assert [r["episode"] for r in log] == list(range(1, 13))
     assert sum(r["length"] for r in log) == summary["env_steps"]
+    # the summary's replay share: the transitions in the buffer (no wrap here) over the environment steps
+    assert summary["stored"] == summary["buffer_size"]
+    assert summary["stored_fraction"] == pytest.approx(summary["buffer_size"] / summary["env_steps"])
+    assert (summary["stored_fraction"] < 1.0) == (algorithm == "fa_maddpg")
     if algorithm == "fa_maddpg":  # stored up to and including the first crash
         assert all(r["stored"] < r["length"] for r in log if r["crashes"]) and any(r["crashes"] for r in log)
         assert all(r["stored"] == r["length"] for r in log if not r["crashes"])
