@@ -233,6 +233,7 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         command=command,
         backend=args.backend,
         ray_address=args.ray_address,
+        skill_episodes=args.skill_episodes,
         **overrides,
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
@@ -304,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--eval-steps", type=int_range(1), default=50_000)
     r.add_argument("--num-envs", type=int_range(1), default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")
+    r.add_argument("--skill-episodes", type=int_range(0), default=0,
+                   help="episodes of each run's teams against the scripted anchors (skill.json); 0: none")  # fmt: skip
     r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a TrainConfig field for every run, e.g. strict_crash_transition=true")  # fmt: skip
 

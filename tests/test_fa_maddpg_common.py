@@ -223,3 +223,46 @@ def test_reproduce_a_tiny_grid_and_its_report(tmp_path):
     assert reproduce(out=tmp_path / "res", scenarios=["3v3"], algorithms=["fa_maddpg", "maddpg"], seeds=[0],
                      episodes=3, workers=1, eval_steps=60, report=None, learning_starts=20, batch_size=8,
                      hidden=8, env={"max_cycles": 10})["trained"] == 0  # fmt: skip
+
+
+def test_report_sections_of_the_reproduction(tmp_path):
+    """Skill matches, per-seed and budget tables, and the sensitivity and converged grids of the report."""
+    from fa_maddpg.common.evaluation import SKILL
+    from fa_maddpg.reproduce import reproduce, write_report
+    from odg_env.eval.stats import wilson_interval
+
+    out = tmp_path / "res"
+    tiny = dict(scenarios=["3v3"], episodes=2, workers=1, eval_steps=60, learning_starts=20, batch_size=8,
+                hidden=8, backend="serial", report=None)  # fmt: skip
+    reproduce(out=out, algorithms=["fa_maddpg", "maddpg"], seeds=[0, 1], skill_episodes=30, **tiny)
+    reproduce(out=out / "sensitivity" / "bounce", algorithms=["maddpg"], seeds=[0], continue_contact="bounce",
+              **tiny)  # fmt: skip
+    reproduce(out=out / "converged", algorithms=["fa_maddpg"], seeds=[0], update_every=20, **tiny)
+    skill = json.loads((grid_run_dir(out, "3v3", "maddpg", 1) / SKILL).read_text())
+    for match in ("defenders", "attackers", "scripted"):
+        assert sum(skill[match].values()) == 30  # every episode ends in one of the three outcomes
+    assert not (grid_run_dir(out / "converged", "3v3", "fa_maddpg", 0) / SKILL).exists()  # not asked for
+    text = write_report(out, tmp_path / "REPORT.md")
+    # skill: pooled over both seeds, with the Wilson interval of the pooled count
+    sk = [json.loads((grid_run_dir(out, "3v3", "maddpg", k) / SKILL).read_text()) for k in (0, 1)]
+    held = 60 - sum(s["defenders"]["attackers_win"] for s in sk)
+    lo, hi = wilson_interval(held, 60)
+    row = next(line for line in text.splitlines() if line.startswith("| 3v3 | MADDPG | 0, 1 | 60 |"))
+    assert f"{100 * held / 60:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]" in row
+    assert "| 3v3 | scripted anchors |" in text
+    # per seed: both seeds' completion rates, as evaluated
+    evs = [json.loads((grid_run_dir(out, "3v3", "fa_maddpg", k) / "eval.json").read_text()) for k in (0, 1)]
+    per_seed = next(line for line in text.splitlines() if line.startswith("| 3v3 | FA-MADDPG | ") and
+                    line.count("|") == 5)  # fmt: skip
+    assert all(f"{100 * e['completion_rate']:.1f}" in per_seed for e in evs)
+    # budget: the summaries' updates; the stored share is logged for every new run
+    ups = [json.loads((grid_run_dir(out, "3v3", "maddpg", k) / "summary.json").read_text())["updates"]
+           for k in (0, 1)]  # fmt: skip
+    assert f"| 3v3 | MADDPG | 2 | {np.mean(ups):,.0f} ({min(ups):,} to {max(ups):,}) |" in text
+    assert "| 3v3 | MADDPG | 2 | " in text and "100.0% (100.0 to 100.0%, 2)" in text
+    # the sensitivity grid: MADDPG bounced there, FA-MADDPG from the main grid, on the grid's seed 0
+    assert '| 3v3 | `bounce`: MADDPG: `continue_contact="bounce"` | 1 |' in text
+    assert "| 3v3 | defaults (main grid) | 1 |" in text
+    # the converged grid against the main runs of its seed, and its curves
+    assert "| 3v3 | FA-MADDPG, `update_every=20` | 1 |" in text
+    assert (out / "converged" / "fig_budget_curves.png").stat().st_size > 0

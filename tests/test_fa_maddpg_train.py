@@ -15,7 +15,7 @@ from fa_maddpg.common.evaluation import evaluate, mean_ci
 from fa_maddpg.common.run_dir import BUFFER
 from fa_maddpg.common.seeding import seeds
 from fa_maddpg.config import TrainConfig
-from fa_maddpg.maddpg import MADDPG
+from fa_maddpg.maddpg import MADDPG, TensorBatch, update
 from fa_maddpg.policy import ActorPolicy, export_policy, load_policy
 from fa_maddpg.train import make_learner, train
 from fa_maddpg.trainer import evaluate_run
@@ -142,6 +142,15 @@ def test_fa_training_buffer_holds_no_post_crash_data(tmp_path):
     sentinel_next = (buf["next_obs"] == -99.0).any(axis=(1, 2))
     assert sentinel_next.any()  # crash transitions are kept by default ...
     assert buf["done"][sentinel_next].all()  # ... and do not bootstrap
+    # so the sentinel never enters learning: an update on the buffer is the same whatever value it has
+    fields = ("obs", "act", "rew", "next_obs", "done", "alive", "next_alive")
+    moved = {**buf, "next_obs": np.where(buf["next_obs"] == -99.0, np.float32(7.0), buf["next_obs"])}
+    after = []
+    for arrays in (buf, moved):
+        m = learner_of(cfg)
+        update(m, TensorBatch.from_numpy(tuple(arrays[f] for f in fields)), 0.95, 0.01, 0.5, 0.0, False)
+        after.append(params(m))
+    assert all(torch.equal(a, b) for a, b in zip(*after, strict=True))
 
 
 def test_strict_fa_training_drops_crash_transitions(tmp_path):

@@ -164,3 +164,73 @@ def mean_ci(
         return x[0], math.nan, math.nan
     lo, hi = stats.bootstrap_ci(x, reps=reps, confidence=level, seed=seed)
     return float(np.mean(x)), lo, hi
+
+
+#: A run's skill file: its teams against the scripted anchors (:func:`scripted_skill`).
+SKILL = "skill.json"
+
+
+def scripted_skill(
+    run_dir: str | os.PathLike[str], episodes: int = 1000, write: bool = True
+) -> dict[str, Any]:
+    """A run's defenders against the scripted attackers and its attackers against the scripted defenders.
+
+    Each match plays the league's episodes ``0 .. episodes - 1`` of the run's scenario in ``"freeze"``
+    mode (:func:`odg_env.eval.benchmark.play_match` on the default :class:`LeagueDefinition`'s seed tree),
+    so every run, and the scripted-against-scripted reference match, meets the same worlds. The run's
+    actors are read from its ``policy.npz`` (or a single-file checkpoint) by
+    :func:`odg_env.eval.policy.resolve_policy`.
+
+    Args:
+        run_dir: A finished run folder (``config.json`` and ``policy.npz``).
+        episodes: Episodes per match.
+        write: Write ``skill.json`` (atomically) into the run folder.
+
+    Returns:
+        ``{"episodes", "scenario", "train_seed", "algorithm", "defenders", "attackers", "scripted"}``:
+        the last three are outcome counts ``{"attackers_win", "defenders_win", "timeout"}`` of the run's
+        defenders v scripted attackers, the scripted defenders v the run's attackers, and scripted v
+        scripted.
+
+    Raises:
+        ValueError: for ``episodes < 1`` or a run trained on another game than the scenario's default
+            (the league's scenarios are the presets' default games).
+    """
+    import json
+
+    from fa_maddpg.common.run_dir import CONFIG
+    from odg_env.eval.benchmark import LeagueDefinition, Scenario, play_match
+    from odg_env.eval.policy import resolve_policy
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
+    cfg = json.loads((Path(run_dir) / CONFIG).read_text(encoding="utf-8"))
+    if cfg.get("env"):
+        raise ValueError(
+            f"{run_dir}: trained on a modified game (env={cfg['env']!r}); the skill matches use the "
+            "scenario's default game"
+        )
+    scenario = Scenario(cfg["scenario"], "freeze")
+    game = scenario.config()
+    definition = LeagueDefinition(episodes=episodes)
+
+    def counts(defenders: Any, attackers: Any) -> dict[str, int]:
+        res = play_match(defenders, attackers, definition, scenario, names=("defenders", "attackers"))
+        return {OUTCOMES[c]: int((res.outcome == c).sum()) for c in (1, 2, 3)}
+
+    run_d = resolve_policy(str(run_dir), game, "defender", who="run")
+    run_a = resolve_policy(str(run_dir), game, "attacker", who="run")
+    result = {
+        "episodes": episodes,
+        "scenario": cfg["scenario"],
+        "algorithm": cfg["algorithm"],
+        "train_seed": cfg["seed"],
+        "defenders": counts(run_d, resolve_policy("scripted", game, "attacker")),
+        "attackers": counts(resolve_policy("scripted", game, "defender"), run_a),
+        "scripted": counts(
+            resolve_policy("scripted", game, "defender"), resolve_policy("scripted", game, "attacker")
+        ),
+    }
+    if write:
+        atomic_write_json(Path(run_dir) / SKILL, result)
+    return result

@@ -139,10 +139,12 @@ def pack_results(out: str | os.PathLike[str], trainer: Trainer[Any]) -> int:
 
 
 def collect(out: str | os.PathLike[str]) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """``scenario -> algorithm -> [eval.json of each finished seed]`` (with ``train_summary`` when present)."""
+    """``scenario -> algorithm -> [eval.json of each finished seed]``, with ``run_dir`` added (and
+    ``train_summary``, the run's ``summary.json``, when present)."""
     res: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for p in sorted((Path(out) / "runs").glob("*/*/seed*/eval.json")):
         ev = json.loads(p.read_text(encoding="utf-8"))
+        ev["run_dir"] = str(p.parent)
         summ = p.parent / "summary.json"
         if summ.exists():
             ev["train_summary"] = json.loads(summ.read_text(encoding="utf-8"))

@@ -115,6 +115,49 @@ def plot_training_curves(
     _save(fig, path)
 
 
+def plot_budget_curves(
+    roots: dict[str, str | os.PathLike[str]],
+    path: str | os.PathLike[str],
+    scenario: str = "3v3",
+    window: int = 200,
+) -> None:
+    """Training reward of the same algorithms under several budgets: one panel per algorithm.
+
+    Args:
+        roots: Label -> runs root (``<scenario>/<algorithm>/seed<k>`` folders), e.g. the paper's budget
+            and a longer one; each is drawn as its mean over seeds with a min-max band.
+        path: The PNG file.
+        scenario: The scenario drawn.
+        window: Moving-average window in episodes.
+    """
+    found = {label: find_runs(root) for label, root in roots.items()}
+    algs = [a for a in LABELS if any((scenario, a) in runs for runs in found.values())]
+    fig, axes = _grid(algs)
+    styles = ["-", "--", ":", "-."]
+    for ax, alg in zip(axes, algs, strict=True):
+        for k, (label, runs) in enumerate(found.items()):
+            curves = [
+                moving_average(np.array([r["reward"] for r in read_log(d / "log.jsonl")]), window)
+                for d in runs.get((scenario, alg), [])
+                if has_log(d)
+            ]
+            curves = [c for c in curves if len(c)]
+            if not curves:
+                continue
+            m = min(len(c) for c in curves)
+            stack = np.stack([c[:m] for c in curves])
+            x = np.arange(1, m + 1)
+            ax.plot(x, stack.mean(0), styles[k % len(styles)], color=COLORS.get(alg),
+                    label=f"{label} ({len(curves)} seeds)")  # fmt: skip
+            ax.fill_between(x, stack.min(0), stack.max(0), color=COLORS.get(alg), alpha=0.12, linewidth=0)
+        ax.set_title(f"{scenario} {LABELS.get(alg, alg)}: training reward (moving average {window})")
+        ax.set_xlabel("episode")
+        ax.set_ylabel("average reward of all agents")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    _save(fig, path)
+
+
 def _eval(d: Path) -> dict[str, Any] | None:
     p = d / "eval.json"
     if not p.exists():
