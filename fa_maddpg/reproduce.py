@@ -190,7 +190,8 @@ def write_report(
 ) -> str:
     """Write ``REPRODUCTION.md`` (and ``<out>/summary.json``) from the finished runs; returns the text.
 
-    ``<out>/notes.md``, if present, is included verbatim as the discussion section.
+    ``<out>/notes.md``, if present, is included verbatim as the discussion section, and
+    ``<out>/commands.md`` in place of ``command`` (the record of every command behind the results).
     """
     table = summarize(out)
     atomic_write_json(Path(out) / "summary.json", table)
@@ -201,7 +202,10 @@ def write_report(
     L.append(
         f"Status: **{status}**, {n_runs} finished runs" + (f" of {expected_runs}." if expected_runs else ".")
     )
-    if command:
+    commands = Path(out) / "commands.md"
+    if commands.exists():  # the hand-kept record of every command that wrote these results
+        L += ["", commands.read_text(encoding="utf-8").rstrip()]
+    elif command:
         L += ["", "Command:", "", "```", command, "```"]
     if wall_s is not None:
         L += ["", f"Wall time of the command that produced these results: {wall_s / 60:.1f} min."]
@@ -255,7 +259,7 @@ def write_report(
         "summed over the episode log's `stored` field; runs trained before the field existed have "
         "neither and are not counted). MADDPG and the masked variant store every transition.",
         "",
-        *_budget_lines(res),
+        *_budget_lines(res, _side_grids(out)),
     ]
     L += [
         "",
@@ -466,15 +470,16 @@ def _stored(ev: dict[str, Any]) -> float:
     return float(stored_share(read_log(log))["stored_fraction"])
 
 
-def _budget_lines(res: dict[str, Any]) -> list[str]:
-    """Gradient updates, environment steps and the stored fraction per cell."""
+def _budget_lines(res: dict[str, Any], grids: Sequence[tuple[str, dict[str, Any]]] = ()) -> list[str]:
+    """Gradient updates, environment steps and the stored fraction per cell (then per cell of ``grids``)."""
     L = [
-        "| scenario | algorithm | seeds | gradient updates: mean (range) | environment steps: mean | "
+        "| scenario | runs | seeds | gradient updates: mean (range) | environment steps: mean | "
         "stored fraction: mean (range, seeds logged) |",
         "|---|---|---|---|---|---|",
     ]
-    for sc, alg in _cells(res):
-        evs = res[sc][alg]
+    cells = [(LABELS[alg], sc, res[sc][alg]) for sc, alg in _cells(res)]
+    cells += [(f"{LABELS[alg]}, `{name}`", sc, r[sc][alg]) for name, r in grids for sc, alg in _cells(r)]
+    for label, sc, evs in cells:
         ups = [float(e["train_summary"]["updates"]) for e in evs if "train_summary" in e]
         steps = [float(e["train_summary"]["env_steps"]) for e in evs if "train_summary" in e]
         fr = [f for f in (_stored(e) for e in evs) if f == f]
@@ -484,10 +489,17 @@ def _budget_lines(res: dict[str, Any]) -> list[str]:
             else "n/a"
         )
         L.append(
-            f"| {sc} | {LABELS[alg]} | {len(evs)} | {np.mean(ups):,.0f} ({_range(ups)}) | "
+            f"| {sc} | {label} | {len(evs)} | {np.mean(ups):,.0f} ({_range(ups)}) | "
             f"{np.mean(steps):,.0f} | {frac} |"
         )
     return L
+
+
+def _side_grids(out: str | os.PathLike[str]) -> list[tuple[str, dict[str, Any]]]:
+    """``(name, collect(grid))`` of the ablation, sensitivity and converged grids under ``out``."""
+    root = Path(out)
+    dirs = [*sorted(root.glob("ablation_*")), *sorted(root.glob("sensitivity/*")), root / "converged"]
+    return [(str(d.relative_to(root)), collect(d)) for d in dirs if (d / "runs").is_dir() and collect(d)]
 
 
 def _per_seed_lines(res: dict[str, Any]) -> list[str]:
