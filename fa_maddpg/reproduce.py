@@ -309,8 +309,9 @@ def write_report(
         *(["## Ablations", "", *_ablation_lines(out)] if _ablation_lines(out) else []),
         *_section(
             "Sensitivity to the constants the paper does not give",
-            "Grids under `" + rel + "/sensitivity/<name>` (3 seeds each, the paper's 8,000 episodes), "
-            "each changing one constant against the defaults of the main grid.",
+            "Grids under `" + rel + "/sensitivity/<name>` (the paper's 8,000 episodes, the seeds listed), "
+            "each changing one constant against the defaults of the main grid. With fewer than 3 seeds no "
+            "difference is bold: the interval is then the range of the paired differences.",
             _sensitivity_lines(out),
         ),
         *_section(
@@ -573,7 +574,7 @@ def _pair_cell(a: Sequence[float], b: Sequence[float], scale: float, digits: int
     d = [scale * (x - y) for x, y in zip(a, b, strict=True)]
     m, lo, hi = mean_ci(d)
     text = _fmt(m, lo, hi, digits)
-    if lo == lo and (lo > 0 or hi < 0):
+    if len(d) >= 3 and lo == lo and (lo > 0 or hi < 0):  # (with 2 seeds the interval is their range)
         text = f"**{text}**"
     return f"{scale * np.mean(a):.{digits}f} / {scale * np.mean(b):.{digits}f} ({text})"
 
