@@ -235,9 +235,15 @@ def test_report_sections_of_the_reproduction(tmp_path):
     tiny = dict(scenarios=["3v3"], episodes=2, workers=1, eval_steps=60, learning_starts=20, batch_size=8,
                 hidden=8, backend="serial", report=None)  # fmt: skip
     reproduce(out=out, algorithms=["fa_maddpg", "maddpg"], seeds=[0, 1], skill_episodes=30, **tiny)
-    reproduce(out=out / "sensitivity" / "bounce", algorithms=["maddpg"], seeds=[0], continue_contact="bounce",
-              **tiny)  # fmt: skip
-    reproduce(out=out / "converged", algorithms=["fa_maddpg"], seeds=[0], update_every=20, **tiny)
+    from fa_maddpg.config import TrainConfig
+    from fa_maddpg.trainer import TRAINER as FA_TRAINER
+
+    side = {"bounce": ("sensitivity/bounce", "maddpg", {"continue_contact": "bounce"}),
+            "converged": ("converged", "fa_maddpg", {"update_every": 20})}  # fmt: skip
+    for folder, alg, change in side.values():  # the side grids through the same runner, without figures
+        cfg = TrainConfig(algorithm=alg, episodes=2, eval_steps=60, learning_starts=20, batch_size=8, hidden=8,
+                          progress=False, out_dir=str(grid_run_dir(out / folder, "3v3", alg, 0)), **change)  # fmt: skip
+        run_grid(FA_TRAINER, [cfg.to_dict()], 1, backend="serial")
     skill = json.loads((grid_run_dir(out, "3v3", "maddpg", 1) / SKILL).read_text())
     for match in ("defenders", "attackers", "scripted"):
         assert sum(skill[match].values()) == 30  # every episode ends in one of the three outcomes
