@@ -13,6 +13,11 @@ skipped, and an interrupted run resumes from its last checkpoint (on any backend
 by running the same command again. Runs are scheduled seed by seed, so that a partial experiment covers
 every scenario and algorithm.
 
+Beside the paper's tables the report holds the reward per step and episode length, the gradient updates
+and stored fraction per cell, the results of every seed, each run's skill against the scripted anchors
+(``skill.json``, from ``skill_episodes``), and the grids under ``<out>/ablation_*``,
+``<out>/sensitivity/<name>`` and ``<out>/converged`` against the main runs, paired by seed.
+
 The grid runner, the packing and the aggregation over seeds are the shared machinery of
 :mod:`fa_maddpg.common.grid`; this module holds what is the paper's: its Table 3, the grid of its
 experiment and the report that compares the two.
