@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from fa_maddpg.common.run_dir import RunDir, RunFolderError, grid_key
-from fa_maddpg.config import ALGORITHMS, SIM_BACKENDS, TrainConfig
+from fa_maddpg.config import ALGORITHMS, CONTINUE_CONTACTS, SIM_BACKENDS, TrainConfig
 from odg_env._argparse import OneLineParser, int_range
 from odg_env._extras import MissingExtraError
 from odg_env.config import PRESETS
@@ -100,6 +100,13 @@ def _add_config_flags(p: argparse.ArgumentParser) -> None:
             )
         elif f.name == "algorithm":
             p.add_argument(flag, choices=ALGORITHMS, default=None, help=f"default {default}")
+        elif f.name == "continue_contact":
+            p.add_argument(
+                flag,
+                choices=CONTINUE_CONTACTS,
+                default=None,
+                help="MADDPG's continue mode: touching opponents pass through or bounce (default pass)",
+            )
         elif f.name == "sim_backend":
             p.add_argument(
                 flag,
@@ -199,8 +206,15 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     for key in overrides:
         if key in fixed:
             raise _fail(f"--set {key}=...: {key} is set by reproduce's own flags")
-    try:
-        TrainConfig(episodes=args.episodes, eval_steps=args.eval_steps, num_envs=args.num_envs, **overrides)
+    try:  # every algorithm of the grid must accept the overrides
+        for alg in args.algorithms:
+            TrainConfig(
+                algorithm=alg,
+                episodes=args.episodes,
+                eval_steps=args.eval_steps,
+                num_envs=args.num_envs,
+                **overrides,
+            )
     except (TypeError, ValueError) as err:
         raise _fail(f"--set: {err}") from None
     _check_out_dir(args.out, "--out")
@@ -219,6 +233,7 @@ def cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         command=command,
         backend=args.backend,
         ray_address=args.ray_address,
+        skill_episodes=args.skill_episodes,
         **overrides,
     )
     print(f"{res['runs']} runs ({res['trained']} trained now) in {res['wall_s'] / 60:.1f} min")
@@ -290,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--eval-steps", type=int_range(1), default=50_000)
     r.add_argument("--num-envs", type=int_range(1), default=1)
     r.add_argument("--report", default="REPRODUCTION.md", help="'' to skip the report")
+    r.add_argument("--skill-episodes", type=int_range(0), default=0,
+                   help="episodes of each run's teams against the scripted anchors (skill.json); 0: none")  # fmt: skip
     r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a TrainConfig field for every run, e.g. strict_crash_transition=true")  # fmt: skip
 
