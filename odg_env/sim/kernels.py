@@ -124,8 +124,8 @@ def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Arr
     """
     xp = p.backend.xp
     c = p.config
-    penetration = softplus_where(xp, (dist_min - dist) / c.contact_margin, on)
-    scale = penetration * p.contact_scale / xp.where(dist > 0.0, dist, xp.inf)
+    penetration = softplus_where(xp, (dist_min - dist) / c.contact_margin, on) * c.contact_margin
+    scale = c.contact_force * penetration / xp.where(dist > 0.0, dist, xp.inf)
     return delta * scale
 
 

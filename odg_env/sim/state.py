@@ -208,7 +208,6 @@ class Params:
             ``alive`` is the pair's: the target is always in play).
         push_valid: ``(K, N, 1)`` which entries of ``push`` are real partners.
         push_dist: ``(K, N, 1)`` touching distance of each partner (sum of radii).
-        contact_scale: ``contact_force * contact_margin``, the soft contact force per unit of softplus.
         touch: ``(M * N,)`` the agents each agent can touch in a contact that scores or crashes
             (opponents, and teammates of a crashing pair kind), laid out like ``push``.
         touch_valid: ``(M, N, 1)`` real entries of ``touch``.
@@ -237,7 +236,6 @@ class Params:
     push_alive: Array
     push_valid: Array
     push_dist: Array
-    contact_scale: float
     touch: Array
     touch_valid: Array
     touch_dist: Array
@@ -312,7 +310,6 @@ class Params:
             ),
             push_valid=b.asarray(table(push_valid), dtype=xp.bool),
             push_dist=b.asarray(table(push_dist)),
-            contact_scale=c.contact_force * c.contact_margin,
             touch=b.asarray(touch.T.reshape(-1), dtype=xp.int64),
             touch_valid=b.asarray(table(touch_valid), dtype=xp.bool),
             touch_dist=b.asarray(table(radius[:, None] + radius[touch])),
