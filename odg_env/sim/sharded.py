@@ -191,7 +191,9 @@ class ShardedODG:
         workers: Processes (default 2); ``os.cpu_count()`` is the most that helps.
         copy: Return copies of the shared result arrays (default). With ``copy=False`` the arrays a
             :meth:`step` or :meth:`reset` returns are views of the shared block, overwritten by the next
-            call: cheaper, for loops that consume each step's results before the next.
+            call: cheaper, for loops that consume each step's results before the next. Either way the
+            arrays have world-major shapes, and the step's state, rewards, flags and events are laid
+            out world-last in memory, like :class:`BatchedODG`'s.
 
     Raises:
         ValueError: a bad ``num_worlds`` or ``workers``, or a batch too large for the memory.
