@@ -12,7 +12,7 @@ evaluation as a dashed line when ``summary.json`` has it.
     python -m odg_baselines.plots --root results/ppo --out results/ppo/curves
 
 writes ``<group>.png`` per group and ``overview_<team>_<preset>.png`` (the mean win rates of every group
-of a team and preset on one panel), and prints the paths.
+of a team and preset trained against the scripted opponent on one panel), and prints the paths.
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ class Curve:
         win: The trained team's training win rate per record.
         ret: The trained team's mean episode return per record (``nan`` where not logged).
         reference: The scripted team's win rate on the run's evaluation episodes, if known.
+        opponent: The run's opponent (``"scripted"``, ``"pool"``, ...).
     """
 
     name: str
@@ -58,6 +59,7 @@ class Curve:
     win: NDArray[np.float64]
     ret: NDArray[np.float64]
     reference: float | None
+    opponent: str = "scripted"
 
 
 def _column(rows: list[dict[str, str]], key: str) -> NDArray[np.float64]:
@@ -99,6 +101,7 @@ def read_curve(run: str | os.PathLike[str]) -> Curve:
         win=_column(rows, win_key),
         ret=_column(rows, ret_key) if ret_key in rows[0] else np.full(len(rows), np.nan),
         reference=reference,
+        opponent=str(cfg.get("opponent", "scripted")),
     )
 
 
@@ -185,6 +188,8 @@ def plot_all(root: str | os.PathLike[str], out_dir: str | os.PathLike[str], wind
     paths = [plot_group(curves, out / f"{name}.png", window) for name, curves in groups.items()]
     by_kind: dict[tuple[str, str], list[list[Curve]]] = {}
     for curves in groups.values():
+        if curves[0].opponent != "scripted":
+            continue  # the overviews compare runs against the same (scripted) opponent
         by_kind.setdefault((curves[0].team, curves[0].preset), []).append(curves)
     for (team, preset), gs in sorted(by_kind.items()):
         paths.append(plot_overview(gs, out / f"overview_{team}_{preset}.png", window))
