@@ -77,7 +77,30 @@ def _gib(n: int) -> str:
     return f"{n / 2**30:.2f} GiB" if n >= 2**28 else f"{n / 2**20:.1f} MiB"
 
 
-class BatchedODG:
+class WorldsRoster:
+    """The roster of a batch of worlds, shared by :class:`BatchedODG` and
+    :class:`~odg_env.sim.sharded.ShardedODG`: agent count, teams and radii from the config's params."""
+
+    config: ODGConfig
+    params: Params
+    num_worlds: int
+
+    @property
+    def n_agents(self) -> int:
+        return self.config.n_agents
+
+    @property
+    def team(self) -> NDArray[np.int8]:
+        """``(B, N)`` 0 for defenders, 1 for attackers (host numpy)."""
+        return np.broadcast_to(self.params.team, (self.num_worlds, self.n_agents))
+
+    @property
+    def radius(self) -> NDArray[np.float64]:
+        """``(N,)`` agent radii (host numpy)."""
+        return self.params.radius
+
+
+class BatchedODG(WorldsRoster):
     """``num_worlds`` independent games with the same config, advanced together.
 
     State (read it, do not write it; every array has a leading world axis and lives on the backend):
@@ -143,7 +166,6 @@ class BatchedODG:
             outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
         )
         self._needs_reset = np.ones(b, dtype=bool)  # host: which worlds must be reset before a step
-        self._radius = self.params.radius
 
     # ------------------------------------------------------------------ properties
     @property
@@ -174,19 +196,6 @@ class BatchedODG:
     @property
     def outcome(self) -> Array:
         return self._state.outcome
-
-    @property
-    def n_agents(self) -> int:
-        return self.config.n_agents
-
-    @property
-    def team(self) -> NDArray[np.int8]:
-        return np.broadcast_to(self.params.team, (self.num_worlds, self.n_agents))
-
-    @property
-    def radius(self) -> NDArray[np.float64]:
-        """``(N,)`` agent radii (host numpy)."""
-        return self._radius
 
     @property
     def done(self) -> NDArray[np.bool_]:
@@ -324,7 +333,7 @@ class BatchedODG:
         if worlds:
             c = self.config
             pos, target = spawn(
-                sources, self._radius, c.target_radius, c.target_position, c.random_target, c.canvas
+                sources, self.params.radius, c.target_radius, c.target_position, c.random_target, c.canvas
             )
             self._state = self._put(idx, pos, target)
             self._needs_reset[idx] = False

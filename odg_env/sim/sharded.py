@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.sim.backend import make_backend
-from odg_env.sim.batched import BatchedODG, _seeds
+from odg_env.sim.batched import BatchedODG, WorldsRoster, _seeds
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
@@ -171,7 +171,7 @@ def _shutdown(procs: list[Any], conns: list[Connection], shm: SharedMemory) -> N
         shm.unlink()
 
 
-class ShardedODG:
+class ShardedODG(WorldsRoster):
     """``num_worlds`` games advanced together by ``workers`` processes, one shard of worlds each.
 
     The same API as :class:`BatchedODG` (numpy backend) for :meth:`reset`, :meth:`step`,
@@ -332,19 +332,6 @@ class ShardedODG:
     @property
     def outcome(self) -> NDArray[np.int8]:
         return self._views["outcome"].copy()
-
-    @property
-    def n_agents(self) -> int:
-        return self.config.n_agents
-
-    @property
-    def team(self) -> NDArray[np.int8]:
-        return np.broadcast_to(self.params.team, (self.num_worlds, self.n_agents))
-
-    @property
-    def radius(self) -> NDArray[np.float64]:
-        """``(N,)`` agent radii."""
-        return self.params.radius
 
     @property
     def done(self) -> NDArray[np.bool_]:
