@@ -304,8 +304,8 @@ def write_report(
             "Each run's defenders against the scripted attackers, and its attackers against the scripted "
             "defenders (`odg_env.eval.scripted`), on the league's worlds of the scenario (`freeze` mode, "
             "episodes `0 .. n-1` of `odg-league-v0`'s seed tree; the same worlds for every run), from "
-            "`skill.json` of every run with its actors at hand (`policy.npz`: seed 0 of the committed "
-            "runs, and the runs trained since). Counts are pooled over the seeds listed, with a 95% Wilson "
+            "`skill.json` of every run with its actors at hand (`policy.npz`: seeds 0, 5 and 6 of the "
+            "committed runs, and the runs trained since). Counts are pooled over the seeds listed, with a 95% Wilson "
             "interval over the pooled episodes (it ignores the spread between seeds). *Held*: the episode "
             "ends without a target hit (defenders win or timeout). The last rows are the scripted "
             "defenders against the scripted attackers.",
