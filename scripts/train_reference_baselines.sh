@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Train the baselines shipped as the league's reference opponents on every preset (BASELINES.md,
+# "Reference opponents for every preset"): IPPO attackers against the scripted defenders and agent-index +
+# behaviour-cloning + PPO defenders against the scripted attackers, one run at a time, in the order
+# 3v4/3v5 seed 0, seed 1, seed 2, then the 4v3 defenders of seeds 1 and 2.
+# Resumable: a finished run (its summary.json exists) is skipped, an interrupted one continues from its
+# checkpoint. Each run's wall and CPU time (/usr/bin/time) go to RUN/time.txt, its output to RUN/train.log;
+# a finished run's actor is copied to baselines/reference/ (ippo_attacker_<preset>_s<k>.npz,
+# ippo_bc_defender_<preset>_s<k>.npz) and its config.json, progress.csv, summary.json and time.txt to
+# results/ppo/<run>/. Then `python scripts/export_reference_opponents.py` ships them.
+# Usage (from the repository root): scripts/train_reference_baselines.sh [OUT_ROOT [PYTHON]]
+# (defaults: runs/reference, python).
+set -u
+ROOT=${1:-runs/reference}
+PY=${2:-python}
+mkdir -p "$ROOT"
+attackers() {  # preset seed
+    run "ippo_attackers_$1_s$2" attacker "ippo_attacker_$1_s$2" train --algo ippo --team attackers \
+        --opponent scripted --preset "$1" --seed "$2" --total-steps 300000 --num-worlds 256 \
+        --rollout-steps 16 --lr 1e-3 --threads 1 --checkpoint-every 10
+}
+defenders() {  # preset seed
+    run "ippo_defenders_$1_bc_s$2" defender "ippo_bc_defender_$1_s$2" train --algo ippo --team defenders \
+        --opponent scripted --preset "$1" --seed "$2" --agent-id --bc-steps 307200 --total-steps 153600 \
+        --num-worlds 256 --rollout-steps 16 --epochs 10 --minibatches 8 --hidden 128 128 --lr 1e-4 \
+        --init-log-std -1.5 --threads 1 --checkpoint-every 5
+}
+collect() {  # run directory, team, reference stem
+    local name; name=$(basename "$1")
+    mkdir -p "results/ppo/$name" baselines/reference
+    cp "$1/config.json" "$1/progress.csv" "$1/summary.json" "$1/time.txt" "results/ppo/$name/"
+    cp "$1/$2.npz" "baselines/reference/$3.npz"
+}
+run() {  # name, team, reference stem, then odg-baselines arguments
+    local name=$1 team=$2 stem=$3; shift 3
+    local out="$ROOT/$name"
+    if [ ! -f "$out/summary.json" ]; then
+        mkdir -p "$out"
+        echo "=== $name $(date -u +%FT%TZ)"
+        /usr/bin/time -f "wall_s %e user_s %U sys_s %S" -a -o "$out/time.txt" \
+            "$PY" -m odg_baselines "$@" --out "$out" --no-progress >>"$out/train.log" 2>&1
+        echo "=== $name exit $? $(date -u +%FT%TZ)"
+    else
+        echo "=== $name: done, skipped"
+    fi
+    if [ -f "$out/summary.json" ]; then collect "$out" "$team" "$stem"; fi
+}
+for seed in 0 1 2; do
+    attackers 3v4 "$seed"
+    defenders 3v4 "$seed"
+    attackers 3v5 "$seed"
+    defenders 3v5 "$seed"
+done
+defenders 4v3 1
+defenders 4v3 2
+echo "=== all done $(date -u +%FT%TZ)"
