@@ -12,12 +12,16 @@ bootstrap interval over seeds.
 
     python -m odg_baselines.compare --preset 3v3 --attackers runs/att_s*/attacker.npz \\
         --defenders runs/def_s*/defender.npz --fa-maddpg results/runs/3v3/fa_maddpg/seed0 --out table.json
+
+``--markdown`` prints the table as the Markdown of ``BASELINES.md`` instead (:func:`markdown_table`; also
+from a saved table: ``--from table.json --markdown``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -100,6 +104,63 @@ def compare(
     return out
 
 
+def _pct(rate: dict[str, Any], key: str) -> str:
+    """``"m% [lo, hi]"`` of one rate of :func:`_rate`, the interval Wilson's (95%, over episodes)."""
+    n = sum(rate["outcomes"].values())
+    lo, hi = rate["wilson"][key]
+    return f"{100 * rate['outcomes'][key] / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _label(spec: str) -> str:
+    return Path(spec).stem if spec.endswith(".npz") else spec
+
+
+def markdown_table(table: dict[str, Any]) -> str:
+    """The table of :func:`compare` as Markdown rows ``| attackers | defenders | attackers win | defenders
+    win |``: 95% Wilson intervals over episodes per row, and a row per team with the mean over seeds and
+    its 95% bootstrap interval over seeds (the learned team's win rate) where there are several seeds."""
+    lines = ["| attackers | defenders | attackers win | defenders win |", "|---|---|---|---|"]
+
+    def row(att: str, dfn: str, rate: dict[str, Any]) -> None:
+        lines.append(f"| {att} | {dfn} | {_pct(rate, 'attackers_win')} | {_pct(rate, 'defenders_win')} |")
+
+    def seeds_row(att: str, dfn: str, key: str, ci: list[float]) -> None:
+        if math.isnan(ci[1]):  # one seed: no interval over seeds, no row
+            return
+        cell = f"**{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]** (over seeds)"
+        lines.append(f"| {att} | {dfn} | {cell if key == 'attackers_win' else ''} | "
+                     f"{cell if key == 'defenders_win' else ''} |")  # fmt: skip
+
+    row("scripted", "scripted", table["scripted_vs_scripted"])
+    fa = table.get("fa_maddpg")
+    att, dfn = table.get("attackers"), table.get("defenders")
+    n_att, n_dfn = (len(t["runs"]) if t else 0 for t in (att, dfn))
+    if att:
+        for r in att["runs"]:
+            row(_label(r["policy"]), "scripted", r["vs_scripted"])
+        seeds_row(f"{n_att} seeds", "scripted", "attackers_win", att["mean_over_seeds"]["win_vs_scripted"])
+    if dfn:
+        for r in dfn["runs"]:
+            row("scripted", _label(r["policy"]), r["vs_scripted"])
+        seeds_row("scripted", f"{n_dfn} seeds", "defenders_win", dfn["mean_over_seeds"]["win_vs_scripted"])
+    if fa:
+        row("FA-MADDPG", "scripted", fa["attackers_vs_scripted"])
+        row("scripted", "FA-MADDPG", fa["defenders_vs_scripted"])
+        if att:
+            for r in att["runs"]:
+                row(_label(r["policy"]), "FA-MADDPG", r["vs_fa_maddpg"])
+            seeds_row(
+                f"{n_att} seeds", "FA-MADDPG", "attackers_win", att["mean_over_seeds"]["win_vs_fa_maddpg"]
+            )
+        if dfn:
+            for r in dfn["runs"]:
+                row("FA-MADDPG", _label(r["policy"]), r["vs_fa_maddpg"])
+            seeds_row(
+                "FA-MADDPG", f"{n_dfn} seeds", "defenders_win", dfn["mean_over_seeds"]["win_vs_fa_maddpg"]
+            )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = OneLineParser(
         prog="python -m odg_baselines.compare",
@@ -113,8 +174,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--episodes", type=int_range(1), default=1000)
     p.add_argument("--seed", type=int_range(0), default=20_000)
     p.add_argument("--out", default=None, help="write the table as JSON here")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown, not JSON")
+    p.add_argument("--from", dest="source", default=None, help="render this saved table, evaluate nothing")
     args = p.parse_args(argv)
     try:
+        if args.source is not None:
+            table = json.loads(Path(args.source).read_text())
+            if not isinstance(table, dict) or "scripted_vs_scripted" not in table:
+                raise ValueError(f"{args.source} is not a table of odg_baselines.compare")
+            print(markdown_table(table) if args.markdown else json.dumps(table, indent=2), end="")
+            return 0
         table = compare(
             args.preset,
             args.attackers,
@@ -127,7 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             write_json_atomic(args.out, table, sort_keys=True)
     except (ValueError, TypeError, OSError) as err:
         fail("compare", str(err))
-    print(json.dumps(table, indent=2))
+    print(markdown_table(table) if args.markdown else json.dumps(table, indent=2), end="")
     return 0
 
 
