@@ -10,15 +10,18 @@ rebuilds them all with one command and checks each against its source:
 | `fa_maddpg` | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/fa_maddpg/seed<k>``         |
 | `maddpg`    | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/maddpg/seed<k>``            |
 | `masked`    | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/masked/seed<k>``            |
-| `ippo`      | attackers | 3v3                | 0-2   | ``baselines/reference/ippo_attacker_3v3_s<k>.npz``  |
-| `ippo_bc`   | defenders | 3v3                | 0-2   | ``baselines/reference/ippo_bc_defender_3v3_s<k>.npz`` |
+| `ippo`      | attackers | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_attacker_<preset>_s<k>.npz`` |
+| `ippo_bc`   | defenders | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_bc_defender_<preset>_s<k>.npz`` |
 
 Only seed 0 of the trained runs keeps its weights (``policy.npz``) in the repository; the script
 exports every seed of ``--seeds`` (default 0, 1, 2) whose weights are there: retrain the others into a
 fresh folder (``fa-maddpg reproduce --out /tmp/repro --seeds 1 2 --report ''``, which keeps each run's
 ``policy.npz``; 24 runs of 8,000 episodes, about a minute each on an idle core), then
 ``python scripts/export_reference_opponents.py --runs /tmp/repro/runs`` ships them too (about 75 KB
-per file: 4.3 MB for the 72 files of three seeds, plus 0.6 MB of baselines).
+per file: 4.3 MB for the 72 files of three seeds, plus 2.3 MB of baselines). The baselines' actors
+are trained by ``scripts/train_reference_baselines.sh`` (the commands of ``BASELINES.md``, one run at a
+time, resumable), which copies each into ``baselines/reference/``; a preset's baseline is shipped only
+with all of ``--seeds``.
 
 The registry is the folder, so adding a file is enough to add an opponent or a seed.
 
@@ -27,7 +30,8 @@ The spec ``"opponent:<algorithm>"`` (or ``"opponent:<algorithm>-seed<k>"``) of
 algorithm here as one entry of the background population (:func:`odg_env.eval.league.opponent_entries`),
 for each team it has in every preset of the league's definition, with the seeds shipped for all those
 presets as the entry's runs (they share each match's episodes; see :mod:`odg_env.eval.league`): the
-3v3-only baselines join a 3v3 league, not the full ``odg-league-v0``.
+baselines play one team each (``ippo`` attackers, ``ippo_bc`` defenders), with seeds 0-2, in every
+league, the full ``odg-league-v0`` included.
 """
 
 from __future__ import annotations
