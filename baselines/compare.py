@@ -6,7 +6,9 @@ defender policy the scripted attackers, each over ``episodes`` episodes of
 scripted-vs-scripted game on the same episodes is the reference row. With ``--fa-maddpg RUN_DIR`` the
 trained teams also play the FA-MADDPG run's opposite team head to head (and the FA-MADDPG teams play
 the scripted anchors, for comparison). Each rate is ``[mean, low, high]`` with a 95% bootstrap interval
-over episodes; ``wilson`` holds the 95% Wilson intervals of both rates and ``outcomes`` the counts.
+over episodes; ``wilson`` holds the 95% Wilson intervals of both rates, ``outcomes`` the counts and
+``length`` the mean episode length in steps (bootstrap interval; where every game is won by the
+attackers, how long the defenders hold them off).
 Several policies of one team (one per training seed) are summarised as the mean over seeds with a 95%
 bootstrap interval over seeds.
 
@@ -39,7 +41,7 @@ def _rate(
     defenders: PolicySpec, attackers: PolicySpec, env: ODGConfig, episodes: int, seed: int
 ) -> dict[str, Any]:
     res = evaluate(defenders, attackers, env, episodes=episodes, seed=seed)
-    a, d = res.attackers_win_rate, res.defenders_win_rate
+    a, d, n = res.attackers_win_rate, res.defenders_win_rate, res.length
     wilson = {
         k: list(wilson_interval(int(res.outcomes[k]), res.episodes))
         for k in ("attackers_win", "defenders_win")
@@ -47,6 +49,7 @@ def _rate(
     return {
         "attackers_win": [a.mean, a.low, a.high],
         "defenders_win": [d.mean, d.low, d.high],
+        "length": [n.mean, n.low, n.high],
         "wilson": wilson,
         "outcomes": dict(res.outcomes),
     }
@@ -117,19 +120,29 @@ def _label(spec: str) -> str:
 
 def markdown_table(table: dict[str, Any]) -> str:
     """The table of :func:`compare` as Markdown rows ``| attackers | defenders | attackers win | defenders
-    win |``: 95% Wilson intervals over episodes per row, and a row per team with the mean over seeds and
-    its 95% bootstrap interval over seeds (the learned team's win rate) where there are several seeds."""
-    lines = ["| attackers | defenders | attackers win | defenders win |", "|---|---|---|---|"]
+    win | episode length |``: 95% Wilson intervals over episodes per row (the mean length with its
+    bootstrap interval), and a row per team with the mean over seeds and its 95% bootstrap interval over
+    seeds (the learned team's win rate) where there are several seeds."""
+    lengths = "length" in table["scripted_vs_scripted"]  # (tables written before it lack the column)
+    lines = [
+        "| attackers | defenders | attackers win | defenders win |"
+        + (" episode length |" if lengths else ""),
+        "|---|---|---|---|" + ("---|" if lengths else ""),
+    ]
 
     def row(att: str, dfn: str, rate: dict[str, Any]) -> None:
-        lines.append(f"| {att} | {dfn} | {_pct(rate, 'attackers_win')} | {_pct(rate, 'defenders_win')} |")
+        cells = [att, dfn, _pct(rate, "attackers_win"), _pct(rate, "defenders_win")]
+        if lengths:
+            m, lo, hi = rate["length"]
+            cells.append(f"{m:.1f} [{lo:.1f}, {hi:.1f}]")
+        lines.append("| " + " | ".join(cells) + " |")
 
     def seeds_row(att: str, dfn: str, key: str, ci: list[float]) -> None:
         if math.isnan(ci[1]):  # one seed: no interval over seeds, no row
             return
         cell = f"**{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]** (over seeds)"
         lines.append(f"| {att} | {dfn} | {cell if key == 'attackers_win' else ''} | "
-                     f"{cell if key == 'defenders_win' else ''} |")  # fmt: skip
+                     f"{cell if key == 'defenders_win' else ''} |" + (" |" if lengths else ""))  # fmt: skip
 
     row("scripted", "scripted", table["scripted_vs_scripted"])
     fa = table.get("fa_maddpg")

@@ -36,8 +36,10 @@ def test_markdown_rows_are_the_evaluated_outcomes_with_wilson_intervals(tmp_path
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[0] == name
         assert cells[2] == f"{100 * wins / 40:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
+        mean_length = sum(res.per_episode["length"]) / 40
+        assert cells[4].startswith(f"{mean_length:.1f} ["), (cells, mean_length)
     over = [c.strip() for c in lines[5].strip("|").split("|")]
-    assert over[:2] == ["2 seeds", "scripted"] and "(over seeds)" in over[2] and over[3] == ""
+    assert over[:2] == ["2 seeds", "scripted"] and "(over seeds)" in over[2] and over[3:] == ["", ""]
     assert [c.strip() for c in lines[6].strip("|").split("|")][:2] == ["scripted", "ippo_bc_defender_3v3_s0"]
     # the CLI renders a saved table the same way, and refuses a file that is not one
     saved = tmp_path / "t.json"
