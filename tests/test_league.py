@@ -195,20 +195,24 @@ def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
     from odg_env.eval.league import opponent_entries
 
     full = {e.name: e for e in opponent_entries()}
-    assert {"fa_maddpg", "maddpg", "masked"} <= set(full) and not {"ippo", "ippo_bc"} & set(full)
-    assert all(len(e.defender) == len(e.attacker) >= 1 for e in full.values())
-    small = {e.name: e for e in opponent_entries(LeagueDefinition(presets=("3v3",)))}
-    assert small["ippo"].defender == () and len(small["ippo"].attacker) == 3
-    assert small["ippo_bc"].attacker == () and len(small["ippo_bc"].defender) == 3
-    c = ODGConfig.from_kwargs(preset="3v3")
-    obs = np.asarray(BatchedODG(c, 8).reset(seed=5), dtype=np.float32)
-    for algo, stem, team, rows in (
-        ("ippo", "ippo_attacker", "attacker", slice(3, None)),
-        ("ippo_bc", "ippo_bc_defender", "defender", slice(0, 3)),
-    ):
-        src = load_mlp_policy(ROOT / f"baselines/reference/{stem}_3v3_s2.npz", c, team)  # type: ignore[arg-type]
-        got = resolve_policy(f"opponent:{algo}-seed2", c, team).act(obs[:, rows])  # type: ignore[arg-type]
-        assert np.array_equal(got, src.act(obs[:, rows]))
+    assert {"fa_maddpg", "maddpg", "masked", "ippo", "ippo_bc"} <= set(full)
+    assert all(
+        len(e.defender) == len(e.attacker) >= 1 for n, e in full.items() if n not in ("ippo", "ippo_bc")
+    )
+    for defs in (None, LeagueDefinition(presets=("3v5",))):  # the baselines play one team, seeds 0-2
+        entries = {e.name: e for e in opponent_entries(defs)}
+        assert entries["ippo"].defender == () and len(entries["ippo"].attacker) == 3
+        assert entries["ippo_bc"].attacker == () and len(entries["ippo_bc"].defender) == 3
+    for preset in ("3v3", "3v4", "3v5", "4v3"):  # the shipped file plays its source's actions
+        c = ODGConfig.from_kwargs(preset=preset)
+        obs = np.asarray(BatchedODG(c, 8).reset(seed=5), dtype=np.float32)
+        for algo, stem, team, rows in (
+            ("ippo", "ippo_attacker", "attacker", slice(c.n_defenders, None)),
+            ("ippo_bc", "ippo_bc_defender", "defender", slice(0, c.n_defenders)),
+        ):
+            src = load_mlp_policy(ROOT / f"baselines/reference/{stem}_{preset}_s2.npz", c, team)  # type: ignore[arg-type]
+            got = resolve_policy(f"opponent:{algo}-seed2", c, team).act(obs[:, rows])  # type: ignore[arg-type]
+            assert np.array_equal(got, src.act(obs[:, rows])), (preset, algo)
 
 
 # ---------------------------------------------------------------------- submissions

@@ -18,7 +18,7 @@ exports every seed of ``--seeds`` (default 0, 1, 2) whose weights are there: ret
 fresh folder (``fa-maddpg reproduce --out /tmp/repro --seeds 1 2 --report ''``, which keeps each run's
 ``policy.npz``; 24 runs of 8,000 episodes, about a minute each on an idle core), then
 ``python scripts/export_reference_opponents.py --runs /tmp/repro/runs`` ships them too (about 75 KB
-per file: 4.3 MB for the 72 files of three seeds, plus 2.3 MB of baselines). The baselines' actors
+per file: 4.3 MB for the 72 files of three seeds, plus 2.8 MB of baselines). The baselines' actors
 are trained by ``scripts/train_reference_baselines.sh`` (the commands of ``BASELINES.md``, one run at a
 time, resumable), which copies each into ``baselines/reference/``; a preset's baseline is shipped only
 with all of ``--seeds``.
