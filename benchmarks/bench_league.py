@@ -1,11 +1,11 @@
 """Speed benchmark of the league: 10 submissions + the anchors + the shipped opponents, both teams.
 
 This is the league of issue 10's speed goal, exactly: the three scripted anchors, the shipped
-reference opponents that play every preset (FA-MADDPG, MADDPG, masked; both teams; the 3v3-only
-baselines do not enter the full league) and the ten both-team submissions of
-``benchmarks/league_submissions.py`` (the two examples as one entry, the three trained runs' folders,
-two scripted variants and four perturbed trained actors): 16 defender entries x 16 attacker entries x
-the definition's 8 scenarios, 1,000 episodes per match, through the job runner (process backend, 2
+reference opponents (FA-MADDPG, MADDPG, masked: both teams; the baselines ``ippo``: attackers,
+``ippo_bc``: defenders) and the ten both-team submissions of ``benchmarks/league_submissions.py`` (the
+two examples as one entry, the three trained runs' folders, two scripted variants and four perturbed
+trained actors): 17 defender entries x 17 attacker entries x the definition's 8 scenarios (16 x 16
+before the baselines shipped for every preset), 1,000 episodes per match, through the job runner (process backend, 2
 workers by default) into a fresh SQLite store, as ``odg-env league run`` does.
 
 It prints the wall time, the matches, the env-steps (one step of one world) and env-steps/s, the
