@@ -8,7 +8,8 @@ Two sources, one command:
   agent (``per_agent``, ReLU hidden layers, tanh output);
 - the baselines' reference actors of ``--baselines`` (``baselines/reference``, the best of BASELINES.md:
   the IPPO attackers and the agent-index + behaviour-cloning + PPO defenders) give
-  ``ippo-<preset>-seed<k>-attacker.npz`` and ``ippo_bc-<preset>-seed<k>-defender.npz``.
+  ``ippo-<preset>-seed<k>-attacker.npz`` and ``ippo_bc-<preset>-seed<k>-defender.npz`` for ``k`` in
+  ``--baseline-seeds`` (their own seeds: the trained runs' ``--seeds`` may differ).
 
 Every file is written deflated in the pickle-free format of :mod:`odg_env.eval.weights` (float32
 arrays, as trained), then read back and checked against its source: the actions of the shipped file
@@ -19,7 +20,8 @@ file) on seeded observations of every crash mode must agree to 1e-6. The league'
 Usage::
 
     python scripts/export_reference_opponents.py      # --runs results/runs --seeds 0,1,2
-                                                       # --baselines baselines/reference --out odg_env/eval/opponents
+                                                       # --baselines baselines/reference --baseline-seeds 0,1,2
+                                                       # --out odg_env/eval/opponents
 """
 
 from __future__ import annotations
@@ -131,12 +133,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--baselines", default="baselines/reference", help="the baselines' actors (default: %(default)s)"
     )
+    p.add_argument(
+        "--baseline-seeds",
+        default="0,1,2",
+        help="the baselines' training seeds to ship, every one per preset (default: %(default)s)",
+    )
     p.add_argument("--out", default="odg_env/eval/opponents", help="destination (default: %(default)s)")
     args = p.parse_args(argv)
     try:
         seeds = sorted({int(s) for s in args.seeds.split(",")})
     except ValueError:
         p.error(f"--seeds must be comma-separated ints, got {args.seeds!r}")
+    try:
+        base_seeds = sorted({int(s) for s in args.baseline_seeds.split(",")})
+    except ValueError:
+        p.error(f"--baseline-seeds must be comma-separated ints, got {args.baseline_seeds!r}")
     runs, out, base = Path(args.runs), Path(args.out), Path(args.baselines)
     out.mkdir(parents=True, exist_ok=True)
     written: list[tuple[Path, float]] = []
@@ -148,11 +159,11 @@ def main(argv: list[str] | None = None) -> int:
             written += export_run(run, out)
     for algorithm, (pattern, team) in BASELINES.items():
         for preset in PRESETS:
-            files = [base / (pattern.format(preset=preset, seed=s) + ".npz") for s in seeds]
+            files = [base / (pattern.format(preset=preset, seed=s) + ".npz") for s in base_seeds]
             if all(f.is_file() for f in files):  # a preset is shipped with every seed or not at all
                 written += [
                     export_baseline(f, algorithm, preset, s, team, out)
-                    for f, s in zip(files, seeds, strict=True)
+                    for f, s in zip(files, base_seeds, strict=True)
                 ]
     if not written:
         print(f"no trained runs under {runs} nor baselines under {base}", file=sys.stderr)
