@@ -2,7 +2,7 @@
 # Train the baselines shipped as the league's reference opponents on every preset (BASELINES.md,
 # "Reference opponents for every preset"): IPPO attackers against the scripted defenders and agent-index +
 # behaviour-cloning + PPO defenders against the scripted attackers, one run at a time, in the order
-# 3v4/3v5 seed 0, seed 1, seed 2, then the 4v3 defenders of seeds 1 and 2.
+# 3v4/3v5 seed 0, seed 1, seed 2, then the 4v3 defenders of seeds 1 to 4.
 # Resumable: a finished run (its summary.json exists) is skipped, an interrupted one continues from its
 # checkpoint. Each run's wall and CPU time (/usr/bin/time) go to RUN/time.txt, its output to RUN/train.log;
 # a finished run's actor is copied to baselines/reference/ (ippo_attacker_<preset>_s<k>.npz,
@@ -53,4 +53,6 @@ for seed in 0 1 2; do
 done
 defenders 4v3 1
 defenders 4v3 2
+defenders 4v3 3  # 4v3 defenders to 5 seeds, as the 3v3 ones (not shipped: the league takes seeds 0-2)
+defenders 4v3 4
 echo "=== all done $(date -u +%FT%TZ)"
