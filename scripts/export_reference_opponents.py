@@ -19,7 +19,7 @@ file) on seeded observations of every crash mode must agree to 1e-6. The league'
 
 Usage::
 
-    python scripts/export_reference_opponents.py      # --runs results/runs --seeds 0,1,2
+    python scripts/export_reference_opponents.py      # --runs results/runs --seeds 0,5,6
                                                        # --baselines baselines/reference --baseline-seeds 0,1,2
                                                        # --out odg_env/eval/opponents
 """
@@ -129,7 +129,7 @@ def export_baseline(
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", default="results/runs", help="the trained runs' root (default: %(default)s)")
-    p.add_argument("--seeds", default="0,1,2", help="training seeds to ship (default: %(default)s)")
+    p.add_argument("--seeds", default="0,5,6", help="training seeds to ship (default: %(default)s)")
     p.add_argument(
         "--baselines", default="baselines/reference", help="the baselines' actors (default: %(default)s)"
     )

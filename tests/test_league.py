@@ -175,20 +175,21 @@ def test_shipped_opponents_act_like_the_trained_runs() -> None:
     from odg_env.eval.opponents import OPPONENTS_DIR, algorithms
 
     assert {"fa_maddpg", "maddpg", "masked"} <= set(algorithms())
-    assert sum(p.stat().st_size for p in OPPONENTS_DIR.glob("*.npz")) < 6 * 2**20
+    assert sum(p.stat().st_size for p in OPPONENTS_DIR.glob("*.npz")) < 10 * 2**20  # package data
     c = ODGConfig.from_kwargs(preset="4v3")
     obs = np.asarray(BatchedODG(c, 16).reset(seed=3), dtype=np.float32)
-    # the run's actors, straight from its policy.npz: per agent relu(o W0 + b0) ... tanh(h W2 + b2)
-    with np.load(ROOT / "results/runs/4v3/masked/seed0/policy.npz") as z:
-        w = [z[f"w{k}"].astype(np.float64) for k in range(3)]
-        b = [z[f"b{k}"].astype(np.float64) for k in range(3)]
-    h = obs.transpose(1, 0, 2).astype(np.float64)  # (N, B, obs_dim)
-    for k in range(2):
-        h = np.maximum(h @ w[k] + b[k], 0.0)
-    expected = np.tanh(h @ w[2] + b[2]).transpose(1, 0, 2)
-    for team, rows in (("defender", slice(0, 4)), ("attacker", slice(4, None))):
-        shipped = load_mlp_policy(OPPONENTS_DIR / f"masked-4v3-seed0-{team}.npz", c, team)
-        np.testing.assert_allclose(shipped.act(obs[:, rows]), expected[:, rows], atol=1e-6)
+    for algo, seed in (("masked", 0), ("fa_maddpg", 5), ("maddpg", 6)):
+        # the run's actors, straight from its policy.npz: per agent relu(o W0 + b0) ... tanh(h W2 + b2)
+        with np.load(ROOT / f"results/runs/4v3/{algo}/seed{seed}/policy.npz") as z:
+            w = [z[f"w{k}"].astype(np.float64) for k in range(3)]
+            b = [z[f"b{k}"].astype(np.float64) for k in range(3)]
+        h = obs.transpose(1, 0, 2).astype(np.float64)  # (N, B, obs_dim)
+        for k in range(2):
+            h = np.maximum(h @ w[k] + b[k], 0.0)
+        expected = np.tanh(h @ w[2] + b[2]).transpose(1, 0, 2)
+        for team, rows in (("defender", slice(0, 4)), ("attacker", slice(4, None))):
+            shipped = load_mlp_policy(OPPONENTS_DIR / f"{algo}-4v3-seed{seed}-{team}.npz", c, team)
+            np.testing.assert_allclose(shipped.act(obs[:, rows]), expected[:, rows], atol=1e-6)
 
 
 def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
@@ -199,6 +200,8 @@ def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
     assert all(
         len(e.defender) == len(e.attacker) >= 1 for n, e in full.items() if n not in ("ippo", "ippo_bc")
     )
+    for algo in ("fa_maddpg", "maddpg", "masked"):  # seeds 0, 5 and 6, one run each, both teams
+        assert len(full[algo].defender) == len(full[algo].attacker) == 3
     for defs in (None, LeagueDefinition(presets=("3v5",))):  # the baselines play one team, seeds 0-2
         entries = {e.name: e for e in opponent_entries(defs)}
         assert entries["ippo"].defender == () and len(entries["ippo"].attacker) == 3

@@ -7,18 +7,19 @@ rebuilds them all with one command and checks each against its source:
 
 | algorithm   | teams     | presets            | seeds | source                                              |
 |-------------|-----------|--------------------|-------|-----------------------------------------------------|
-| `fa_maddpg` | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/fa_maddpg/seed<k>``         |
-| `maddpg`    | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/maddpg/seed<k>``            |
-| `masked`    | both      | 3v3, 3v4, 3v5, 4v3 | 0     | ``results/runs/<preset>/masked/seed<k>``            |
+| `fa_maddpg` | both      | 3v3, 3v4, 3v5, 4v3 | 0,5,6 | ``results/runs/<preset>/fa_maddpg/seed<k>``         |
+| `maddpg`    | both      | 3v3, 3v4, 3v5, 4v3 | 0,5,6 | ``results/runs/<preset>/maddpg/seed<k>``            |
+| `masked`    | both      | 3v3, 3v4, 3v5, 4v3 | 0,5,6 | ``results/runs/<preset>/masked/seed<k>``            |
 | `ippo`      | attackers | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_attacker_<preset>_s<k>.npz`` |
 | `ippo_bc`   | defenders | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_bc_defender_<preset>_s<k>.npz`` |
 
-Only seed 0 of the trained runs keeps its weights (``policy.npz``) in the repository; the script
-exports every seed of ``--seeds`` (default 0, 1, 2) whose weights are there: retrain the others into a
-fresh folder (``fa-maddpg reproduce --out /tmp/repro --seeds 1 2 --report ''``, which keeps each run's
-``policy.npz``; 24 runs of 8,000 episodes, about a minute each on an idle core), then
-``python scripts/export_reference_opponents.py --runs /tmp/repro/runs`` ships them too (about 75 KB
-per file: 4.3 MB for the 72 files of three seeds, plus 2.8 MB of baselines). The baselines' actors
+The trained runs keep their weights (``policy.npz``) in the repository for seeds 0, 5 and 6 (the
+reproduction's other seeds keep their logs only); the script exports every seed of ``--seeds``
+(default 0, 5, 6) whose weights are there. For other seeds, retrain them into a fresh folder
+(``fa-maddpg reproduce --out /tmp/repro --seeds 1 2 --report ''``, which keeps each run's
+``policy.npz``; 24 runs of 8,000 episodes, 4-7 minutes each on one core of the 2-core machine), then
+``python scripts/export_reference_opponents.py --runs /tmp/repro/runs --seeds 1,2`` ships them too
+(about 70 KB per file: 5.2 MB for the 72 files of three seeds, plus 2.8 MB of baselines). The baselines' actors
 are trained by ``scripts/train_reference_baselines.sh`` (the commands of ``BASELINES.md``, one run at a
 time, resumable), which copies each into ``baselines/reference/``; a preset's baseline is shipped only
 with all of ``--seeds``.
