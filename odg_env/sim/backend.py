@@ -64,6 +64,19 @@ class Backend:
         return a.detach().cpu().numpy()  # type: ignore[no-any-return]
 
 
+#: The reversed axes of an array of each rank (:func:`world_last`).
+_REVERSED = tuple(tuple(range(ndim - 1, -1, -1)) for ndim in range(8))
+
+
+def world_last(xp: Any, a: Array) -> Array:
+    """``(B, N, 2)`` to ``(2, N, B)``, ``(B, N)`` to ``(N, B)``, ``(B, 2)`` to ``(2, B)``, and back (views).
+
+    The layout change between the state (world-major) and the kernels (world-last, see
+    :mod:`odg_env.sim.kernels`): all axes reversed.
+    """
+    return a.T if a.ndim == 2 else xp.permute_dims(a, _REVERSED[a.ndim])  # (.T: the standard's, 2-D)
+
+
 def _numpy_namespace() -> SimpleNamespace:
     """numpy's array-API namespace with its cheapest spellings of some of the calls the kernels make.
 

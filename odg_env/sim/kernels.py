@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from odg_env.sim.backend import Array
+from odg_env.sim.backend import Array, world_last
 from odg_env.sim.observations import observation_rows
 from odg_env.sim.state import (
     ATTACKERS_WIN,
@@ -56,8 +56,9 @@ _SPARSE_SOFTPLUS = 4096
 
 
 def norm(xp: Any, v: Array) -> Array:
-    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first)."""
-    return xp.sqrt(v[0] * v[0] + v[1] * v[1])
+    """Euclidean norm of ``(2, ...)`` vectors (x and y planes first): ``sqrt(x * x + y * y)``."""
+    square = v * v  # both planes in one call
+    return xp.sqrt(square[0] + square[1])
 
 
 def ordered_sum(x: Array, axis: int) -> Array:
@@ -75,15 +76,6 @@ def ordered_sum(x: Array, axis: int) -> Array:
     for k in range(2, x.shape[axis]):
         total += x[(*lead, k)]  # in place: one temporary for the whole sum
     return total
-
-
-#: The reversed axes of an array of each rank (:func:`world_last`).
-_REVERSED = tuple(tuple(range(ndim - 1, -1, -1)) for ndim in range(8))
-
-
-def world_last(xp: Any, a: Array) -> Array:
-    """``(B, N, 2)`` to ``(2, N, B)``, ``(B, N)`` to ``(N, B)``, ``(B, 2)`` to ``(2, B)``, and back (views)."""
-    return xp.permute_dims(a, _REVERSED[a.ndim])
 
 
 def partners(xp: Any, x: Array, table: Array, width: int) -> Array:
@@ -220,45 +212,52 @@ def contact_matrix(p: Params, touching: Array) -> Array:
     return contacts
 
 
-def rewards(p: Params, touch: Touch, target_dist: Array, alive: Array, events: Events) -> Array:
+def rewards(
+    p: Params, touch: Touch, target_dist: Array, alive: Array, events: Events, target_hit: Array
+) -> Array:
     """The paper's equations (5), (6) and (7): ``(N, B)`` rewards, 0 for agents frozen before the step.
 
     ``j`` runs over the opponents alive at the start of the step; a minimum or sum over no live
     opponent contributes 0; each collision term is paid once per step. Defenders are the agents
-    ``[:n_defenders]``, attackers the rest.
+    ``[:n_defenders]``, attackers the rest; ``target_hit`` ``(B,)`` says whether an attacker hit the
+    target (``any`` of ``events.hit_target``).
     """
     xp = p.backend.xp
     c = p.config
     d, a = slice(0, c.n_defenders), slice(c.n_defenders, None)
-    # Attackers: -d(i, target) + min_j d(i, defender_j) + hit bonus - interception penalty.
+    # Attackers: -d(i, target) + min_j d(i, defender_j) + hit bonus - interception penalty (below).
     to_def = xp.min(xp.where(touch.opponent[:, a], touch.dist[:, a], xp.inf), axis=0)
     r_att = (
         xp.where(to_def < xp.inf, to_def, 0.0)
         - target_dist[a]
         + xp.where(events.hit_target[a], c.target_hit_reward, 0.0)
-        - xp.where(events.intercepted[a], c.intercept_penalty, 0.0)
     )
-    # Defenders: min_j d(target, attacker_j) - target penalty - sum_j d(i, attacker_j) - collision.
+    # Defenders: min_j d(target, attacker_j) - target penalty - sum_j d(i, attacker_j) - collision (below).
     nearest = xp.min(xp.where(alive[a], target_dist[a], xp.inf), axis=0)
     r_def = (
         xp.where(nearest < xp.inf, nearest, 0.0)
-        - xp.where(xp.any(events.hit_target[a], axis=0), c.defender_target_penalty, 0.0)
+        - xp.where(target_hit, c.defender_target_penalty, 0.0)
         - ordered_sum(xp.where(touch.opponent[:, d], touch.dist[:, d], 0.0), axis=0)
-        - xp.where(events.defender_hit[d], c.defender_collision_penalty, 0.0)
     )
+    # The collision term of both teams at once: an agent touching an opponent pays its team's penalty
+    # (``Params.collision_penalty``: the interception penalty of attackers, the defenders' own).
+    touched = events.intercepted | events.defender_hit
+    r = xp.concat([r_def, r_att], axis=0) - xp.where(touched, p.collision_penalty, 0.0)
     if c.shared_defender_reward:  # eq. (7): the mean over the defenders alive at the start
         live = alive[d]
         n_live = xp.sum(xp.astype(live, p.backend.float_dtype), axis=0)  # an exact count
-        r_def = xp.where(live, ordered_sum(xp.where(live, r_def, 0.0), axis=0) / xp.maximum(n_live, 1.0), 0.0)
-    return xp.where(alive, xp.concat([r_def, r_att], axis=0), 0.0)
+        mean = ordered_sum(xp.where(live, r[d], 0.0), axis=0) / xp.maximum(n_live, 1.0)
+        r = xp.where(p.is_defender, mean, r)  # (the frozen defenders' 0 comes next)
+    return xp.where(alive, r, 0.0)
 
 
-def outcome(p: Params, events: Events, alive: Array, steps: Array) -> Array:
-    """``(B,)`` int8 outcome codes; ``alive`` ``(N, B)`` is after the step's crashes, ``steps`` counts it."""
+def outcome(p: Params, target_hit: Array, defeated: Array, steps: Array) -> Array:
+    """``(B,)`` int8 outcome codes from ``(B,)`` flags: an attacker hit the target, no attacker is alive
+    after the step's crashes; ``steps`` counts the step."""
     xp = p.backend.xp
     code = xp.where(steps >= p.config.max_cycles, TIMEOUT, RUNNING)
-    code = xp.where(xp.any(alive[p.config.n_defenders :], axis=0), code, DEFENDERS_WIN)
-    code = xp.where(xp.any(events.hit_target, axis=0), ATTACKERS_WIN, code)
+    code = xp.where(defeated, DEFENDERS_WIN, code)
+    code = xp.where(target_hit, ATTACKERS_WIN, code)
     return xp.astype(code, xp.int8)
 
 
@@ -282,13 +281,15 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     rel = pos1 - target[:, None, :]  # (2, N, B) offsets from the target: distances and observations
     target_dist = norm(xp, rel)
     ev = detect_events(p, touch, target_dist, alive)
-    rew = rewards(p, touch, target_dist, alive, ev)
+    target_hit = xp.any(ev.hit_target, axis=0)
+    rew = rewards(p, touch, target_dist, alive, ev, target_hit)
     alive1 = alive & ~ev.crashed
     vel1 = xp.where(ev.crashed, 0.0, vel1)
     steps1 = s.steps + 1
-    code = outcome(p, ev, alive1, steps1)
+    defeated = ~xp.any(alive1[p.config.n_defenders :], axis=0)
+    code = outcome(p, target_hit, defeated, steps1)
 
-    won = (code == ATTACKERS_WIN) | (code == DEFENDERS_WIN)
+    won = target_hit | defeated  # the codes ATTACKERS_WIN and DEFENDERS_WIN
     terminated = alive & (ev.crashed | won)
     truncated = alive1 & (code == TIMEOUT)  # a timeout is no win: the live agents that did not crash
     new = State(

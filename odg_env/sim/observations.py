@@ -12,18 +12,16 @@ position is replaced by the sentinel, ``(-1, -1)`` by default: the paper's froze
 
 from __future__ import annotations
 
-from typing import Any
-
-from odg_env.sim.backend import Array
+from odg_env.sim.backend import Array, world_last
 from odg_env.sim.state import Params, State
 
 
 def observe(p: Params, s: State) -> Array:
     """``(B, N, obs_dim)`` float32 observations of every agent of every world of ``s``."""
     xp = p.backend.xp
-    pos, target = _world_last(xp, s.pos), _world_last(xp, s.target)
+    pos, target = world_last(xp, s.pos), world_last(xp, s.target)
     return observation_rows(
-        p, pos - target[:, None, :], _world_last(xp, s.vel), _world_last(xp, s.alive), s.alive
+        p, pos - target[:, None, :], world_last(xp, s.vel), world_last(xp, s.alive), s.alive
     )
 
 
@@ -37,23 +35,15 @@ def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows
     """
     xp = p.backend.xp
     n, b = alive.shape
-    rel = xp.astype(rel, xp.float32)
-    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so
-    pieces = [_world_last(xp, a) for a in (rel, xp.astype(vel, xp.float32), seen)]
+    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so (the sentinel is float32)
+    pieces = xp.concat([world_last(xp, a) for a in (rel, vel, seen)], axis=1)  # (B, 3 N, 2), C order
     # (The world-major gather from the concatenation is faster than a world-last one and a transpose.)
-    rows = xp.take(xp.concat(pieces, axis=1), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
+    rows = xp.take(xp.astype(pieces, xp.float32), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
     obs = xp.reshape(rows, (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
     flags = xp.reshape(xp.take(alive_rows, p.obs_order, axis=1), (b, n, n - 1))
     return xp.concat([obs, xp.astype(flags, xp.float32)], axis=2)
-
-
-_REVERSED = tuple(tuple(range(ndim - 1, -1, -1)) for ndim in range(8))
-
-
-def _world_last(xp: Any, a: Array) -> Array:
-    return xp.permute_dims(a, _REVERSED[a.ndim])
 
 
 def global_state(p: Params, s: State) -> Array:

@@ -201,6 +201,8 @@ class Params:
         max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
         max_speed: ``(N, 1)`` speed limit.
         hit_radius: ``(N, 1)`` radius plus target radius (an attacker's hitting distance).
+        collision_penalty: ``(N, 1)`` the penalty of touching an opponent (the interception penalty for
+            attackers, the defender collision penalty for defenders).
         push: ``(K * N,)`` the soft-contact partners of each agent (other agents of a pair kind that
             does not crash; the target, entity ``N``, for the agents that bounce off it): entry
             ``k * N + i`` is agent ``i``'s ``k``-th partner.
@@ -232,6 +234,7 @@ class Params:
     max_force: Array
     max_speed: Array
     hit_radius: Array
+    collision_penalty: Array
     push: Array
     push_alive: Array
     push_valid: Array
@@ -304,6 +307,9 @@ class Params:
             max_force=b.asarray(per_agent(c.max_force)[:, None]),
             max_speed=b.asarray(per_agent(c.max_speed)[:, None]),
             hit_radius=b.asarray((radius + c.target_radius)[:, None]),
+            collision_penalty=b.asarray(
+                np.where(is_att, float(c.intercept_penalty), float(c.defender_collision_penalty))[:, None]
+            ),
             push=b.asarray(push.T.reshape(-1), dtype=xp.int64),
             push_alive=b.asarray(
                 np.where(push == n, np.arange(n)[:, None], push).T.reshape(-1), dtype=xp.int64
