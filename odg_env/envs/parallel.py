@@ -313,33 +313,34 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
             raise RuntimeError("the episode has ended (or reset() was never called); call reset() first")
         live = self.agents
         index = self._index
+        batch = self._actions  # (1, N, 2) float64; frozen agents' rows stay 0 (the simulator ignores them)
         # Fast path for well-formed input; anything unusual goes through _fill_actions (outside the
         # except block, so an error is reported alone), which raises the precise error.
-        batch = None
+        checked = False
         try:
             if isinstance(actions, dict) and len(actions) == len(live):
                 arr = np.asarray([actions[a] for a in live])
                 # (math.isfinite over a list is cheaper than np.isfinite(...).all() for a dozen values.)
                 if (
-                    arr.dtype.kind in "fiu"
+                    arr.dtype.kind in REAL_KINDS
                     and arr.shape == (len(live), 2)
                     and all(map(math.isfinite, arr.ravel().tolist()))
                 ):
-                    if live == self.possible_agents:  # everyone alive, in global order: arr is the batch
-                        batch = arr.reshape(self._actions.shape)
-                    else:  # frozen agents' actions are zeros (the simulator ignores them)
-                        batch = self._actions
+                    if len(live) == len(index):  # everyone alive, in global order: arr is the batch
+                        batch[0] = arr
+                    else:
                         batch.fill(0.0)
                         batch[0, [index[a] for a in live]] = arr
+                    checked = True
         except (KeyError, TypeError, ValueError):
-            batch = None
-        if batch is None:
-            self._actions.fill(0.0)
+            checked = False
+        if not checked:
+            batch.fill(0.0)
             self._fill_actions(actions)
-            batch = self._actions
-        out = self.sim.step(batch)
+        # Every action was checked here (real, finite, shape (2,)), each error naming its agent.
+        out = self.sim._step_checked(batch)
         ev = out.events
-        obs = list(out.obs[0])  # one row view per agent
+        obs = out.obs[0]
         rew = out.rewards[0].tolist()
         term = out.terminated[0].tolist()
         trunc = out.truncated[0].tolist()
@@ -349,23 +350,25 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         self._last_agents, self._events = live, ev  # (collided_with builds the contacts when asked)
         code = int(out.outcome[0])
         step = int(self.sim.steps[0])
-        timeout = code == TIMEOUT  # every agent present is truncated, one that crashed terminated too
-        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
-        for a in live:
-            i = index[a]
-            observations[a] = obs[i]
-            rewards[a] = rew[i]
-            terminations[a] = term[i]
-            truncations[a] = timeout or trunc[i]
-            infos[a] = {
-                "step": step,
-                "crashed": crashed[i],
-                "hit_target": hit[i],
-                "collisions": collisions[i],
-                "outcome": code,
-            }
+        if len(live) == len(index):  # everyone alive: the rows are the agents
+            rows = list(obs)  # one row view per agent
+        else:
+            pick = [index[a] for a in live]
+            rows = [obs[i] for i in pick]
+            rew, term, trunc, crashed, hit, collisions = (
+                [x[i] for i in pick] for x in (rew, term, trunc, crashed, hit, collisions)
+            )
+        observations = dict(zip(live, rows, strict=False))
+        rewards = dict(zip(live, rew, strict=False))
+        terminations = dict(zip(live, term, strict=False))
+        # A timeout truncates every agent present (and one that crashed on it is terminated too).
+        truncations = dict.fromkeys(live, True) if code == TIMEOUT else dict(zip(live, trunc, strict=False))
+        infos = {
+            a: {"step": step, "crashed": c, "hit_target": h, "collisions": k, "outcome": code}
+            for a, c, h, k in zip(live, crashed, hit, collisions, strict=False)
+        }
         if True in term or True in trunc:
-            self.agents = [a for a in live if not (term[index[a]] or trunc[index[a]])]
+            self.agents = [a for a, t, u in zip(live, term, trunc, strict=False) if not (t or u)]
             check_supersuit_driver(
                 self, self.possible_agents, self.agents, [a for a in live if a not in self.agents]
             )

@@ -428,21 +428,27 @@ class BatchedODG(WorldsRoster):
             ValueError: bad actions (see :meth:`check_actions`) or an ``active`` that is not ``(B,)`` bool.
         """
         if active is None:
-            if self._needs_reset.any():
-                worlds = np.flatnonzero(self._needs_reset)[:8].tolist()
-                raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
-            a = self.check_actions(actions)
-            self._state, result = kernels.step(self.params, self._state, a)
-        else:
-            idx = self._selected(active, "active")
-            m = np.zeros(self.num_worlds, dtype=bool)
-            m[idx] = True
-            blocked = self._needs_reset & m
-            if blocked.any():
-                worlds = np.flatnonzero(blocked)[:8].tolist()
-                raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
-            a = self.check_actions(actions, active=m)
-            self._state, result = self._step_masked(a, m)
+            _require_running(self._needs_reset)
+            return self._step_checked(self.check_actions(actions))
+        idx = self._selected(active, "active")
+        m = np.zeros(self.num_worlds, dtype=bool)
+        m[idx] = True
+        _require_running(self._needs_reset & m)
+        a = self.check_actions(actions, active=m)
+        self._state, result = self._step_masked(a, m)
+        self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
+        return result
+
+    def _step_checked(self, a: Array) -> StepResult:
+        """:meth:`step` of every world with actions already checked: what :meth:`check_actions` returns,
+        or a ``(B, N, 2)`` array of the backend's float dtype that passed the same checks (the one-world
+        envs check each agent's action and name it in their errors; checking twice would only cost).
+
+        Raises:
+            RuntimeError: if a world has ended and was not reset.
+        """
+        _require_running(self._needs_reset)
+        self._state, result = kernels.step(self.params, self._state, a)
         self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
         return result
 
@@ -487,6 +493,13 @@ class BatchedODG(WorldsRoster):
     def state(self) -> Array:
         """``(B, state_dim)`` float32 global states (see :func:`odg_env.sim.observations.global_state`)."""
         return global_state(self.params, self._state)
+
+
+def _require_running(ended: NDArray[np.bool_]) -> None:
+    """Refuse to step the worlds of ``ended`` (``(B,)`` bool, those to step that have ended)."""
+    if ended.any():
+        worlds = np.flatnonzero(ended)[:8].tolist()
+        raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
 
 
 def _seeds(seed: int | Sequence[int | None], count: int) -> list[int | None]:

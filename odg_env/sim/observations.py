@@ -35,10 +35,11 @@ def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows
     """
     xp = p.backend.xp
     n, b = alive.shape
-    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so (the sentinel is float32)
-    pieces = xp.concat([world_last(xp, a) for a in (rel, vel, seen)], axis=1)  # (B, 3 N, 2), C order
+    rel = xp.astype(rel, xp.float32)
+    seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so
+    pieces = [world_last(xp, a) for a in (rel, xp.astype(vel, xp.float32), seen)]
     # (The world-major gather from the concatenation is faster than a world-last one and a transpose.)
-    rows = xp.take(xp.astype(pieces, xp.float32), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
+    rows = xp.take(xp.concat(pieces, axis=1), p.obs_columns, axis=1)  # (B, N (N + 1), 2), C order
     obs = xp.reshape(rows, (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
