@@ -189,9 +189,8 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
     """
     xp = p.backend.xp
     touching = (touch.dist < p.touch_dist) & touch.live
-    duel = touching & p.touch_opponent
-    crashed = xp.any(touching & p.touch_crash, axis=0) if p.config.freeze else xp.zeros_like(alive)
-    hit_any = xp.any(duel, axis=0)
+    # Both consequences in one reduction: touching a partner that crashes the agent, touching an opponent.
+    crashed, hit_any = xp.any(touching & p.touch_consequences, axis=1)
     return Events(
         contacts=lambda: contact_matrix(p, touching),
         collisions=lambda: xp.sum(touching, axis=0),
