@@ -1,0 +1,53 @@
+"""``benchmarks/step_cost.py``: the MPE2 target and the odg/MPE2 ratio the speed goal is read from."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture
+def step_cost(monkeypatch: pytest.MonkeyPatch) -> Any:
+    monkeypatch.syspath_prepend(str(BENCH))  # step_cost imports bench_env from beside it
+    import step_cost
+
+    return step_cost
+
+
+def test_mpe2_target_counts_calls_and_prints_the_ratio(
+    step_cost: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("mpe2")
+    out = tmp_path / "cost.json"
+    argv = ["--target", "parallel", "mpe2", "--worlds", "1", "--measure", "calls", "--steps", "30"]
+    assert step_cost.main([*argv, "--warmup", "2", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    odg, mpe, ratio = rows
+    assert (odg["target"], mpe["target"], ratio["ratio"]) == ("parallel", "mpe2", "parallel/mpe2")
+    # MPE2's step is pure Python over per-agent objects: many more calls than one batched step.
+    assert mpe["py_calls"] > odg["py_calls"] > 0
+    assert ratio["py_calls"] == pytest.approx(odg["py_calls"] / mpe["py_calls"])
+    assert ratio["c_calls"] == pytest.approx(odg["c_calls"] / mpe["c_calls"])
+    printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert printed == rows
+
+
+def test_one_world_targets_refuse_other_batch_sizes(
+    step_cost: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as err:
+        step_cost.main(["--target", "mpe2", "--worlds", "4096"])
+    assert err.value.code == 2
+    assert "--worlds 1, not [4096]" in capsys.readouterr().err
+
+
+def test_core_rows_have_no_ratio_without_mpe2(step_cost: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    assert step_cost.main(["--worlds", "2", "--measure", "calls", "--steps", "5", "--warmup", "1"]) == 0
+    printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r.get("target") for r in printed] == ["core"]
+    assert printed[0]["worlds"] == 2 and printed[0]["py_calls"] > 0
