@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.sim.backend import make_backend
-from odg_env.sim.batched import BatchedODG, WorldsRoster, _seeds
+from odg_env.sim.batched import BatchedODG, WorldsRoster, _require_running, _seeds
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
@@ -383,10 +383,7 @@ class ShardedODG(WorldsRoster):
         if self._closed:
             raise RuntimeError("this ShardedODG is closed")
         m = None if active is None else self._mask(active, "active")
-        blocked = self._needs_reset if m is None else self._needs_reset & m
-        if blocked.any():
-            worlds = np.flatnonzero(blocked)[:8].tolist()
-            raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
+        _require_running(self._needs_reset if m is None else self._needs_reset & m)
         a = np.asarray(actions)
         shape = (self.num_worlds, self.n_agents, 2)
         if a.shape != shape:
