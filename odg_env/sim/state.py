@@ -201,6 +201,8 @@ class Params:
         max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
         max_speed: ``(N, 1)`` speed limit.
         hit_radius: ``(N, 1)`` radius plus target radius (an attacker's hitting distance).
+        collision_penalty: ``(N, 1)`` the penalty of touching an opponent (the interception penalty for
+            attackers, the defender collision penalty for defenders).
         push: ``(K * N,)`` the soft-contact partners of each agent (other agents of a pair kind that
             does not crash; the target, entity ``N``, for the agents that bounce off it): entry
             ``k * N + i`` is agent ``i``'s ``k``-th partner.
@@ -214,6 +216,8 @@ class Params:
         touch_dist: ``(M, N, 1)`` touching distances.
         touch_opponent: ``(M, N, 1)`` entries that are opponents (their contacts score).
         touch_crash: ``(M, N, 1)`` entries whose contact crashes both agents (in ``"freeze"`` mode).
+        touch_consequences: ``(2, M, N, 1)`` the entries whose contact crashes the agent (``touch_crash``
+            in ``"freeze"`` mode, none in ``"continue"`` mode), then the opponents (``touch_opponent``).
         touch_row: ``(M * N,)`` the agent of each entry of ``touch`` (to lay contacts out as ``N x N``).
         obs_order: ``(N * (N - 1),)`` int64, the rows of :func:`observation_order` laid end to end.
         obs_columns: ``(N * (N + 1),)`` int64, for each agent the rows of ``rel | vel | seen`` (``3 N``
@@ -232,6 +236,7 @@ class Params:
     max_force: Array
     max_speed: Array
     hit_radius: Array
+    collision_penalty: Array
     push: Array
     push_alive: Array
     push_valid: Array
@@ -241,6 +246,7 @@ class Params:
     touch_dist: Array
     touch_opponent: Array
     touch_crash: Array
+    touch_consequences: Array
     touch_row: Array
     obs_order: Array
     obs_columns: Array
@@ -304,6 +310,9 @@ class Params:
             max_force=b.asarray(per_agent(c.max_force)[:, None]),
             max_speed=b.asarray(per_agent(c.max_speed)[:, None]),
             hit_radius=b.asarray((radius + c.target_radius)[:, None]),
+            collision_penalty=b.asarray(
+                np.where(is_att, float(c.intercept_penalty), float(c.defender_collision_penalty))[:, None]
+            ),
             push=b.asarray(push.T.reshape(-1), dtype=xp.int64),
             push_alive=b.asarray(
                 np.where(push == n, np.arange(n)[:, None], push).T.reshape(-1), dtype=xp.int64
@@ -315,6 +324,9 @@ class Params:
             touch_dist=b.asarray(table(radius[:, None] + radius[touch])),
             touch_opponent=b.asarray(table(touch_opp), dtype=xp.bool),
             touch_crash=b.asarray(table(touch_crash), dtype=xp.bool),
+            touch_consequences=b.asarray(
+                np.stack([table(touch_crash & c.freeze), table(touch_opp)]), dtype=xp.bool
+            ),
             touch_row=b.asarray(np.tile(np.arange(n), touch.shape[1]), dtype=xp.int64),
             obs_order=b.asarray(order.reshape(-1), dtype=xp.int64),
             obs_columns=b.asarray(columns.reshape(-1), dtype=xp.int64),
