@@ -293,7 +293,10 @@ def test_compare_plays_the_shipped_policies_against_the_anchors_on_the_same_epis
     mean, low, high = table["attackers"]["mean_over_seeds"]["win_vs_scripted"]
     assert mean == runs[0]["vs_scripted"]["attackers_win"][0] and low == high == mean
     row = table["defenders"]["runs"][0]["vs_scripted"]
-    assert set(row) == {"attackers_win", "defenders_win", "wilson", "outcomes"}
+    assert set(row) == {"attackers_win", "defenders_win", "wilson", "outcomes", "length"}
+    played = evaluate(dfn, "scripted", ODGConfig(), episodes=40, seed=7)  # the row's match, played here
+    assert row["length"][0] == played.length.mean
+    assert 1.0 <= row["length"][1] <= row["length"][0] <= row["length"][2] <= ODGConfig().max_cycles
     k = row["outcomes"]["defenders_win"]
     assert row["defenders_win"][0] == k / 40
     low, high = row["wilson"]["defenders_win"]
