@@ -596,6 +596,14 @@ def _versus(
 _COMPARED = (("completion_rate", 100.0, 1), ("average_reward", 1.0, 2), ("mean_length", 1.0, 1))
 
 
+def _compared_cells(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[str]:
+    """One :func:`_pair_cell` per metric of ``_COMPARED`` for the runs ``a`` and ``b``, paired by seed."""
+    return [
+        _pair_cell([float(e[k]) for e in a], [float(e[k]) for e in b], scale, digits)
+        for k, scale, digits in _COMPARED
+    ]
+
+
 def _grid_config(evs: list[dict[str, Any]], main: dict[str, Any]) -> dict[str, Any]:
     """The config fields of a grid's runs that differ from the main grid's run of the same seed.
 
@@ -649,10 +657,7 @@ def _sensitivity_lines(out: str | os.PathLike[str]) -> list[str]:
             common, ea, eb = _versus(algs["fa_maddpg"], algs["maddpg"])
             if not common:
                 continue
-            cells = [
-                _pair_cell([float(e[k]) for e in ea], [float(e[k]) for e in eb], scale, digits)
-                for k, scale, digits in _COMPARED
-            ]
+            cells = _compared_cells(ea, eb)
             rows.append(f"| {sc} | {name} | {len(common)} | " + " | ".join(cells) + " |")
     if not rows:
         return []
@@ -683,10 +688,7 @@ def _converged_lines(out: str | os.PathLike[str]) -> list[str]:
                 continue
             ups_c = np.mean([e["train_summary"]["updates"] for e in ec if "train_summary" in e])
             ups_m = np.mean([e["train_summary"]["updates"] for e in em if "train_summary" in e])
-            cells = [
-                _pair_cell([float(e[k]) for e in ec], [float(e[k]) for e in em], scale, digits)
-                for k, scale, digits in _COMPARED
-            ]
+            cells = _compared_cells(ec, em)
             changed = ", ".join(f"`{k}={v}`" for k, v in _grid_config(res[sc][alg], main.get(sc, {})).items())
             rows.append(
                 f"| {sc} | {LABELS[alg]}, {changed} | {len(common)} | {ups_c:,.0f} / {ups_m:,.0f} | "
@@ -701,10 +703,7 @@ def _converged_lines(out: str | os.PathLike[str]) -> list[str]:
             fa = [e for e in algs["fa_maddpg"] if int(e["train_seed"]) in conv_seeds]
             common, ea, eb = _versus(fa, algs["maddpg"])
             if common:
-                cells = [
-                    _pair_cell([float(e[k]) for e in ea], [float(e[k]) for e in eb], scale, digits)
-                    for k, scale, digits in _COMPARED
-                ]
+                cells = _compared_cells(ea, eb)
                 gaps.append(f"| {sc} | {budget} | {len(common)} | " + " | ".join(cells) + " |")
     if not rows:
         return []
