@@ -429,15 +429,12 @@ class BatchedODG(WorldsRoster):
         """
         if active is None:
             _require_running(self._needs_reset)
-            return self._step_checked(self.check_actions(actions))
+            return self._advance(*kernels.step(self.params, self._state, self.check_actions(actions)))
         idx = self._selected(active, "active")
         m = np.zeros(self.num_worlds, dtype=bool)
         m[idx] = True
         _require_running(self._needs_reset & m)
-        a = self.check_actions(actions, active=m)
-        self._state, result = self._step_masked(a, m)
-        self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
-        return result
+        return self._advance(*self._step_masked(self.check_actions(actions, active=m), m))
 
     def _step_checked(self, a: Array) -> StepResult:
         """:meth:`step` of every world with actions already checked: what :meth:`check_actions` returns,
@@ -448,7 +445,11 @@ class BatchedODG(WorldsRoster):
             RuntimeError: if a world has ended and was not reset.
         """
         _require_running(self._needs_reset)
-        self._state, result = kernels.step(self.params, self._state, a)
+        return self._advance(*kernels.step(self.params, self._state, a))
+
+    def _advance(self, state: State, result: StepResult) -> StepResult:
+        """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
+        self._state = state
         self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
         return result
 
