@@ -275,7 +275,8 @@ class ShardedODG(WorldsRoster):
                 except (EOFError, OSError) as err:
                     raise self._died(i) from err
                 if status == "error":
-                    errors.append((i, *payload))
+                    kind, message, trace = payload
+                    errors.append((i, kind, message, trace))
                     replies.append(None)
                 else:
                     replies.append(payload)
