@@ -36,6 +36,14 @@ played by the scripted team, the second half by the learner's own deterministic 
 the scripted policy (DAgger), so that it also learns to recover from its own mistakes. PPO then
 fine-tunes from the cloned actor; ``summary.json`` gives the imitation error (``bc``).
 
+Residual learning (``residual``): the actor learns a correction to its team's scripted policy rather
+than a policy from scratch (residual policy learning, Silver et al. 2018, "Residual Policy Learning";
+Johannink et al. 2019, "Residual Reinforcement Learning for Robot Control"): the Gaussian's mean is
+``scripted(obs) + actor(obs)``, the deterministic policy ``clip(scripted(obs) + actor(obs), -1, 1)``. The
+actor's last layer starts near zero (gain 0.01), so the run starts from the heuristic and PPO moves it
+where the returns say. It exports as a ``residual`` policy of the weights format, which adds the
+scripted action back when it plays.
+
 Observations are normalised by a running mean and variance per team (and the MAPPO state by its own),
 updated after each PPO update from the live agents' observations of the rollout; the statistics are in
 the checkpoint and are folded into the first layer of the exported weights.
@@ -162,6 +170,8 @@ class PPOConfig:
         agent_id: Give the actor (and the IPPO critic) the one-hot of the agent's index in its team.
         bc_steps: Environment steps of behaviour cloning of the team's scripted policy before PPO (0: none).
         bc_lr: Adam step size of the behaviour cloning.
+        residual: Learn a correction added to the team's scripted action (see the module doc); one-team
+            runs only, without behaviour cloning.
         threads: ``torch.set_num_threads``; 0 uses every core. (Not part of the run's identity: a resumed run
             may use another count, but only the same count reproduces a run bit for bit.)
         tensorboard: Also write TensorBoard events under ``<out_dir>/tb`` (needs the ``tensorboard`` package).
@@ -199,6 +209,7 @@ class PPOConfig:
     agent_id: bool = False
     bc_steps: int = 0
     bc_lr: float = 1e-3
+    residual: bool = False
     threads: int = 0
     tensorboard: bool = False
     out_dir: str = "runs/ppo"
@@ -237,6 +248,13 @@ class PPOConfig:
                 raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {v!r}")
         if not isinstance(self.agent_id, bool):
             raise ValueError(f"agent_id must be a bool, got {self.agent_id!r}")
+        if not isinstance(self.residual, bool):
+            raise ValueError(f"residual must be a bool, got {self.residual!r}")
+        if self.residual and (self.team == "both" or self.bc_steps):
+            raise ValueError(
+                "residual learns a correction of the scripted team against a fixed opponent: it needs a "
+                f"one-team run without behaviour cloning (got team={self.team!r}, bc_steps={self.bc_steps})"
+            )
         if self.crash_mode not in ("freeze", "continue"):
             raise ValueError(f"crash_mode must be 'freeze' or 'continue', got {self.crash_mode!r}")
 
@@ -431,22 +449,25 @@ def snapshot_policy(
     env: ODGConfig,
     meta: dict[str, Any],
     agent_id: bool = False,
+    residual: bool = False,
 ) -> MLPPolicy:
     """The deterministic policy ``clip(mean(obs), -1, 1)`` of an actor snapshot, pure numpy.
 
     An ``agent_id`` actor becomes a ``per_agent`` policy of the weights format: agent ``j``'s first layer
     is the observation columns with the bias ``b_0 + W_0[:, obs_dim + j]`` (the one-hot's column), its
-    other layers the shared ones, so the file needs no agent-index input.
+    other layers the shared ones, so the file needs no agent-index input. A ``residual`` actor becomes a
+    ``residual="scripted"`` policy: ``clip(scripted(obs) + mean(obs), -1, 1)``.
     """
     layers = fold_actor(snapshot, hidden)
+    base = "scripted" if residual else None
     if not agent_id:
-        return MLPPolicy(layers, "tanh", team, env, meta)
+        return MLPPolicy(layers, "tanh", team, env, meta, residual=base)
     rows = team_rows(env, team)
     n, d = rows.stop - rows.start, env.obs_dim
     w0, b0 = layers[0]
     per = [(np.stack([w0[:, :d]] * n), np.stack([b0 + w0[:, d + j] for j in range(n)]))]
     per += [(np.stack([w] * n), np.stack([b] * n)) for w, b in layers[1:]]
-    return MLPPolicy(per, "tanh", team, env, meta, per_agent=True)
+    return MLPPolicy(per, "tanh", team, env, meta, per_agent=True, residual=base)
 
 
 # ---------------------------------------------------------------------------------------------- loss
@@ -458,7 +479,7 @@ def ppo_loss(
     Args:
         learner: The team's networks.
         mb: ``obs`` ``(M, obs_dim)``, ``state`` ``(M, state_dim)``, ``agent`` ``(M,)`` (index in the team),
-            ``action`` ``(M, 2)``, ``logp``, ``adv``, ``ret`` and ``mask`` ``(M,)``. Rows with ``mask``
+            ``base`` ``(M, 2)`` (the scripted action a residual actor adds to; zeros otherwise), ``action`` ``(M, 2)``, ``logp``, ``adv``, ``ret`` and ``mask`` ``(M,)``. Rows with ``mask``
             false (frozen agents, or worlds where the team did not learn) contribute nothing, not even
             through the advantage normalisation: their inputs get exactly zero gradient.
         config: Coefficients.
@@ -473,7 +494,7 @@ def ppo_loss(
         return torch.where(m, x, 0.0).sum() / n_live
 
     obs = torch.where(m[:, None], mb["obs"], 0.0)  # dead rows' inputs never reach the loss
-    mean = learner.mean(obs, mb["agent"])
+    mean = learner.mean(obs, mb["agent"]) + mb["base"]
     logp = learner.log_prob(mean, torch.where(m[:, None], mb["action"], 0.0))
     log_ratio = torch.where(m, logp - mb["logp"], 0.0)
     ratio = log_ratio.exp()
@@ -553,6 +574,11 @@ class _Run:
                 if config.opponent == "random"
                 else resolve_policy(config.opponent, self.env, other, who="opponent")
             )
+        self.base: dict[Team, Policy] = {}
+        if config.residual:
+            from odg_env.eval.scripted import scripted_policy
+
+            self.base = {t: scripted_policy(self.env, t) for t in config.learners}
         self.pool: dict[Team, list[dict[str, Tensor]]] = {t: [] for t in config.learners}
         self.iteration = self.env_steps = self.episodes = 0
         self.wall_s = 0.0
@@ -752,8 +778,12 @@ def _iterate(run: _Run) -> dict[str, Any]:
         for t, lr in run.learners.items():
             o = obs[:, lr.rows]
             mask = alive[:, lr.rows] & torch.from_numpy(~frozen[t][0])[:, None]
+            if t in run.base:
+                base = torch.from_numpy(np.asarray(run.base[t].act(o.numpy()), dtype=np.float32))
+            else:
+                base = torch.zeros(*o.shape[:-1], 2)
             with torch.no_grad():
-                mean = lr.mean(o)
+                mean = lr.mean(o) + base
                 value = lr.value(o, state)
                 noise = torch.randn(mean.shape, generator=run.gen)
                 act = mean + lr.log_std.exp() * noise
@@ -766,8 +796,8 @@ def _iterate(run: _Run) -> dict[str, Any]:
                     alive[idx][:, lr.rows, None], _snapshot_act(snap, cfg.hidden, o[idx], cfg.agent_id), 0.0
                 )
             actions[:, lr.rows] = act
-            for name, v in (("obs", o), ("state", state), ("action", act), ("logp", logp), ("value", value),
-                         ("mask", mask)):  # fmt: skip
+            for name, v in (("obs", o), ("state", state), ("base", base), ("action", act), ("logp", logp),
+                            ("value", value), ("mask", mask)):  # fmt: skip
                 buf[t].setdefault(name, []).append(v)
         if run.opponent is not None:
             rows = team_rows(env, run.opp_team)
@@ -807,6 +837,7 @@ def _iterate(run: _Run) -> dict[str, Any]:
             "obs": data["obs"].reshape(-1, env.obs_dim),
             "state": data["state"].unsqueeze(2).expand(steps, b, n, -1).reshape(steps * b * n, sdim),
             "agent": torch.arange(n).expand(steps, b, n).reshape(-1),
+            "base": data["base"].reshape(-1, 2),
             "action": data["action"].reshape(-1, 2),
             "logp": data["logp"].reshape(-1),
             "adv": adv.reshape(-1),
@@ -979,7 +1010,8 @@ def _train(
 def _meta(run: _Run, team: Team) -> dict[str, Any]:
     c = run.config
     return {"trainer": "odg_baselines.ppo", "algorithm": c.algorithm, "team_trained": c.team,
-            "opponent": c.opponent, "seed": c.seed, "env_steps": run.env_steps, "scenario": c.scenario}  # fmt: skip
+            "opponent": c.opponent, "seed": c.seed, "env_steps": run.env_steps, "scenario": c.scenario,
+            **({"residual": "scripted"} if c.residual else {})}  # fmt: skip
 
 
 def _finish(run: _Run, run_dir: RunDir) -> dict[str, Any]:
@@ -990,7 +1022,7 @@ def _finish(run: _Run, run_dir: RunDir) -> dict[str, Any]:
     exported = {}
     policies: dict[str, MLPPolicy] = {}
     for t, lr in run.learners.items():
-        pol = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, _meta(run, t), cfg.agent_id)
+        pol = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, _meta(run, t), cfg.agent_id, cfg.residual)
         policies[t] = pol
         exported[t] = str(pol.save(run_dir.path / f"{t}.npz"))
     for t, snaps in run.pool.items():
@@ -1062,7 +1094,9 @@ def load_policy(path: str | os.PathLike[str], team: str) -> Policy:
     for t in cfg.learners:
         lr = TeamLearner(cfg, env, t, torch.Generator().manual_seed(0))
         lr.load_learner_state(ck["learners"][t])
-        parts[t] = snapshot_policy(lr.snapshot(), cfg.hidden, t, env, {"seed": cfg.seed}, cfg.agent_id)
+        parts[t] = snapshot_policy(
+            lr.snapshot(), cfg.hidden, t, env, {"seed": cfg.seed}, cfg.agent_id, cfg.residual
+        )
     if team in parts:
         return parts[team]
     if team != "all":
@@ -1164,6 +1198,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bc-steps", type=int_range(0), default=d.bc_steps,
                    help="environment steps of behaviour cloning of the scripted team before PPO")  # fmt: skip
     p.add_argument("--bc-lr", type=float_range(0.0, 1.0), default=d.bc_lr, help="behaviour cloning step size")
+    p.add_argument("--residual", action="store_true",
+                   help="learn a correction added to the team's scripted action (residual policy learning)")  # fmt: skip
     p.add_argument("--threads", type=int_range(0), default=d.threads, help="torch threads; 0: every core")
     p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to OUT/tb")
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<team>_<preset>_s<seed>)")
@@ -1189,7 +1225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             crash_mode=args.crash_mode, pool_every=args.pool_every, pool_size=args.pool_size,
             pool_share=args.pool_share, checkpoint_every=args.checkpoint_every,
             eval_episodes=args.eval_episodes, agent_id=args.agent_id, bc_steps=args.bc_steps,
-            bc_lr=args.bc_lr, threads=args.threads, tensorboard=args.tensorboard, out_dir=out,
+            bc_lr=args.bc_lr, residual=args.residual, threads=args.threads, tensorboard=args.tensorboard, out_dir=out,
         )  # fmt: skip
         summary = train(
             config, resume=not args.fresh, progress=not args.no_progress, stop_after=args.stop_after

@@ -247,3 +247,38 @@ def test_malformed_weights_files_are_value_errors(tmp_path: Path) -> None:
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="junk"):
         load_mlp_policy(tmp_path / "junk.npz")
+
+
+def test_a_residual_weights_file_plays_the_scripted_policy_plus_its_mlp(tmp_path: Path) -> None:
+    import json
+
+    from odg_env import BatchedODG
+    from odg_env.eval.scripted import scripted_policy
+
+    cfg = ODGConfig.from_kwargs(preset="4v3")
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(size=(8, cfg.obs_dim)) * 0.1, rng.normal(size=8) * 0.1),
+              (rng.normal(size=(2, 8)) * 0.1, np.zeros(2))]  # fmt: skip
+    path = save_mlp_policy(
+        tmp_path / "res.npz", layers, activation="tanh", team="defender", config=cfg, residual="scripted"
+    )
+    obs = np.asarray(BatchedODG(cfg, 16).reset(seed=1))[:, :4]
+    h = np.tanh(obs.astype(np.float64) @ layers[0][0].T + layers[0][1])
+    mlp = h @ layers[1][0].T + layers[1][1]
+    expect = np.clip(scripted_policy(cfg, "defender").act(obs) + mlp, -1.0, 1.0)
+    loaded = load_mlp_policy(path)
+    assert loaded.residual == "scripted"
+    np.testing.assert_allclose(loaded.act(obs), expect, atol=1e-5)
+    plain = load_mlp_policy(save_mlp_policy(tmp_path / "plain.npz", layers, activation="tanh",
+                                            team="defender", config=cfg))  # fmt: skip
+    assert plain.residual is None and not np.allclose(plain.act(obs), loaded.act(obs))
+    with np.load(path) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arch = json.loads(str(arrays["architecture"]))
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **{**arrays, "architecture": np.array(json.dumps({**arch, "residual": "os:system"}))})
+    with pytest.raises(ValueError, match="residual must be one of"):
+        load_mlp_policy(bad)
+    with pytest.raises(ValueError, match="residual must be None or one of"):
+        save_mlp_policy(tmp_path / "x.npz", layers, activation="tanh", team="defender", config=cfg,
+                        residual="random")  # fmt: skip

@@ -223,7 +223,8 @@ def test_the_exported_weights_are_the_deterministic_policy_with_the_normalisatio
 @pytest.mark.parametrize(
     ("field", "value"),
     [("algorithm", "ppo"), ("team", "attackers"), ("num_worlds", 0), ("lr", -1.0), ("scenario", "9v9"),
-     ("hidden", ()), ("pool_share", 2.0), ("bc_steps", -1), ("bc_lr", 2.0), ("agent_id", 1)],
+     ("hidden", ()), ("pool_share", 2.0), ("bc_steps", -1), ("bc_lr", 2.0), ("agent_id", 1),
+     ("residual", 1)],
 )  # fmt: skip
 def test_bad_settings_are_a_value_error_naming_them(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
@@ -235,6 +236,49 @@ def test_self_play_opponents_need_both_teams_and_both_teams_need_self_play() -> 
         PPOConfig(team="attacker", opponent="pool")
     with pytest.raises(ValueError, match="team='both'"):
         PPOConfig(team="both", opponent="scripted")
+
+
+def test_a_residual_run_needs_one_team_and_no_behaviour_cloning() -> None:
+    with pytest.raises(ValueError, match=r"residual .*team='both'"):
+        PPOConfig(team="both", opponent="learn", residual=True)
+    with pytest.raises(ValueError, match=r"residual .*bc_steps=10"):
+        PPOConfig(team="defender", residual=True, bc_steps=10)
+
+
+def test_a_residual_actor_adds_its_output_to_the_scripted_action_in_training_and_in_its_export(
+    tmp_path: Path,
+) -> None:
+    from odg_env import BatchedODG
+    from odg_env.eval.scripted import scripted_policy
+
+    cfg = tiny(tmp_path, "residual", team="defender", opponent="scripted", residual=True, agent_id=True)
+    train(cfg, resume=False)
+    env = cfg.env_config()
+    ck = load_checkpoint(cfg.out_dir)
+    learner = TeamLearner(cfg, env, "defender", torch.Generator().manual_seed(5))
+    learner.load_learner_state(ck["learners"]["defender"])
+    sim = BatchedODG(env, 32)
+    obs = np.asarray(sim.reset(seed=3))[:, :3]
+    scripted = scripted_policy(env, "defender").act(obs)
+    with torch.no_grad():
+        correction = learner.mean(torch.from_numpy(obs)).numpy()
+    assert np.abs(correction).max() > 1e-4  # trained: not the scripted policy itself
+    expect = np.clip(scripted + correction, -1.0, 1.0)
+    exported = load_mlp_policy(Path(cfg.out_dir) / "defender.npz", team="defender")
+    assert exported.residual == "scripted" and "residual='scripted'" in repr(exported)
+    np.testing.assert_allclose(exported.act(obs), expect, atol=1e-5)
+    np.testing.assert_allclose(load_policy(cfg.out_dir, "defender").act(obs), expect, atol=1e-5)
+    # The PPO loss sees the same mean: a minibatch whose actions are that mean has the Gaussian's
+    # largest log-probability, so its ratio to the stored log-probability of that action is 1.
+    n = obs.shape[0] * 3
+    flat_obs = torch.from_numpy(obs.reshape(n, -1))
+    mean = torch.from_numpy((scripted + correction).reshape(n, 2))
+    mb = {"obs": flat_obs, "state": torch.zeros(n, 0), "agent": torch.arange(3).repeat(obs.shape[0]),
+          "base": torch.from_numpy(scripted.reshape(n, 2)), "action": mean,
+          "logp": learner.log_prob(mean, mean).detach(), "adv": torch.randn(n), "ret": torch.zeros(n),
+          "mask": torch.ones(n, dtype=torch.bool)}  # fmt: skip
+    _, info = ppo_loss(learner, mb, cfg)
+    assert abs(info["approx_kl"]) < 1e-9 and info["clip_frac"] == 0.0
 
 
 def test_resuming_with_another_config_is_refused(tmp_path: Path) -> None:

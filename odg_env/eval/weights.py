@@ -15,7 +15,11 @@ which holds only numbers and a JSON text:
 * optionally ``"joint": true``: one MLP for the whole team (a team-level controller such as an SB3
   model trained on the native vector env, :mod:`odg_baselines.sb3_team`), fed the team's observations
   flattened in agent order (``n_team * obs_dim`` inputs) and giving the team's actions flattened
-  (``n_team * 2`` outputs, agent ``j``'s at ``2j, 2j + 1``).
+  (``n_team * 2`` outputs, agent ``j``'s at ``2j, 2j + 1``);
+* optionally ``"residual": "scripted"``: the MLP's output is added to the action of the team's scripted
+  policy (:func:`odg_env.eval.scripted.scripted_policy`) before the output map, ``a = g(s(o) + MLP(o))``
+  (a residual policy on top of the heuristic, as :mod:`odg_baselines.ppo` trains with ``residual``). The
+  file names the base policy; it holds no code.
 
 The policy computes, for every agent's observation row, ``a = g(W_K f(... f(W_0 o + b_0) ...) + b_K)``
 with ``f`` the activation and ``g`` the output map, ``clip(., -1, 1)`` or ``tanh``: the deterministic action of an SB3 ``MlpPolicy`` actor, for
@@ -45,13 +49,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from odg_env.config import ODGConfig
-from odg_env.eval.policy import Team, check_team, team_rows
+from odg_env.eval.policy import Policy, Team, check_team, team_rows
+from odg_env.eval.scripted import scripted_policy
 from odg_env.io import atomic_path
 
 #: ``format`` of the architecture record.
 WEIGHTS_FORMAT = "odg-mlp-policy-v1"
 ACTIVATIONS: tuple[str, ...] = ("tanh", "relu", "identity")
 OUTPUTS: tuple[str, ...] = ("clip", "tanh")
+#: Base policies a ``residual`` MLP may be added to.
+RESIDUALS: tuple[str, ...] = ("scripted",)
 #: Bounds on what a file may declare: layers and the width of each.
 MAX_LAYERS = 16
 MAX_WIDTH = 4096
@@ -80,6 +87,8 @@ class MLPPolicy:
         output: The output map, ``"clip"`` (to ``[-1, 1]``) or ``"tanh"``.
         joint: One MLP of the whole team: ``W_0`` takes the ``n_team * obs_dim`` flattened team
             observation and the last layer gives ``n_team * 2`` actions.
+        residual: ``"scripted"``: the MLP's output is added to the team's scripted action before the
+            output map; ``None`` (the default): the MLP alone.
     """
 
     def __init__(
@@ -93,14 +102,19 @@ class MLPPolicy:
         per_agent: bool = False,
         output: str = "clip",
         joint: bool = False,
+        residual: str | None = None,
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
         if output not in OUTPUTS:
             raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
+        if residual is not None and residual not in RESIDUALS:
+            raise ValueError(f"residual must be None or one of {RESIDUALS}, got {residual!r}")
         if not isinstance(config, ODGConfig):
             raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
         self.team: Team = check_team(team)
+        self.residual = residual
+        self._base: Policy | None = scripted_policy(config, self.team) if residual else None
         self.config = config
         self.activation = activation
         self.meta: dict[str, Any] = dict(meta or {})
@@ -151,6 +165,7 @@ class MLPPolicy:
     def __repr__(self) -> str:
         hidden = [w.shape[-2] for w, _ in self.layers[:-1]]
         extra = ", per_agent=True" if self.per_agent else ", joint=True" if self.joint else ""
+        extra += f", residual={self.residual!r}" if self.residual else ""
         return (
             f"MLPPolicy(team={self.team!r}, hidden={hidden}, activation={self.activation!r}, "
             f"output={self.output!r}{extra})"
@@ -187,6 +202,8 @@ class MLPPolicy:
             y = h @ w + b
             if self.joint:
                 y = y.reshape(x.shape[0], self.n_team, 2)
+        if self._base is not None:
+            y = y + self._base.act(x)
         out = np.tanh(y) if self.output == "tanh" else np.clip(y, -1.0, 1.0)
         return np.ascontiguousarray(out, dtype=np.float32)
 
@@ -202,6 +219,7 @@ class MLPPolicy:
             per_agent=self.per_agent,
             output=self.output,
             joint=self.joint,
+            residual=self.residual,
             compress=compress,
         )
 
@@ -217,15 +235,24 @@ def save_mlp_policy(
     per_agent: bool = False,
     output: str = "clip",
     joint: bool = False,
+    residual: str | None = None,
     compress: bool = False,
 ) -> Path:
     """Write MLP weights and their architecture as a pickle-free ``.npz`` (``.npz`` appended if missing).
 
-    ``per_agent``, ``output`` and ``joint`` are those of :class:`MLPPolicy`; ``compress`` deflates the
-    arrays.
+    ``per_agent``, ``output``, ``joint`` and ``residual`` are those of :class:`MLPPolicy`; ``compress``
+    deflates the arrays.
     """
     policy = MLPPolicy(
-        weights, activation, team, config, meta, per_agent=per_agent, output=output, joint=joint
+        weights,
+        activation,
+        team,
+        config,
+        meta,
+        per_agent=per_agent,
+        output=output,
+        joint=joint,
+        residual=residual,
     )
     out = Path(path)
     if out.suffix != ".npz":
@@ -246,6 +273,8 @@ def save_mlp_policy(
         arch["joint"] = True
     if output != "clip":
         arch["output"] = output
+    if residual is not None:
+        arch["residual"] = residual
     arrays: dict[str, NDArray[Any]] = {"architecture": np.array(json.dumps(arch))}
     for i, (w, b) in enumerate(policy.layers):
         arrays[f"w{i}"], arrays[f"b{i}"] = w, b
@@ -366,6 +395,9 @@ def load_mlp_policy(
     output = arch.get("output", "clip")
     if output not in OUTPUTS:
         raise ValueError(f"{p}: output must be one of {OUTPUTS}, got {output!r}")
+    residual = arch.get("residual")
+    if residual is not None and residual not in RESIDUALS:
+        raise ValueError(f"{p}: residual must be one of {RESIDUALS} or absent, got {residual!r}")
     if (per_agent or joint) and (game.n_defenders, game.n_attackers) != (
         file_config.n_defenders,
         file_config.n_attackers,
@@ -377,5 +409,13 @@ def load_mlp_policy(
         )
     meta = arch.get("meta") if isinstance(arch.get("meta"), dict) else {}
     return MLPPolicy(
-        layers, activation, file_team, game, meta, per_agent=per_agent, output=output, joint=joint
+        layers,
+        activation,
+        file_team,
+        game,
+        meta,
+        per_agent=per_agent,
+        output=output,
+        joint=joint,
+        residual=residual,
     )
