@@ -454,3 +454,68 @@ def test_collisions_are_the_row_sums_of_the_contacts(cfg):
         if sim.done.any():
             sim.reset(mask=sim.done)
     assert seen > 0  # the run had contacts to count
+
+
+def _play(sim: BatchedODG, steps: int, seed: int) -> list[list[NDArray[Any]]]:
+    """Every output of ``steps`` random steps (a third of them on half the worlds), with resets by mask."""
+    rng = np.random.default_rng(seed)
+    b, n = sim.num_worlds, sim.n_agents
+    trace = [[np.asarray(sim.reset(seed=seed))]]
+    for t in range(steps):
+        actions = rng.uniform(-1.3, 1.3, (b, n, 2))
+        active = rng.random(b) < 0.5 if t % 3 == 2 else None
+        out = sim.step(actions, active=active)
+        ev = out.events
+        trace.append(
+            [np.asarray(x) for x in (*out[:5], out.outcome, ev.contacts, ev.collisions, *list(ev)[1:])]
+            + [np.asarray(x) for x in (sim.pos, sim.vel, sim.alive, sim.steps, sim.outcome, sim.state())]
+        )
+        ended = np.asarray(out.outcome) != 0
+        if ended.any():
+            sim.reset(mask=ended)
+    return trace
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        ODGConfig(),
+        ODGConfig(n_defenders=7, n_attackers=5, crash_mode="continue"),
+        ODGConfig(n_defenders=4, n_attackers=9),
+    ],
+)
+def test_stepping_in_chunks_of_worlds_changes_no_bit(config: ODGConfig) -> None:
+    whole = _play(BatchedODG(config, 45, chunk_worlds=45), 40, seed=3)
+    for chunk in (1, 7, 16, 44):
+        sim = BatchedODG(config, 45, chunk_worlds=chunk)
+        assert sim.chunk_worlds == chunk
+        chunked = _play(sim, 40, seed=3)
+        for t, (a, b) in enumerate(zip(whole, chunked, strict=True)):
+            for x, y in zip(a, b, strict=True):
+                assert x.dtype == y.dtype and np.array_equal(x, y), (chunk, t)
+
+
+def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> None:
+    from odg_env.sim.batched import MIN_CHUNK, PAIR_BUDGET
+
+    small = BatchedODG(ODGConfig(), 4096)
+    assert small.chunk_worlds == 4096  # a 3v3 game's pairs fit: one kernel call
+    big = BatchedODG(ODGConfig(n_defenders=50, n_attackers=50), 1024)
+    k = max(big.params.push_valid.shape[0], big.params.touch_valid.shape[0])
+    assert MIN_CHUNK <= big.chunk_worlds < 1024
+    assert big.chunk_worlds * k * 100 <= PAIR_BUDGET < (big.chunk_worlds + 1) * k * 100
+    assert BatchedODG(ODGConfig(), 10, chunk_worlds=64).chunk_worlds == 10
+    for bad in (0, -3, 2.5, True, "8"):
+        with pytest.raises(ValueError, match="chunk_worlds"):
+            BatchedODG(ODGConfig(), 4, chunk_worlds=bad)  # type: ignore[arg-type]
+
+
+def test_torch_in_chunks_of_worlds_equals_numpy_in_one() -> None:
+    pytest.importorskip("torch")
+    config = ODGConfig(n_defenders=4, n_attackers=3)
+    whole = _play(BatchedODG(config, 30), 30, seed=5)
+    sim = BatchedODG(config, 30, backend="torch", chunk_worlds=8)
+    assert BatchedODG(config, 30, backend="torch").chunk_worlds == 30  # torch: one call by default
+    for t, (a, b) in enumerate(zip(whole, _play(sim, 30, seed=5), strict=True)):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12, err_msg=str(t))

@@ -32,10 +32,69 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.sim import kernels
-from odg_env.sim.backend import Array, Backend, make_backend, tune_allocator
+from odg_env.sim.backend import Array, Backend, make_backend, tune_allocator, world_last
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
+
+
+#: Pairwise terms (partner entries times worlds) a step computes at once on numpy: larger batches are
+#: stepped in chunks of worlds, so that the ``(K, N, worlds)`` pairwise arrays stay near the size of a
+#: core's cache instead of streaming through main memory (every world is computed on its own, so the
+#: results are the same bit for bit; see :meth:`BatchedODG.chunk_worlds`).
+PAIR_BUDGET = 2**19
+#: The smallest automatic chunk: below it numpy's per-call overhead outweighs what the cache saves.
+MIN_CHUNK = 64
+
+
+def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
+    """The worlds per chunk a numpy :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
+
+    ``PAIR_BUDGET`` pairwise terms per chunk, and at least ``MIN_CHUNK`` worlds: a 3v3 game is never
+    chunked below 29,127 worlds, a 20v20 game is stepped 655 worlds at a time, a 50v50 game 104.
+    """
+    per_world = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1) * params.config.n_agents
+    return min(int(num_worlds), max(MIN_CHUNK, PAIR_BUDGET // per_world))
+
+
+def _join_worlds(xp: Any, state: State, parts: list[tuple[State, StepResult]]) -> tuple[State, StepResult]:
+    """One state and one result of all worlds from the ``(state, result)`` of consecutive chunks of them.
+
+    The arrays the kernels return world-major as views of world-last memory are joined world-last, so the
+    joined state is laid out as :func:`odg_env.sim.kernels.step` returns it (and reads it next step).
+    """
+
+    def cat(arrays: list[Array]) -> Array:
+        return world_last(xp, xp.concat([world_last(xp, a) for a in arrays], axis=-1))
+
+    states = [s for s, _ in parts]
+    results = [r for _, r in parts]
+    events = [r.events for r in results]
+    new = State(
+        pos=cat([s.pos for s in states]),
+        vel=cat([s.vel for s in states]),
+        alive=cat([s.alive for s in states]),
+        target=state.target,
+        steps=cat([s.steps for s in states]),
+        outcome=cat([s.outcome for s in states]),
+    )
+    result = StepResult(
+        obs=xp.concat([r.obs for r in results], axis=0),
+        rewards=cat([r.rewards for r in results]),
+        terminated=cat([r.terminated for r in results]),
+        truncated=cat([r.truncated for r in results]),
+        acted=state.alive,
+        events=Events(
+            contacts=lambda: xp.concat([e.contacts for e in events], axis=0),
+            collisions=lambda: xp.concat([e.collisions for e in events], axis=0),
+            crashed=cat([e.crashed for e in events]),
+            hit_target=cat([e.hit_target for e in events]),
+            intercepted=cat([e.intercepted for e in events]),
+            defender_hit=cat([e.defender_hit for e in events]),
+        ),
+        outcome=new.outcome,
+    )
+    return new, result
 
 
 def estimate_memory(config: ODGConfig, num_worlds: int, dtype_bytes: int = 8) -> int:
@@ -119,9 +178,12 @@ class BatchedODG(WorldsRoster):
         backend: ``"numpy"`` (default) or ``"torch"``.
         device: For torch, ``"cpu"`` (default) or a CUDA device such as ``"cuda"``.
         dtype: ``"float64"`` or ``"float32"`` (torch only); default float64 on the CPU, float32 on a GPU.
+        chunk_worlds: Worlds a step computes at once (:attr:`chunk_worlds`); ``None`` (the default): on
+            numpy, :func:`auto_chunk_worlds` (a large batch of a large game is stepped in chunks that
+            fit a core's cache), on torch all of them. The results are the same for every value.
 
     Raises:
-        ValueError: a bad ``num_worlds``, backend, device or dtype, or a batch whose memory estimate
+        ValueError: a bad ``num_worlds``, ``chunk_worlds``, backend, device or dtype, or a batch whose memory estimate
             exceeds the memory available (the message gives both).
     """
 
@@ -133,6 +195,7 @@ class BatchedODG(WorldsRoster):
         backend: str = "numpy",
         device: Any = None,
         dtype: str | None = None,
+        chunk_worlds: int | None = None,
     ) -> None:
         if not isinstance(config, ODGConfig):
             raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
@@ -154,6 +217,22 @@ class BatchedODG(WorldsRoster):
         self.config = config
         self.num_worlds = int(num_worlds)
         self.params = Params.build(config, self.backend)
+        if chunk_worlds is None:
+            chunk = (
+                auto_chunk_worlds(self.params, self.num_worlds) if self.backend.is_numpy else self.num_worlds
+            )
+        elif (
+            isinstance(chunk_worlds, bool)
+            or not isinstance(chunk_worlds, int | np.integer)
+            or chunk_worlds < 1
+        ):
+            raise ValueError(f"chunk_worlds must be a positive int or None, got {chunk_worlds!r}")
+        else:
+            chunk = min(int(chunk_worlds), self.num_worlds)
+        #: Worlds one kernel call computes: a step of more worlds runs the kernels on consecutive chunks of
+        #: this many and joins the results (each world is computed on its own, so nothing changes but the
+        #: speed).
+        self.chunk_worlds = chunk
         self.streams = WorldStreams(self.num_worlds)
         b, n = self.num_worlds, config.n_agents
         be, xp = self.backend, self.backend.xp
@@ -429,7 +508,7 @@ class BatchedODG(WorldsRoster):
         """
         if active is None:
             _require_running(self._needs_reset)
-            return self._advance(*kernels.step(self.params, self._state, self.check_actions(actions)))
+            return self._advance(*self._kernel_step(self._state, self.check_actions(actions)))
         idx = self._selected(active, "active")
         m = np.zeros(self.num_worlds, dtype=bool)
         m[idx] = True
@@ -445,7 +524,20 @@ class BatchedODG(WorldsRoster):
             RuntimeError: if a world has ended and was not reset.
         """
         _require_running(self._needs_reset)
-        return self._advance(*kernels.step(self.params, self._state, a))
+        return self._advance(*self._kernel_step(self._state, a))
+
+    def _kernel_step(self, state: State, actions: Array) -> tuple[State, StepResult]:
+        """:func:`odg_env.sim.kernels.step` of every world, ``chunk_worlds`` worlds per kernel call."""
+        b, c = self.num_worlds, self.chunk_worlds
+        if c >= b:
+            return kernels.step(self.params, state, actions)
+        parts = []
+        for lo in range(0, b, c):
+            w = slice(lo, min(lo + c, b))
+            part = State(state.pos[w], state.vel[w], state.alive[w], state.target[w], state.steps[w],
+                         state.outcome[w])  # fmt: skip
+            parts.append(kernels.step(self.params, part, actions[w]))
+        return _join_worlds(self.backend.xp, state, parts)
 
     def _advance(self, state: State, result: StepResult) -> StepResult:
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
@@ -458,7 +550,7 @@ class BatchedODG(WorldsRoster):
         be, xp, old = self.backend, self.backend.xp, self._state
         on = be.asarray(m, dtype=xp.bool)
         on2, on3 = on[:, None], on[:, None, None]
-        new, r = kernels.step(self.params, old, xp.where(on3, a, 0.0))
+        new, r = self._kernel_step(old, xp.where(on3, a, 0.0))
         state = State(
             pos=xp.where(on3, new.pos, old.pos),
             vel=xp.where(on3, new.vel, old.vel),
