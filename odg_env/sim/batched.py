@@ -37,7 +37,6 @@ from odg_env.sim.observations import global_state, observe
 from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
-
 #: Pairwise terms (partner entries times worlds) a step computes at once on numpy: larger batches are
 #: stepped in chunks of worlds, so that the ``(K, N, worlds)`` pairwise arrays stay near the size of a
 #: core's cache instead of streaming through main memory (every world is computed on its own, so the
