@@ -8,11 +8,15 @@
 # a finished run's actor is copied to baselines/reference/ (ippo_attacker_<preset>_s<k>.npz,
 # ippo_bc_defender_<preset>_s<k>.npz) and its config.json, progress.csv, summary.json and time.txt to
 # results/ppo/<run>/. Then `python scripts/export_reference_opponents.py` ships them.
-# Usage (from the repository root): scripts/train_reference_baselines.sh [OUT_ROOT [PYTHON]]
-# (defaults: runs/reference, python).
+# SET "residual" trains instead the residual PPO teams of BASELINES.md ("Residual PPO on the scripted
+# teams"): attackers and defenders of 3v3 and 4v3, seeds 0 to 4, a correction to the team's scripted
+# policy against the other team's (ippo_residual_<team>_<preset>_s<k>.npz).
+# Usage (from the repository root): scripts/train_reference_baselines.sh [OUT_ROOT [PYTHON [SET]]]
+# (defaults: runs/reference, python, reference).
 set -u
 ROOT=${1:-runs/reference}
 PY=${2:-python}
+SET=${3:-reference}
 mkdir -p "$ROOT"
 attackers() {  # preset seed
     run "ippo_attackers_$1_s$2" attacker "ippo_attacker_$1_s$2" train --algo ippo --team attackers \
@@ -24,6 +28,11 @@ defenders() {  # preset seed
         --opponent scripted --preset "$1" --seed "$2" --agent-id --bc-steps 307200 --total-steps 153600 \
         --num-worlds 256 --rollout-steps 16 --epochs 10 --minibatches 8 --hidden 128 128 --lr 1e-4 \
         --init-log-std -1.5 --threads 1 --checkpoint-every 5
+}
+residual() {  # team preset seed
+    run "ippo_residual_$1s_$2_s$3" "$1" "ippo_residual_$1_$2_s$3" train --algo ippo --team "$1s" \
+        --opponent scripted --preset "$2" --seed "$3" --residual --agent-id --total-steps 1000000 \
+        --num-worlds 512 --rollout-steps 16 --lr 1e-3 --init-log-std -1.5 --threads 1 --checkpoint-every 10
 }
 collect() {  # run directory, team, reference stem
     local name; name=$(basename "$1")
@@ -45,6 +54,16 @@ run() {  # name, team, reference stem, then odg-baselines arguments
     fi
     if [ -f "$out/summary.json" ]; then collect "$out" "$team" "$stem"; fi
 }
+if [ "$SET" = residual ]; then
+    for seed in 0 1 2 3 4; do
+        for preset in 3v3 4v3; do
+            residual defender "$preset" "$seed"
+            residual attacker "$preset" "$seed"
+        done
+    done
+    echo "=== all done $(date -u +%FT%TZ)"
+    exit 0
+fi
 for seed in 0 1 2; do
     attackers 3v4 "$seed"
     defenders 3v4 "$seed"
