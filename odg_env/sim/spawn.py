@@ -113,25 +113,31 @@ def spawn(
         rng.random(out=draws[k])
     draws *= canvas - (-canvas)
     draws += -canvas
+    # x and y as planes (W, entities, candidates): numpy is many times slower over a trailing axis of 2.
+    cand_x, cand_y = np.moveaxis(draws, 3, 0).copy()
     all_radii = np.concatenate([[target_radius], radii])
-    placed = np.empty((w, n + 1, 2))  # the target is entity 0
+    placed_x, placed_y = np.empty((w, n + 1)), np.empty((w, n + 1))  # the target is entity 0
     first = 0
     if random_target:
-        placed[:, 0] = draws[:, 0, 0]
+        placed_x[:, 0], placed_y[:, 0] = cand_x[:, 0, 0], cand_y[:, 0, 0]
         first = 1
     else:
-        placed[:, 0] = target_position
+        placed_x[:, 0], placed_y[:, 0] = target_position
     worlds = np.arange(w)
     for k in range(n):
-        cand = draws[:, first + k]  # (W, C, 2)
-        gap = cand[:, :, None, :] - placed[:, None, : k + 1, :]  # (W, C, k + 1, 2)
-        dist = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
+        cx, cy = cand_x[:, first + k], cand_y[:, first + k]  # (W, C)
+        gap_x = cx[:, :, None] - placed_x[:, None, : k + 1]  # (W, C, k + 1)
+        gap_y = cy[:, :, None] - placed_y[:, None, : k + 1]
+        dist = np.sqrt(gap_x * gap_x + gap_y * gap_y)
         ok = (dist >= all_radii[: k + 1] + radii[k]).all(axis=2)  # (W, C)
-        placed[:, k + 1] = cand[worlds, ok.argmax(axis=1)]
+        pick = ok.argmax(axis=1)
+        placed_x[:, k + 1], placed_y[:, k + 1] = cx[worlds, pick], cy[worlds, pick]
         for world in np.flatnonzero(~ok.any(axis=1)).tolist():
-            placed[world, k + 1] = _place_one(
-                rngs[world], placed[world, : k + 1], all_radii[: k + 1], radii[k], canvas
+            prev = np.stack([placed_x[world, : k + 1], placed_y[world, : k + 1]], axis=1)
+            placed_x[world, k + 1], placed_y[world, k + 1] = _place_one(
+                rngs[world], prev, all_radii[: k + 1], radii[k], canvas
             )
+    placed = np.stack([placed_x, placed_y], axis=2)
     return placed[:, 1:], placed[:, 0]
 
 
