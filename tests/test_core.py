@@ -519,24 +519,3 @@ def test_torch_in_chunks_of_worlds_equals_numpy_in_one() -> None:
     for t, (a, b) in enumerate(zip(whole, _play(sim, 30, seed=5), strict=True)):
         for x, y in zip(a, b, strict=True):
             np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12, err_msg=str(t))
-
-
-def test_a_partial_reset_observes_like_a_fresh_observation_even_after_the_caller_wrote_into_its_arrays() -> (
-    None
-):
-    from odg_env.sim.observations import observe
-
-    config = ODGConfig(n_defenders=4, n_attackers=3, alive_flags=True)
-    sim = BatchedODG(config, 96)
-    rng = np.random.default_rng(2)
-    first = sim.reset(seed=4)
-    first[:] = 7.0  # the caller owns what it got
-    for _ in range(30):
-        out = sim.step(rng.uniform(-1, 1, (96, config.n_agents, 2)))
-        out.obs[:] = -3.0  # e.g. normalised in place
-        mask = (np.asarray(out.outcome) != 0) | (rng.random(96) < 0.1)
-        obs = sim.reset(mask=mask)
-        np.testing.assert_array_equal(obs, observe(sim.params, sim.current_state))
-        again = sim.observe()
-        np.testing.assert_array_equal(again, obs)
-        assert again is not obs and not np.shares_memory(again, obs)

@@ -96,11 +96,6 @@ def _join_worlds(xp: Any, state: State, parts: list[tuple[State, StepResult]]) -
     return new, result
 
 
-#: Batches of at least this many worlds keep a copy of their last observations (:meth:`BatchedODG.reset`
-#: of some worlds then computes only theirs).
-_KNOWN_OBS_WORLDS = 64
-
-
 def estimate_memory(config: ODGConfig, num_worlds: int, dtype_bytes: int = 8) -> int:
     """Bytes a :class:`BatchedODG` of ``num_worlds`` worlds needs at its peak (state plus one step).
 
@@ -112,7 +107,7 @@ def estimate_memory(config: ODGConfig, num_worlds: int, dtype_bytes: int = 8) ->
     n = config.n_agents
     f = dtype_bytes
     state = n * (4 * f + 1) + 2 * f + 8 + 1  # pos, vel, alive, target, steps, outcome
-    step = 3 * n * n * 2 * f + 8 * n * n * f + 4 * n * n + 4 * n * config.obs_dim * 4  # (one obs copy kept)
+    step = 3 * n * n * 2 * f + 8 * n * n * f + 4 * n * n + 3 * n * config.obs_dim * 4
     return int(num_worlds) * (2 * state + step + STREAM_BYTES)
 
 
@@ -249,9 +244,6 @@ class BatchedODG(WorldsRoster):
             outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
         )
         self._needs_reset = np.ones(b, dtype=bool)  # host: which worlds must be reset before a step
-        # The observations of one state (the State object itself is the key: states are immutable), a
-        # private copy: a reset of some worlds computes only theirs, the rest come from here.
-        self._known_obs: tuple[State, Array] | None = None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -416,27 +408,14 @@ class BatchedODG(WorldsRoster):
         else:
             self.streams.ensure_seeded(worlds)
             sources = [self.streams.world(k) for k in worlds]
-        if not worlds:
-            return self.observe()
-        c = self.config
-        pos, target = spawn(
-            sources, self.params.radius, c.target_radius, c.target_position, c.random_target, c.canvas
-        )
-        before, self._state = self._state, self._put(idx, pos, target)
-        self._needs_reset[idx] = False
-        known = self._known_obs
-        if known is None or known[0] is not before or len(worlds) == self.num_worlds:
-            return self.observe()
-        # Only the reset worlds' observations change: compute theirs, copy the others'.
-        be, xp, s = self.backend, self.backend.xp, self._state
-        rows = be.asarray(idx, dtype=xp.int64)
-        fresh = State(
-            *(xp.take(a, rows, axis=0) for a in (s.pos, s.vel, s.alive, s.target, s.steps, s.outcome))
-        )
-        obs = xp.asarray(known[1], copy=True)
-        obs[rows] = observe(self.params, fresh)
-        self._known_obs = (s, obs)
-        return xp.asarray(obs, copy=True)
+        if worlds:
+            c = self.config
+            pos, target = spawn(
+                sources, self.params.radius, c.target_radius, c.target_position, c.random_target, c.canvas
+            )
+            self._state = self._put(idx, pos, target)
+            self._needs_reset[idx] = False
+        return self.observe()
 
     def _put(self, idx: NDArray[np.intp], pos: NDArray[np.float64], target: NDArray[np.float64]) -> State:
         """The state with worlds ``idx`` at a fresh start at ``pos`` and ``target``."""
@@ -563,8 +542,6 @@ class BatchedODG(WorldsRoster):
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
         self._state = state
         self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
-        if self.num_worlds >= _KNOWN_OBS_WORLDS:  # (a copy costs more than it saves on a few worlds)
-            self._known_obs = (state, self.backend.xp.asarray(result.obs, copy=True))
         return result
 
     def _step_masked(self, a: Array, m: NDArray[np.bool_]) -> tuple[State, StepResult]:
@@ -602,10 +579,7 @@ class BatchedODG(WorldsRoster):
 
     # ------------------------------------------------------------------ views
     def observe(self) -> Array:
-        """``(B, N, obs_dim)`` float32 observations of the current state (a new array each call)."""
-        known = self._known_obs
-        if known is not None and known[0] is self._state:
-            return self.backend.xp.asarray(known[1], copy=True)
+        """``(B, N, obs_dim)`` float32 observations of the current state."""
         return observe(self.params, self._state)
 
     def state(self) -> Array:
