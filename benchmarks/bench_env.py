@@ -450,6 +450,8 @@ def bench_cores(repeats: int, min_time: float, sizes: tuple[int, ...], half: int
     rows = [core_row("both cores", ODGConfig(), sizes[0], repeats, min_time)]
     for workers in sorted({1, cores}):
         rows.append(sharded_row(sizes[0], workers, repeats, min_time))
+    if cores > 1:  # the batch of the JaxMARL comparison on every core, as XLA runs it
+        rows.append(sharded_row(half, cores, repeats, min_time))
     try:
         import torch  # noqa: F401
     except ImportError as err:
@@ -704,6 +706,12 @@ def goals(rows: list[Row]) -> list[dict[str, Any]]:
     jax_4096 = rate("JaxMARL", 4096, "JaxMARL")
     goal("numpy B=4096 / MPE2 single env >= 500", numpy_4096 / mpe if numpy_4096 and mpe else None, 500)
     goal("numpy B=4096 / JaxMARL B=4096 >= 2", numpy_4096 / jax_4096 if numpy_4096 and jax_4096 else None, 2)
+    sharded_4096 = next(
+        (r.env_steps_per_s for r in rows if r.group == "both cores" and r.num_envs == 4096
+         and "ShardedODG" in r.contender and (r.processes or 0) > 1 and r.env_steps_per_s), None,
+    )  # fmt: skip
+    goal("ShardedODG on every core / JaxMARL (XLA on every core) at B=4096 >= 2",
+         sharded_4096 / jax_4096 if sharded_4096 and jax_4096 else None, 2)  # fmt: skip
     numpy_big = rate("batched core", 65536, "odg_env BatchedODG 3v3, numpy")
     for dtype in TORCH_DTYPES:
         t = rate("torch backend", 65536, f"odg_env BatchedODG 3v3, torch cpu {dtype}")
