@@ -17,6 +17,13 @@ bootstrap interval over seeds.
 
 ``--markdown`` prints the table as the Markdown of ``BASELINES.md`` instead (:func:`markdown_table`; also
 from a saved table: ``--from table.json --markdown``).
+
+``--paired`` adds, for every trained team, its paired difference against the scripted team in its place
+(:func:`paired_vs_scripted`): both play the same ``episodes`` episodes of the league's match runner
+(:func:`odg_env.eval.benchmark.play_match`, one world stream per episode, seed ``seed``) against the
+scripted opponent, and :func:`odg_env.eval.stats.paired_difference` compares their win indicators
+episode by episode (the Agresti-Min interval and the exact McNemar test). A learned team that differs
+from the heuristic on a few episodes only shows a difference that two unpaired intervals would hide.
 """
 
 from __future__ import annotations
@@ -107,6 +114,46 @@ def compare(
     return out
 
 
+def paired_vs_scripted(
+    preset: str, team: str, specs: Sequence[str], *, episodes: int = 10_000, seed: int = 20_000
+) -> list[dict[str, Any]]:
+    """Each trained ``team`` of ``specs`` against the scripted team in its place, on the same episodes.
+
+    Returns one record per spec: ``learned`` and ``scripted`` (the two win rates of ``team`` against the
+    scripted opponent), ``difference`` ``[mean, low, high]`` (95% Agresti-Min interval of the paired
+    difference of the win indicators), ``mcnemar_p`` and ``episodes``.
+    """
+    from odg_env.eval.benchmark import LeagueDefinition, Scenario, play_match
+    from odg_env.eval.policy import resolve_policy
+    from odg_env.eval.stats import paired_difference
+    from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN
+
+    if team not in ("attacker", "defender"):
+        raise ValueError(f"team must be 'attacker' or 'defender', got {team!r}")
+    scenario = Scenario(preset, "freeze")
+    definition = LeagueDefinition(
+        name="odg-baselines-paired", presets=(preset,), crash_modes=("freeze",), episodes=episodes, seed=seed
+    )
+    env = scenario.config()
+    other = "defender" if team == "attacker" else "attacker"
+    opponent = resolve_policy("scripted", env, other)  # type: ignore[arg-type]
+    win = ATTACKERS_WIN if team == "attacker" else DEFENDERS_WIN
+
+    def wins(policy: Any) -> Any:
+        defenders, attackers = (opponent, policy) if team == "attacker" else (policy, opponent)
+        return play_match(defenders, attackers, definition, scenario).outcome == win
+
+    base = wins(resolve_policy("scripted", env, team))  # type: ignore[arg-type]
+    out = []
+    for spec in specs:
+        mine = wins(resolve_policy(spec, env, team, who=f"{team}s {spec}"))  # type: ignore[arg-type]
+        d = paired_difference(mine.astype(float), base.astype(float))
+        out.append({"policy": spec, "episodes": int(base.size), "learned": float(mine.mean()),
+                    "scripted": float(base.mean()), "difference": [d.mean, d.low, d.high],
+                    "mcnemar_p": d.mcnemar_p_value})  # fmt: skip
+    return out
+
+
 def _pct(rate: dict[str, Any], key: str) -> str:
     """``"m% [lo, hi]"`` of one rate of :func:`_rate`, the interval Wilson's (95%, over episodes)."""
     n = sum(rate["outcomes"].values())
@@ -171,6 +218,25 @@ def markdown_table(table: dict[str, Any]) -> str:
             seeds_row(
                 "FA-MADDPG", f"{n_dfn} seeds", "defenders_win", dfn["mean_over_seeds"]["win_vs_fa_maddpg"]
             )
+    paired = table.get("paired_vs_scripted")
+    if paired:
+        lines += [
+            "",
+            f"Paired against the scripted team in its place ({paired['episodes']:,} episodes of the match "
+            f"runner, seed {paired['seed']}; 95% Agresti-Min interval, exact McNemar p):",
+            "",
+            "| team | policy | its win rate | scripted team's | paired difference (points) | McNemar p |",
+            "|---|---|---|---|---|---|",
+        ]
+        for team in ("attacker", "defender"):
+            for r in paired.get(f"{team}s", []):
+                m, lo, hi = (100 * x for x in r["difference"])
+                p_value = r["mcnemar_p"]
+                lines.append(
+                    f"| {team}s | {_label(r['policy'])} | {100 * r['learned']:.2f}% | "
+                    f"{100 * r['scripted']:.2f}% | {m:+.2f} [{lo:+.2f}, {hi:+.2f}] | "
+                    f"{'n/a' if p_value is None else f'{p_value:.2g}'} |"
+                )
     return "\n".join(lines) + "\n"
 
 
@@ -189,6 +255,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="write the table as JSON here")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown, not JSON")
     p.add_argument("--from", dest="source", default=None, help="render this saved table, evaluate nothing")
+    p.add_argument("--paired", action="store_true",
+                   help="add each trained team's paired difference against the scripted team in its place")  # fmt: skip
+    p.add_argument(
+        "--paired-episodes", type=int_range(2), default=10_000, help="episodes of the paired matches"
+    )
     args = p.parse_args(argv)
     try:
         if args.source is not None:
@@ -205,6 +276,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             episodes=args.episodes,
             seed=args.seed,
         )
+        if args.paired:
+            table["paired_vs_scripted"] = {
+                "episodes": args.paired_episodes,
+                "seed": args.seed,
+                **{
+                    f"{team}s": paired_vs_scripted(
+                        args.preset, team, specs, episodes=args.paired_episodes, seed=args.seed
+                    )
+                    for team, specs in (("attacker", args.attackers), ("defender", args.defenders))
+                    if specs
+                },
+            }
         if args.out:
             write_json_atomic(args.out, table, sort_keys=True)
     except (ValueError, TypeError, OSError) as err:

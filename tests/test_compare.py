@@ -49,3 +49,34 @@ def test_markdown_rows_are_the_evaluated_outcomes_with_wilson_intervals(tmp_path
     with pytest.raises(SystemExit) as err:
         main(["--from", str(tmp_path / "bad.json"), "--markdown"])
     assert err.value.code == 2
+
+
+def test_paired_differences_compare_each_team_with_the_scripted_team_on_the_same_episodes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from odg_baselines.compare import paired_vs_scripted
+    from odg_env.eval.benchmark import LeagueDefinition, Scenario, play_match
+    from odg_env.eval.policy import resolve_policy
+    from odg_env.sim.state import ATTACKERS_WIN
+
+    same, worse = paired_vs_scripted("3v3", "attacker", ["scripted", "zero"], episodes=300, seed=5)
+    assert same["difference"] == [0.0, same["difference"][1], same["difference"][2]]
+    assert same["learned"] == same["scripted"] and same["mcnemar_p"] == 1.0
+    assert same["difference"][1] < 0.0 < same["difference"][2]  # Agresti-Min: a width even when all agree
+    # Attackers that do nothing never win: every scripted win is a discordant pair.
+    assert worse["learned"] == 0.0 and worse["difference"][0] == -worse["scripted"] < -0.5
+    assert worse["difference"][2] < 0.0 and worse["mcnemar_p"] < 1e-6
+    definition = LeagueDefinition(name="odg-baselines-paired", presets=("3v3",), crash_modes=("freeze",),
+                                  episodes=300, seed=5)  # fmt: skip
+    env = Scenario("3v3", "freeze").config()
+    pair = (resolve_policy("scripted", env, "defender"), resolve_policy("scripted", env, "attacker"))
+    direct = play_match(*pair, definition, Scenario("3v3", "freeze"))
+    assert same["scripted"] == float((direct.outcome == ATTACKERS_WIN).mean())
+    with pytest.raises(ValueError, match="team must be"):
+        paired_vs_scripted("3v3", "goalie", ["scripted"], episodes=10)
+    assert main(["--preset", "3v3", "--attackers", ATT[0], "--episodes", "20", "--paired",
+                 "--paired-episodes", "200", "--markdown", "--out", str(tmp_path / "t.json")]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "Paired against the scripted team" in text and "| attackers | ippo_attacker_3v3_s0 |" in text
+    saved = json.loads((tmp_path / "t.json").read_text())
+    assert saved["paired_vs_scripted"]["attackers"][0]["episodes"] == 200
