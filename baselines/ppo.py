@@ -479,7 +479,7 @@ def ppo_loss(
     Args:
         learner: The team's networks.
         mb: ``obs`` ``(M, obs_dim)``, ``state`` ``(M, state_dim)``, ``agent`` ``(M,)`` (index in the team),
-            ``base`` ``(M, 2)`` (the scripted action a residual actor adds to; zeros otherwise), ``action`` ``(M, 2)``, ``logp``, ``adv``, ``ret`` and ``mask`` ``(M,)``. Rows with ``mask``
+            ``base`` ``(M, 2)`` (optional: the scripted action a residual actor adds to), ``action`` ``(M, 2)``, ``logp``, ``adv``, ``ret`` and ``mask`` ``(M,)``. Rows with ``mask``
             false (frozen agents, or worlds where the team did not learn) contribute nothing, not even
             through the advantage normalisation: their inputs get exactly zero gradient.
         config: Coefficients.
@@ -494,7 +494,9 @@ def ppo_loss(
         return torch.where(m, x, 0.0).sum() / n_live
 
     obs = torch.where(m[:, None], mb["obs"], 0.0)  # dead rows' inputs never reach the loss
-    mean = learner.mean(obs, mb["agent"]) + mb["base"]
+    mean = learner.mean(obs, mb["agent"])
+    if "base" in mb:  # a residual actor's scripted action
+        mean = mean + mb["base"]
     logp = learner.log_prob(mean, torch.where(m[:, None], mb["action"], 0.0))
     log_ratio = torch.where(m, logp - mb["logp"], 0.0)
     ratio = log_ratio.exp()
