@@ -40,7 +40,7 @@ from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResu
 #: Pairwise terms (partner entries times worlds) a step computes at once on numpy: larger batches are
 #: stepped in chunks of worlds, so that the ``(K, N, worlds)`` pairwise arrays stay near the size of a
 #: core's cache instead of streaming through main memory (every world is computed on its own, so the
-#: results are the same bit for bit; see :meth:`BatchedODG.chunk_worlds`).
+#: results are the same bit for bit; see :attr:`BatchedODG.chunk_worlds`).
 PAIR_BUDGET = 2**19
 #: The smallest automatic chunk: below it numpy's per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 64
