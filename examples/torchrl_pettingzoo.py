@@ -11,6 +11,11 @@ In the Parallel API a crashed agent leaves ``agents``: either ``use_mask=True`` 
 False) with ``done_on_any=False`` (the episode ends when the game ends, not at the first crash), or
 ``use_mask=False`` on :func:`odg_env.fixed_roster`, where every agent keeps its slot until the end.
 TorchRL groups the agents by name: groups ``defender`` and ``attacker``.
+
+The AEC API goes through the fixed roster too, converted by PettingZoo's ``parallel_to_aec``: TorchRL's
+AEC step reads the reward of every agent that can be observed, so an agent must not leave the roster
+before the episode ends (with ``odg_env.env()``, whose crashed agents leave it, the first crash of a
+rollout is a ``KeyError`` inside TorchRL).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import argparse
 from typing import Any
 
 import gymnasium
+from pettingzoo.utils import parallel_to_aec
 from torchrl.envs import EnvBase, GymEnv, GymWrapper, PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 
@@ -38,7 +44,7 @@ def make_env(
         api: ``"parallel"``, ``"aec"`` (PettingZoo, through ``PettingZooWrapper``), ``"gym"``
             (``GymEnv(env_id)``) or ``"gym-wrapper"`` (``GymWrapper(gymnasium.make(env_id))``).
         use_mask: PettingZoo only. ``False`` wraps the Parallel env in ``fixed_roster``; TorchRL itself
-            requires ``True`` for an AEC env.
+            requires ``True`` for an AEC env (which is always on the fixed roster, see above).
         preset: The team sizes (``"3v3"``, ``"3v4"``, ...).
         env_id: The Gymnasium id for the ``gym`` APIs.
         seed: The seed of the first reset.
@@ -49,7 +55,8 @@ def make_env(
             par if use_mask else odg_env.fixed_roster(par), use_mask=use_mask, done_on_any=False, seed=seed
         )
     if api == "aec":
-        return PettingZooWrapper(odg_env.env(preset=preset), use_mask=use_mask, seed=seed)
+        aec = parallel_to_aec(odg_env.fixed_roster(odg_env.parallel_env(preset=preset)))
+        return PettingZooWrapper(aec, use_mask=use_mask, seed=seed)
     if api == "gym":
         env = GymEnv(env_id, preset=preset)
     elif api == "gym-wrapper":

@@ -100,16 +100,21 @@ def test_parallel_wrapper_matches_the_env(use_mask):
 
 def test_parallel_without_mask_needs_a_fixed_roster():
     """Without fixed_roster, a crash removes an agent, which TorchRL refuses without use_mask."""
+    torch.manual_seed(0)  # TorchRL draws the rollout's random actions from torch's global generator
     env = PettingZooWrapper(odg_env.parallel_env(preset="3v3"), use_mask=False, done_on_any=False, seed=0)
     with pytest.raises(ValueError, match="use_mask=True"):
-        env.rollout(200, break_when_any_done=False)
+        env.rollout(2000, break_when_any_done=False)  # 80 episodes: the first crash raises
 
 
 def test_aec_wrapper():
-    env = PettingZooWrapper(odg_env.env(preset="3v3"), use_mask=True, seed=0)
+    """The AEC API on the fixed roster (TorchRL's AEC step reads every observable agent's reward)."""
+    torch.manual_seed(0)  # TorchRL draws the rollout's random actions from torch's global generator
+    env = load_example("torchrl_pettingzoo").make_env("aec", preset="3v3", seed=0)
     check_env_specs(env)
-    rollout = env.rollout(200, break_when_any_done=False)  # 6 agents x 25 cycles: an episode end
-    assert rollout.batch_size == torch.Size([200])
+    rollout = env.rollout(3000, break_when_any_done=False)  # 20 episodes: crashes happen in some
+    assert rollout.batch_size == torch.Size([3000])
+    down = sum(int(rollout["next", a, "info", "down"].sum()) for a in env.possible_agents)
+    assert down > 0  # agents crashed and stayed in the roster, where the plain AEC env would drop them
     # AEC: one agent acts per step (TorchRL's default AEC groups are one per agent).
     acting = torch.stack([rollout[a, "mask"].squeeze(-1) for a in env.possible_agents], dim=-1)
     assert (acting.sum(-1) <= 1).all()
