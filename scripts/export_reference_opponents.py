@@ -7,9 +7,10 @@ Two sources, one command:
   ``<algorithm>-<preset>-seed<k>-defender.npz`` and ``...-attacker.npz``, the team's actors as one MLP per
   agent (``per_agent``, ReLU hidden layers, tanh output);
 - the baselines' reference actors of ``--baselines`` (``baselines/reference``, the best of BASELINES.md:
-  the IPPO attackers and the agent-index + behaviour-cloning + PPO defenders) give
-  ``ippo-<preset>-seed<k>-attacker.npz`` and ``ippo_bc-<preset>-seed<k>-defender.npz`` for ``k`` in
-  ``--baseline-seeds`` (their own seeds: the trained runs' ``--seeds`` may differ).
+  the IPPO attackers, the agent-index + behaviour-cloning + PPO defenders and the residual PPO teams)
+  give ``ippo-<preset>-seed<k>-attacker.npz``, ``ippo_bc-<preset>-seed<k>-defender.npz`` and
+  ``ippo_residual-<preset>-seed<k>-<team>.npz`` for ``k`` in ``--baseline-seeds`` (their own seeds: the
+  trained runs' ``--seeds`` may differ).
 
 Every file is written deflated in the pickle-free format of :mod:`odg_env.eval.weights` (float32
 arrays, as trained), then read back and checked against its source: the actions of the shipped file
@@ -37,11 +38,13 @@ from odg_env.config import CRASH_MODES, PRESETS, ODGConfig
 from odg_env.eval.policy import Policy, Team, resolve_policy, team_rows
 from odg_env.eval.weights import load_mlp_policy, save_mlp_policy
 
-#: The baselines shipped: ``{algorithm: (file stem pattern, team)}`` (``{preset}`` and ``{seed}`` filled).
-BASELINES: dict[str, tuple[str, Team]] = {
-    "ippo": ("ippo_attacker_{preset}_s{seed}", "attacker"),
-    "ippo_bc": ("ippo_bc_defender_{preset}_s{seed}", "defender"),
-}
+#: The baselines shipped: ``(algorithm, file stem pattern, team)`` (``{preset}`` and ``{seed}`` filled).
+BASELINES: tuple[tuple[str, str, Team], ...] = (
+    ("ippo", "ippo_attacker_{preset}_s{seed}", "attacker"),
+    ("ippo_bc", "ippo_bc_defender_{preset}_s{seed}", "defender"),
+    ("ippo_residual", "ippo_residual_attacker_{preset}_s{seed}", "attacker"),
+    ("ippo_residual", "ippo_residual_defender_{preset}_s{seed}", "defender"),
+)
 
 
 def check_against(shipped: Path, source: Policy, config: ODGConfig, team: Team, atol: float = 1e-6) -> float:
@@ -121,6 +124,8 @@ def export_baseline(
         meta=meta,
         per_agent=source.per_agent,
         output=source.output,
+        joint=source.joint,
+        residual=source.residual,
         compress=True,
     )
     return path, check_against(path, source, source.config, team)
@@ -157,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if (run / "policy.npz").exists() or (run / "checkpoint.pt").exists():
             written += export_run(run, out)
-    for algorithm, (pattern, team) in BASELINES.items():
+    for algorithm, pattern, team in BASELINES:
         for preset in PRESETS:
             files = [base / (pattern.format(preset=preset, seed=s) + ".npz") for s in base_seeds]
             if all(f.is_file() for f in files):  # a preset is shipped with every seed or not at all

@@ -9,8 +9,8 @@
 # ippo_bc_defender_<preset>_s<k>.npz) and its config.json, progress.csv, summary.json and time.txt to
 # results/ppo/<run>/. Then `python scripts/export_reference_opponents.py` ships them.
 # SET "residual" trains instead the residual PPO teams of BASELINES.md ("Residual PPO on the scripted
-# teams"): attackers and defenders of 3v3 and 4v3, seeds 0 to 4, a correction to the team's scripted
-# policy against the other team's (ippo_residual_<team>_<preset>_s<k>.npz).
+# teams"): attackers and defenders of 3v3 and 4v3, seeds 0 to 4, then of 3v4 and 3v5, seeds 0 to 2, a
+# correction to the team's scripted policy against the other team's (ippo_residual_<team>_<preset>_s<k>.npz).
 # Usage (from the repository root): scripts/train_reference_baselines.sh [OUT_ROOT [PYTHON [SET]]]
 # (defaults: runs/reference, python, reference).
 set -u
@@ -57,6 +57,12 @@ run() {  # name, team, reference stem, then odg-baselines arguments
 if [ "$SET" = residual ]; then
     for seed in 0 1 2 3 4; do
         for preset in 3v3 4v3; do
+            residual defender "$preset" "$seed"
+            residual attacker "$preset" "$seed"
+        done
+    done
+    for seed in 0 1 2; do  # the other presets with the league's seeds, so that they ship in every preset
+        for preset in 3v4 3v5; do
             residual defender "$preset" "$seed"
             residual attacker "$preset" "$seed"
         done

@@ -194,14 +194,16 @@ def test_shipped_opponents_act_like_the_trained_runs() -> None:
 
 def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
     from odg_env.eval.league import opponent_entries
+    from odg_env.eval.opponents import OPPONENTS_DIR
 
     full = {e.name: e for e in opponent_entries()}
-    assert {"fa_maddpg", "maddpg", "masked", "ippo", "ippo_bc"} <= set(full)
+    assert {"fa_maddpg", "maddpg", "masked", "ippo", "ippo_bc", "ippo_residual"} <= set(full)
     assert all(
         len(e.defender) == len(e.attacker) >= 1 for n, e in full.items() if n not in ("ippo", "ippo_bc")
     )
     for algo in ("fa_maddpg", "maddpg", "masked"):  # seeds 0, 5 and 6, one run each, both teams
         assert len(full[algo].defender) == len(full[algo].attacker) == 3
+    assert len(full["ippo_residual"].defender) == len(full["ippo_residual"].attacker) == 3  # seeds 0-2
     for defs in (None, LeagueDefinition(presets=("3v5",))):  # the baselines play one team, seeds 0-2
         entries = {e.name: e for e in opponent_entries(defs)}
         assert entries["ippo"].defender == () and len(entries["ippo"].attacker) == 3
@@ -212,10 +214,17 @@ def test_shipped_baselines_join_the_leagues_of_their_presets() -> None:
         for algo, stem, team, rows in (
             ("ippo", "ippo_attacker", "attacker", slice(c.n_defenders, None)),
             ("ippo_bc", "ippo_bc_defender", "defender", slice(0, c.n_defenders)),
+            ("ippo_residual", "ippo_residual_attacker", "attacker", slice(c.n_defenders, None)),
+            ("ippo_residual", "ippo_residual_defender", "defender", slice(0, c.n_defenders)),
         ):
             src = load_mlp_policy(ROOT / f"baselines/reference/{stem}_{preset}_s2.npz", c, team)  # type: ignore[arg-type]
             got = resolve_policy(f"opponent:{algo}-seed2", c, team).act(obs[:, rows])  # type: ignore[arg-type]
             assert np.array_equal(got, src.act(obs[:, rows])), (preset, algo)
+            if algo == "ippo_residual":  # the shipped file still names its scripted base
+                assert (
+                    load_mlp_policy(OPPONENTS_DIR / f"{algo}-{preset}-seed2-{team}.npz").residual
+                    == "scripted"
+                )
 
 
 # ---------------------------------------------------------------------- submissions

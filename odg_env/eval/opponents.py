@@ -12,6 +12,7 @@ rebuilds them all with one command and checks each against its source:
 | `masked`    | both      | 3v3, 3v4, 3v5, 4v3 | 0,5,6 | ``results/runs/<preset>/masked/seed<k>``            |
 | `ippo`      | attackers | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_attacker_<preset>_s<k>.npz`` |
 | `ippo_bc`   | defenders | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_bc_defender_<preset>_s<k>.npz`` |
+| `ippo_residual` | both  | 3v3, 3v4, 3v5, 4v3 | 0-2   | ``baselines/reference/ippo_residual_<team>_<preset>_s<k>.npz`` |
 
 The trained runs keep their weights (``policy.npz``) in the repository for seeds 0, 5 and 6 (the
 reproduction's other seeds keep their logs only); the script exports every seed of ``--seeds``
@@ -31,7 +32,8 @@ The spec ``"opponent:<algorithm>"`` (or ``"opponent:<algorithm>-seed<k>"``) of
 algorithm here as one entry of the background population (:func:`odg_env.eval.league.opponent_entries`),
 for each team it has in every preset of the league's definition, with the seeds shipped for all those
 presets as the entry's runs (they share each match's episodes; see :mod:`odg_env.eval.league`): the
-baselines play one team each (``ippo`` attackers, ``ippo_bc`` defenders), with seeds 0-2, in every
+baselines play one team each (``ippo`` attackers, ``ippo_bc`` defenders) or both (``ippo_residual``,
+residual PPO on the scripted teams, whose files name the scripted base), with seeds 0-2, in every
 league, the full ``odg-league-v0`` included.
 """
 
