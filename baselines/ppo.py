@@ -948,7 +948,9 @@ def _train(
     if resume and run_dir.can_resume():
         found = open_checkpoint(run_dir.path)  # verifies the manifest
         ck = found.state()
-        check_same_config(ck["config"], config.to_dict(), found.path, RESUMABLE_CHANGES)
+        # (A checkpoint written before a field existed holds its default: compare it with that.)
+        saved = PPOConfig.from_dict(ck["config"]).to_dict()
+        check_same_config(saved, config.to_dict(), found.path, RESUMABLE_CHANGES)
         if ck["complete"] and ck["iteration"] >= config.iterations:
             return dict(ck["summary"])
         run.load(ck)

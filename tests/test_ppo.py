@@ -281,6 +281,23 @@ def test_a_residual_actor_adds_its_output_to_the_scripted_action_in_training_and
     assert abs(info["approx_kl"]) < 1e-9 and info["clip_frac"] == 0.0
 
 
+def test_a_checkpoint_from_before_the_residual_field_resumes(tmp_path: Path) -> None:
+    from fa_maddpg.common.checkpoint import save_checkpoint
+    from fa_maddpg.common.run_dir import RunDir
+
+    straight = tiny(tmp_path, "straight", opponent="zero")
+    train(straight, resume=False)
+    cut = tiny(tmp_path, "old", opponent="zero")
+    train(cut, resume=False, stop_after=2)
+    ck = load_checkpoint(cut.out_dir)
+    del ck["config"]["residual"]  # as written before the field existed
+    save_checkpoint(RunDir(cut.out_dir), ck)
+    train(cut, resume=True)
+    a, b = load_checkpoint(straight.out_dir), load_checkpoint(cut.out_dir)
+    for k, v in a["learners"]["attacker"]["model"].items():
+        assert torch.equal(v, b["learners"]["attacker"]["model"][k]), k
+
+
 def test_resuming_with_another_config_is_refused(tmp_path: Path) -> None:
     cfg = tiny(tmp_path, "refuse", opponent="zero")
     train(cfg, resume=False, stop_after=1)
