@@ -479,7 +479,8 @@ def ppo_loss(
     Args:
         learner: The team's networks.
         mb: ``obs`` ``(M, obs_dim)``, ``state`` ``(M, state_dim)``, ``agent`` ``(M,)`` (index in the team),
-            ``base`` ``(M, 2)`` (optional: the scripted action a residual actor adds to), ``action`` ``(M, 2)``, ``logp``, ``adv``, ``ret`` and ``mask`` ``(M,)``. Rows with ``mask``
+            ``base`` ``(M, 2)`` (only for a residual actor: the scripted action it adds to), ``action``
+            ``(M, 2)``, ``logp``, ``adv``, ``ret`` and ``mask`` ``(M,)``. Rows with ``mask``
             false (frozen agents, or worlds where the team did not learn) contribute nothing, not even
             through the advantage normalisation: their inputs get exactly zero gradient.
         config: Coefficients.
@@ -780,12 +781,13 @@ def _iterate(run: _Run) -> dict[str, Any]:
         for t, lr in run.learners.items():
             o = obs[:, lr.rows]
             mask = alive[:, lr.rows] & torch.from_numpy(~frozen[t][0])[:, None]
-            if t in run.base:
-                base = torch.from_numpy(np.asarray(run.base[t].act(o.numpy()), dtype=np.float32))
-            else:
-                base = torch.zeros(*o.shape[:-1], 2)
+            base = (
+                torch.from_numpy(np.asarray(run.base[t].act(o.numpy()), dtype=np.float32))
+                if t in run.base
+                else None
+            )
             with torch.no_grad():
-                mean = lr.mean(o) + base
+                mean = lr.mean(o) if base is None else lr.mean(o) + base
                 value = lr.value(o, state)
                 noise = torch.randn(mean.shape, generator=run.gen)
                 act = mean + lr.log_std.exp() * noise
@@ -798,9 +800,11 @@ def _iterate(run: _Run) -> dict[str, Any]:
                     alive[idx][:, lr.rows, None], _snapshot_act(snap, cfg.hidden, o[idx], cfg.agent_id), 0.0
                 )
             actions[:, lr.rows] = act
-            for name, v in (("obs", o), ("state", state), ("base", base), ("action", act), ("logp", logp),
-                            ("value", value), ("mask", mask)):  # fmt: skip
+            for name, v in (("obs", o), ("state", state), ("action", act), ("logp", logp), ("value", value),
+                         ("mask", mask)):  # fmt: skip
                 buf[t].setdefault(name, []).append(v)
+            if base is not None:
+                buf[t].setdefault("base", []).append(base)
         if run.opponent is not None:
             rows = team_rows(env, run.opp_team)
             n_opp = rows.stop - rows.start
@@ -839,13 +843,14 @@ def _iterate(run: _Run) -> dict[str, Any]:
             "obs": data["obs"].reshape(-1, env.obs_dim),
             "state": data["state"].unsqueeze(2).expand(steps, b, n, -1).reshape(steps * b * n, sdim),
             "agent": torch.arange(n).expand(steps, b, n).reshape(-1),
-            "base": data["base"].reshape(-1, 2),
             "action": data["action"].reshape(-1, 2),
             "logp": data["logp"].reshape(-1),
             "adv": adv.reshape(-1),
             "ret": ret.reshape(-1),
             "mask": data["mask"].reshape(-1),
         }
+        if "base" in data:  # a residual actor's scripted actions
+            flat["base"] = data["base"].reshape(-1, 2)
         for g in lr.optim.param_groups:
             g["lr"] = frac * cfg.lr
         total = flat["mask"].shape[0]
