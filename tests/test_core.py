@@ -244,6 +244,38 @@ def test_reset_by_mask_leaves_other_worlds_untouched():
     assert sim.steps.tolist() == [1, 0, 1, 1]
 
 
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_reset_by_mask_returns_every_worlds_current_observations(backend: str) -> None:
+    """A masked reset computes only the reset worlds' observations and copies the others' from the last
+    step: the result must equal a full observation, leave the step's own array alone, and stay right
+    when the state changed since that step (a second reset, a restored state)."""
+    if backend == "torch":
+        pytest.importorskip("torch")
+    sim = BatchedODG(ODGConfig.from_kwargs(preset="3v4", alive_flags=True), 6, backend=backend)
+    sim.reset(seed=4)
+    rng = np.random.default_rng(2)
+    resets = 0
+    for t in range(80):
+        out = sim.step(sim.backend.asarray(rng.uniform(-1, 1, (6, 7, 2))))
+        step_obs = sim.backend.to_numpy(out.obs).copy()
+        mask = sim.done | (rng.random(6) < 0.1)
+        if mask.any():
+            resets += 1
+            obs = sim.reset(mask=mask)
+            np.testing.assert_array_equal(sim.backend.to_numpy(obs), sim.backend.to_numpy(sim.observe()))
+            np.testing.assert_array_equal(sim.backend.to_numpy(out.obs), step_obs)  # not written to
+            if t % 7 == 0:  # a second reset right after: the last step's observations are stale now
+                obs = sim.reset(mask=mask[::-1].copy())
+                np.testing.assert_array_equal(sim.backend.to_numpy(obs), sim.backend.to_numpy(sim.observe()))
+        if t == 40:
+            saved = sim.get_state()
+            sim.step(sim.backend.asarray(np.zeros((6, 7, 2))))
+            sim.set_state(saved)
+            obs = sim.reset(mask=np.array([True] + [False] * 5))
+            np.testing.assert_array_equal(sim.backend.to_numpy(obs), sim.backend.to_numpy(sim.observe()))
+    assert resets > 10
+
 @pytest.mark.parametrize(
     ("kwargs", "error"),
     [

@@ -23,6 +23,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -244,6 +245,10 @@ class BatchedODG(WorldsRoster):
             outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
         )
         self._needs_reset = np.ones(b, dtype=bool)  # host: which worlds must be reset before a step
+        #: The state a step left and that step's observations of it (``None`` before the first step): a
+        #: reset of some worlds computes only theirs and copies the rest (the identity of the immutable
+        #: state says whether the observations are still current).
+        self._last_obs: tuple[State, Array] | None = None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -408,42 +413,51 @@ class BatchedODG(WorldsRoster):
         else:
             self.streams.ensure_seeded(worlds)
             sources = [self.streams.world(k) for k in worlds]
-        if worlds:
-            c = self.config
-            pos, target = spawn(
-                sources, self.params.radius, c.target_radius, c.target_position, c.random_target, c.canvas
-            )
-            self._state = self._put(idx, pos, target)
-            self._needs_reset[idx] = False
-        return self.observe()
+        if not worlds:
+            return self.observe()
+        c = self.config
+        pos, target = spawn(
+            sources, self.params.radius, c.target_radius, c.target_position, c.random_target, c.canvas
+        )
+        fresh = self._fresh(pos, target)
+        before, self._state = self._state, self._put(idx, fresh)
+        self._needs_reset[idx] = False
+        if len(worlds) == self.num_worlds or self._last_obs is None or self._last_obs[0] is not before:
+            return self.observe()
+        # The other worlds' observations are those of the last step (their state is unchanged): only
+        # the reset worlds' are computed, from their fresh start.
+        xp = self.backend.xp
+        obs = xp.asarray(self._last_obs[1], copy=True)
+        obs[self.backend.asarray(idx, dtype=xp.int64)] = observe(self.params, fresh)
+        return obs
 
-    def _put(self, idx: NDArray[np.intp], pos: NDArray[np.float64], target: NDArray[np.float64]) -> State:
-        """The state with worlds ``idx`` at a fresh start at ``pos`` and ``target``."""
-        be, xp, s = self.backend, self.backend.xp, self._state
+    def _fresh(self, pos: NDArray[np.float64], target: NDArray[np.float64]) -> State:
+        """The state of ``len(pos)`` worlds at the start of an episode, agents at ``pos`` and the target at ``target``."""
+        be, xp = self.backend, self.backend.xp
+        w, n = pos.shape[:2]
+        return State(
+            pos=be.asarray(pos),
+            vel=xp.zeros((w, n, 2), dtype=be.float_dtype, device=be.device),
+            alive=xp.ones((w, n), dtype=xp.bool, device=be.device),
+            target=be.asarray(target),
+            steps=xp.zeros((w,), dtype=xp.int64, device=be.device),
+            outcome=xp.zeros((w,), dtype=xp.int8, device=be.device),
+        )
+
+    def _put(self, idx: NDArray[np.intp], fresh: State) -> State:
+        """The state with worlds ``idx`` replaced by the worlds of ``fresh``."""
         if len(idx) == self.num_worlds:
-            b, n = self.num_worlds, self.n_agents
-            return State(
-                pos=be.asarray(pos),
-                vel=xp.zeros((b, n, 2), dtype=be.float_dtype, device=be.device),
-                alive=xp.ones((b, n), dtype=xp.bool, device=be.device),
-                target=be.asarray(target),
-                steps=xp.zeros((b,), dtype=xp.int64, device=be.device),
-                outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
-            )
-        rows = be.asarray(idx, dtype=xp.int64)
+            return fresh
+        xp, s = self.backend.xp, self._state
+        rows = self.backend.asarray(idx, dtype=xp.int64)
 
-        def put(a: Array, values: Any) -> Array:
+        def put(a: Array, values: Array) -> Array:
             out = xp.asarray(a, copy=True)
             out[rows] = values
             return out
 
         return State(
-            pos=put(s.pos, be.asarray(pos)),
-            vel=put(s.vel, 0.0),
-            alive=put(s.alive, True),
-            target=put(s.target, be.asarray(target)),
-            steps=put(s.steps, 0),
-            outcome=put(s.outcome, RUNNING),
+            **{f.name: put(getattr(s, f.name), getattr(fresh, f.name)) for f in dataclasses.fields(State)}
         )
 
     # ------------------------------------------------------------------ step
@@ -541,6 +555,7 @@ class BatchedODG(WorldsRoster):
     def _advance(self, state: State, result: StepResult) -> StepResult:
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
         self._state = state
+        self._last_obs = (state, result.obs)
         self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
         return result
 

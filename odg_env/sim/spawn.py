@@ -113,31 +113,34 @@ def spawn(
         rng.random(out=draws[k])
     draws *= canvas - (-canvas)
     draws += -canvas
-    # x and y as planes (W, entities, candidates): numpy is many times slower over a trailing axis of 2.
-    cand_x, cand_y = np.moveaxis(draws, 3, 0).copy()
+    # World-last planes (entities, candidates, W) of x and y: every operation below then runs over a
+    # contiguous row of worlds (numpy is many times slower over a short trailing axis).
+    cand_x, cand_y = np.transpose(draws, (3, 1, 2, 0)).copy()
+    # Each agent's clearance from the entities placed before it (the target first): (N, N + 1, 1, 1).
     all_radii = np.concatenate([[target_radius], radii])
-    placed_x, placed_y = np.empty((w, n + 1)), np.empty((w, n + 1))  # the target is entity 0
+    clearance = (all_radii[None, :] + radii[:, None])[:, :, None, None]
+    placed_x, placed_y = np.empty((n + 1, w)), np.empty((n + 1, w))  # the target is entity 0
     first = 0
     if random_target:
-        placed_x[:, 0], placed_y[:, 0] = cand_x[:, 0, 0], cand_y[:, 0, 0]
+        placed_x[0], placed_y[0] = cand_x[0, 0], cand_y[0, 0]
         first = 1
     else:
-        placed_x[:, 0], placed_y[:, 0] = target_position
+        placed_x[0], placed_y[0] = target_position
     worlds = np.arange(w)
     for k in range(n):
-        cx, cy = cand_x[:, first + k], cand_y[:, first + k]  # (W, C)
-        gap_x = cx[:, :, None] - placed_x[:, None, : k + 1]  # (W, C, k + 1)
-        gap_y = cy[:, :, None] - placed_y[:, None, : k + 1]
+        cx, cy = cand_x[first + k], cand_y[first + k]  # (C, W)
+        gap_x = cx[None] - placed_x[: k + 1, None]  # (k + 1, C, W)
+        gap_y = cy[None] - placed_y[: k + 1, None]
         dist = np.sqrt(gap_x * gap_x + gap_y * gap_y)
-        ok = (dist >= all_radii[: k + 1] + radii[k]).all(axis=2)  # (W, C)
-        pick = ok.argmax(axis=1)
-        placed_x[:, k + 1], placed_y[:, k + 1] = cx[worlds, pick], cy[worlds, pick]
-        for world in np.flatnonzero(~ok.any(axis=1)).tolist():
-            prev = np.stack([placed_x[world, : k + 1], placed_y[world, : k + 1]], axis=1)
-            placed_x[world, k + 1], placed_y[world, k + 1] = _place_one(
+        ok = np.logical_and.reduce(dist >= clearance[k, : k + 1], axis=0)  # (C, W)
+        pick = ok.argmax(axis=0)  # the first candidate that fits
+        placed_x[k + 1], placed_y[k + 1] = cx[pick, worlds], cy[pick, worlds]
+        for world in np.flatnonzero(~np.logical_or.reduce(ok, axis=0)).tolist():
+            prev = np.stack([placed_x[: k + 1, world], placed_y[: k + 1, world]], axis=1)
+            placed_x[k + 1, world], placed_y[k + 1, world] = _place_one(
                 rngs[world], prev, all_radii[: k + 1], radii[k], canvas
             )
-    placed = np.stack([placed_x, placed_y], axis=2)
+    placed = np.stack([placed_x.T, placed_y.T], axis=2)  # (W, N + 1, 2)
     return placed[:, 1:], placed[:, 0]
 
 
