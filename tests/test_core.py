@@ -244,7 +244,6 @@ def test_reset_by_mask_leaves_other_worlds_untouched():
     assert sim.steps.tolist() == [1, 0, 1, 1]
 
 
-
 @pytest.mark.parametrize("backend", ["numpy", "torch"])
 def test_reset_by_mask_returns_every_worlds_current_observations(backend: str) -> None:
     """A masked reset computes only the reset worlds' observations and copies the others' from the last
@@ -275,6 +274,7 @@ def test_reset_by_mask_returns_every_worlds_current_observations(backend: str) -
             obs = sim.reset(mask=np.array([True] + [False] * 5))
             np.testing.assert_array_equal(sim.backend.to_numpy(obs), sim.backend.to_numpy(sim.observe()))
     assert resets > 10
+
 
 @pytest.mark.parametrize(
     ("kwargs", "error"),
