@@ -531,11 +531,13 @@ def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> No
     from odg_env.sim.batched import MIN_CHUNK, PAIR_BUDGET
 
     small = BatchedODG(ODGConfig(), 4096)
-    assert small.chunk_worlds == 4096  # a 3v3 game's pairs fit: one kernel call
+    k = small.params.push_valid.shape[0]
+    assert small.chunk_worlds * k * 6 <= PAIR_BUDGET < (small.chunk_worlds + 1) * k * 6
+    assert BatchedODG(ODGConfig(), 1000).chunk_worlds == 1000  # a batch within the budget: one call
     big = BatchedODG(ODGConfig(n_defenders=50, n_attackers=50), 1024)
     k = max(big.params.push_valid.shape[0], big.params.touch_valid.shape[0])
-    assert MIN_CHUNK <= big.chunk_worlds < 1024
-    assert big.chunk_worlds * k * 100 <= PAIR_BUDGET < (big.chunk_worlds + 1) * k * 100
+    assert big.chunk_worlds == MIN_CHUNK  # a 50v50 world alone exceeds the budget: the smallest chunk
+    assert k * 100 * MIN_CHUNK > PAIR_BUDGET
     assert BatchedODG(ODGConfig(), 10, chunk_worlds=64).chunk_worlds == 10
     for bad in (0, -3, 2.5, True, "8"):
         with pytest.raises(ValueError, match="chunk_worlds"):

@@ -39,10 +39,11 @@ from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
 #: Pairwise terms (partner entries times worlds) a step computes at once on numpy: larger batches are
-#: stepped in chunks of worlds, so that the ``(K, N, worlds)`` pairwise arrays stay near the size of a
-#: core's cache instead of streaming through main memory (every world is computed on its own, so the
+#: stepped in chunks of worlds, so that a step's arrays (pairwise ``(K, N, worlds)``, per agent and the
+#: observations) stay in a core's cache instead of streaming through main memory (measured on a 2 MiB
+#: L2: 10-20% faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50) (every world is computed on its own, so the
 #: results are the same bit for bit; see :attr:`BatchedODG.chunk_worlds`).
-PAIR_BUDGET = 2**19
+PAIR_BUDGET = 2**15
 #: The smallest automatic chunk: below it numpy's per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 64
 
@@ -50,8 +51,8 @@ MIN_CHUNK = 64
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     """The worlds per chunk a numpy :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
 
-    ``PAIR_BUDGET`` pairwise terms per chunk, and at least ``MIN_CHUNK`` worlds: a 3v3 game is never
-    chunked below 29,127 worlds, a 20v20 game is stepped 655 worlds at a time, a 50v50 game 104.
+    ``PAIR_BUDGET`` pairwise terms per chunk, and at least ``MIN_CHUNK`` worlds: a 3v3 game is stepped
+    1,820 worlds at a time, a 5v5 game 655, a 10v10 game 163, a 20v20 or 50v50 game 64.
     """
     per_world = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1) * params.config.n_agents
     return min(int(num_worlds), max(MIN_CHUNK, PAIR_BUDGET // per_world))
