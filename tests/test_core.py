@@ -527,6 +527,35 @@ def test_stepping_in_chunks_of_worlds_changes_no_bit(config: ODGConfig) -> None:
                 assert x.dtype == y.dtype and np.array_equal(x, y), (chunk, t)
 
 
+@pytest.mark.parametrize(
+    "config", [ODGConfig(), ODGConfig(n_defenders=6, n_attackers=8, crash_mode="continue")]
+)
+def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(
+    config: ODGConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Large batches evaluate the contact force only for pairs within reach: bit for bit the dense values."""
+    from odg_env.sim import kernels
+
+    sim = BatchedODG(config, 400, chunk_worlds=400)
+    p, xp, n = sim.params, sim.params.backend.xp, config.n_agents
+    rng = np.random.default_rng(5)
+    # Crowded worlds: agents within a few radii of each other and of the target, some frozen.
+    pos = rng.uniform(-0.12, 0.12, (2, n, 400))
+    target = rng.uniform(-0.05, 0.05, (2, 400))
+    alive = rng.random((n, 400)) < 0.85
+    k = p.push_valid.shape[0]
+    bodies = np.concatenate([pos, target[:, None, :]], axis=1)
+    delta = pos[:, None] - kernels.partners(xp, bodies, p.push, k)
+    on = p.push_valid & alive & kernels.partners(xp, alive, p.push_alive, k)
+    assert on.size > kernels._SPARSE_PAIRS
+    sparse = kernels.partner_forces(p, delta, on)
+    monkeypatch.setattr(kernels, "_SPARSE_PAIRS", on.size)
+    dense = kernels.partner_forces(p, delta, on)
+    pushing = np.abs(dense).sum(axis=0) > 0
+    assert 50 < pushing.sum() < on.sum()  # many pairs push, and many in play are out of reach
+    np.testing.assert_array_equal(sparse, dense)
+
+
 def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> None:
     from odg_env.sim.batched import MIN_CHUNK, PAIR_BUDGET
 

@@ -39,6 +39,7 @@ from odg_env.sim.state import (
     ATTACKERS_WIN,
     DEFENDERS_WIN,
     RUNNING,
+    SOFTPLUS_CUTOFF,
     TIMEOUT,
     Events,
     Params,
@@ -46,13 +47,8 @@ from odg_env.sim.state import (
     StepResult,
 )
 
-#: The contact softplus is taken as 0 below this argument, where it is below ``exp(-50) = 2e-22``: two
-#: bodies more than 50 contact margins apart (0.05 with MPE's margin) push each other with a force
-#: under ``1e-20``, which moves nothing in a float64 episode and lets the kernel skip the far pairs.
-SOFTPLUS_CUTOFF = -50.0
-
-#: Above this many pair terms, the softplus is evaluated only where it is non-zero.
-_SPARSE_SOFTPLUS = 4096
+#: Above this many pairs of partners, the contact force is evaluated only for the pairs within reach.
+_SPARSE_PAIRS = 4096
 
 
 def norm(xp: Any, v: Array) -> Array:
@@ -90,17 +86,8 @@ def partners(xp: Any, x: Array, table: Array, width: int) -> Array:
 
 
 def softplus_where(xp: Any, x: Array, on: Array) -> Array:
-    """``log(1 + exp(x))`` where ``on`` and ``x > SOFTPLUS_CUTOFF``, ``0`` elsewhere.
-
-    On large arrays only the elements where it is non-zero are evaluated (most pairs of agents are far
-    apart); the values are the same either way.
-    """
-    need = on & (x > SOFTPLUS_CUTOFF)
-    if math.prod(x.shape) <= _SPARSE_SOFTPLUS:
-        return xp.where(need, xp.logaddexp(0.0, x), 0.0)
-    out = xp.zeros_like(x)
-    out[need] = xp.logaddexp(0.0, x[need])
-    return out
+    """``log(1 + exp(x))`` where ``on`` and ``x > SOFTPLUS_CUTOFF``, ``0`` elsewhere."""
+    return xp.where(on & (x > SOFTPLUS_CUTOFF), xp.logaddexp(0.0, x), 0.0)
 
 
 def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Array) -> Array:
@@ -137,8 +124,30 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
     # (The target is always in play: Params.push_alive names the agent itself in its place.)
     on = p.push_valid & alive & partners(xp, alive, p.push_alive, k)
-    push = contact_force(p, delta, norm(xp, delta), p.push_dist, on)
-    return xp.clip(actions, -1.0, 1.0) * p.max_force + ordered_sum(push, axis=1)
+    return xp.clip(actions, -1.0, 1.0) * p.max_force + ordered_sum(partner_forces(p, delta, on), axis=1)
+
+
+def partner_forces(p: Params, delta: Array, on: Array) -> Array:
+    """``(2, K, N, B)`` :func:`contact_force` of every partner pair of ``Params.push``.
+
+    Args:
+        delta: ``(2, K, N, B)`` offsets from each partner; on: ``(K, N, B)`` pairs in play.
+
+    On large arrays the force is evaluated only for the pairs closer than ``Params.push_reach_sq``
+    (most pairs of agents are far apart, and their force is exactly 0): the same values, the rest 0.
+    """
+    xp = p.backend.xp
+    if math.prod(on.shape) <= _SPARSE_PAIRS:
+        return contact_force(p, delta, norm(xp, delta), p.push_dist, on)
+    square = delta * delta
+    near = xp.reshape(on & (square[0] + square[1] < p.push_reach_sq), (-1,))
+    (j,) = xp.nonzero(near)  # flat (K, N, B) indices, in order
+    out = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
+    if j.shape[0]:
+        d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
+        dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // on.shape[-1])
+        out[:, j] = contact_force(p, d, norm(xp, d), dist_min, True)
+    return xp.reshape(out, delta.shape)
 
 
 def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> tuple[Array, Array]:
@@ -330,6 +339,7 @@ __all__ = [
     "norm",
     "ordered_sum",
     "outcome",
+    "partner_forces",
     "partners",
     "rewards",
     "softplus_where",

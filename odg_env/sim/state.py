@@ -31,6 +31,11 @@ OUTCOMES: tuple[str, ...] = ("running", "attackers_win", "defenders_win", "timeo
 
 DEFENDER, ATTACKER = 0, 1
 
+#: The contact softplus is taken as 0 below this argument, where it is below ``exp(-50) = 2e-22``: two
+#: bodies more than 50 contact margins apart (0.05 with MPE's margin) push each other with a force
+#: under ``1e-20``, which moves nothing in a float64 episode and lets the kernel skip the far pairs.
+SOFTPLUS_CUTOFF = -50.0
+
 
 @dataclass(frozen=True)
 class State:
@@ -210,6 +215,9 @@ class Params:
             ``alive`` is the pair's: the target is always in play).
         push_valid: ``(K, N, 1)`` which entries of ``push`` are real partners.
         push_dist: ``(K, N, 1)`` touching distance of each partner (sum of radii).
+        push_reach_sq: ``(K, N, 1)`` a bound on the squared distance within which a partner can push
+            (``push_dist`` plus ``-SOFTPLUS_CUTOFF`` contact margins, with 0.1% to spare for rounding):
+            every pair farther apart exerts exactly no force.
         touch: ``(M * N,)`` the agents each agent can touch in a contact that scores or crashes
             (opponents, and teammates of a crashing pair kind), laid out like ``push``.
         touch_valid: ``(M, N, 1)`` real entries of ``touch``.
@@ -241,6 +249,7 @@ class Params:
     push_alive: Array
     push_valid: Array
     push_dist: Array
+    push_reach_sq: Array
     touch: Array
     touch_valid: Array
     touch_dist: Array
@@ -319,6 +328,7 @@ class Params:
             ),
             push_valid=b.asarray(table(push_valid), dtype=xp.bool),
             push_dist=b.asarray(table(push_dist)),
+            push_reach_sq=b.asarray(table(((push_dist - SOFTPLUS_CUTOFF * c.contact_margin) * 1.001) ** 2)),
             touch=b.asarray(touch.T.reshape(-1), dtype=xp.int64),
             touch_valid=b.asarray(table(touch_valid), dtype=xp.bool),
             touch_dist=b.asarray(table(radius[:, None] + radius[touch])),
