@@ -533,26 +533,33 @@ def test_stepping_in_chunks_of_worlds_changes_no_bit(config: ODGConfig) -> None:
 def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(
     config: ODGConfig, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Large batches evaluate the contact force only for pairs within reach: bit for bit the dense values."""
+    """On the CPU the contact force is evaluated only for pairs within reach: bit for bit the sums of
+    the dense form that a GPU evaluates."""
     from odg_env.sim import kernels
+    from odg_env.sim.backend import Backend
 
-    sim = BatchedODG(config, 400, chunk_worlds=400)
+    sim = BatchedODG(config, 400)
     p, xp, n = sim.params, sim.params.backend.xp, config.n_agents
     rng = np.random.default_rng(5)
     # Crowded worlds: agents within a few radii of each other and of the target, some frozen.
-    pos = rng.uniform(-0.12, 0.12, (2, n, 400))
+    pos = rng.uniform(-0.3, 0.3, (2, n, 400))
     target = rng.uniform(-0.05, 0.05, (2, 400))
     alive = rng.random((n, 400)) < 0.85
     k = p.push_valid.shape[0]
     bodies = np.concatenate([pos, target[:, None, :]], axis=1)
     delta = pos[:, None] - kernels.partners(xp, bodies, p.push, k)
     on = p.push_valid & alive & kernels.partners(xp, alive, p.push_alive, k)
-    assert on.size > kernels._SPARSE_PAIRS
     sparse = kernels.partner_forces(p, delta, on)
-    monkeypatch.setattr(kernels, "_SPARSE_PAIRS", on.size)
+    per_pair = kernels.contact_force(p, delta, kernels.norm(xp, delta), p.push_dist, on)
+    pushing = np.abs(per_pair).sum(axis=0) > 0
+    assert 50 < pushing.sum() < on.sum() / 2  # many pairs push, and most in play are out of reach
+    monkeypatch.setattr(Backend, "on_gpu", property(lambda self: True))
     dense = kernels.partner_forces(p, delta, on)
-    pushing = np.abs(dense).sum(axis=0) > 0
-    assert 50 < pushing.sum() < on.sum()  # many pairs push, and many in play are out of reach
+    assert not np.array_equal(dense, 0.0) and dense.shape == (2, n, 400)
+    far = kernels.partner_forces(p, delta, on & ~pushing)  # no pair pushes: exactly no force
+    np.testing.assert_array_equal(far, 0.0)
+    monkeypatch.undo()
+    np.testing.assert_array_equal(kernels.partner_forces(p, delta, on & ~pushing), 0.0)
     np.testing.assert_array_equal(sparse, dense)
 
 

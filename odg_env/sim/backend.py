@@ -47,6 +47,11 @@ class Backend:
     def is_numpy(self) -> bool:
         return self.name == "numpy"
 
+    @property
+    def on_gpu(self) -> bool:
+        """Arrays on an accelerator: kernels there avoid data-dependent shapes (a round trip to the host)."""
+        return not self.is_numpy and self.device.type != "cpu"
+
     def asarray(self, values: Any, dtype: Any = None) -> Array:
         """``values`` as an array of this backend on its device (``float_dtype`` unless ``dtype``)."""
         return self.xp.asarray(values, dtype=self.float_dtype if dtype is None else dtype, device=self.device)

@@ -47,10 +47,6 @@ from odg_env.sim.state import (
     StepResult,
 )
 
-#: Above this many pairs of partners, the contact force is evaluated only for the pairs within reach.
-_SPARSE_PAIRS = 4096
-
-
 def norm(xp: Any, v: Array) -> Array:
     """Euclidean norm of ``(2, ...)`` vectors (x and y planes first): ``sqrt(x * x + y * y)``."""
     square = v * v  # both planes in one call
@@ -124,30 +120,32 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
     # (The target is always in play: Params.push_alive names the agent itself in its place.)
     on = p.push_valid & alive & partners(xp, alive, p.push_alive, k)
-    return xp.clip(actions, -1.0, 1.0) * p.max_force + ordered_sum(partner_forces(p, delta, on), axis=1)
+    return xp.clip(actions, -1.0, 1.0) * p.max_force + partner_forces(p, delta, on)
 
 
 def partner_forces(p: Params, delta: Array, on: Array) -> Array:
-    """``(2, K, N, B)`` :func:`contact_force` of every partner pair of ``Params.push``.
+    """``(2, N, B)`` each agent's sum of :func:`contact_force` over its partners of ``Params.push``.
 
     Args:
         delta: ``(2, K, N, B)`` offsets from each partner; on: ``(K, N, B)`` pairs in play.
 
-    On large arrays the force is evaluated only for the pairs closer than ``Params.push_reach_sq``
-    (most pairs of agents are far apart, and their force is exactly 0): the same values, the rest 0.
+    On the CPU the force is evaluated only for the pairs closer than ``Params.push_reach_sq`` (most
+    pairs of agents are far apart, and their force is exactly 0), with the same values and the same
+    sums; on a GPU every pair is evaluated, which needs no round trip to the host.
     """
     xp = p.backend.xp
-    if math.prod(on.shape) <= _SPARSE_PAIRS:
-        return contact_force(p, delta, norm(xp, delta), p.push_dist, on)
+    if p.backend.on_gpu:
+        return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on), axis=1)
     square = delta * delta
     near = xp.reshape(on & (square[0] + square[1] < p.push_reach_sq), (-1,))
     (j,) = xp.nonzero(near)  # flat (K, N, B) indices, in order
-    out = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
-    if j.shape[0]:
-        d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
-        dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // on.shape[-1])
-        out[:, j] = contact_force(p, d, norm(xp, d), dist_min, True)
-    return xp.reshape(out, delta.shape)
+    if not j.shape[0]:
+        return xp.zeros_like(delta[:, 0])
+    d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
+    dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // on.shape[-1])
+    push = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
+    push[:, j] = contact_force(p, d, norm(xp, d), dist_min, True)
+    return ordered_sum(xp.reshape(push, delta.shape), axis=1)
 
 
 def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> tuple[Array, Array]:
