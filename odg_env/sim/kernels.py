@@ -30,7 +30,6 @@ alone, is the independent check of these kernels (``tests/test_parity.py``).
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from odg_env.sim.backend import Array, world_last
@@ -46,6 +45,7 @@ from odg_env.sim.state import (
     State,
     StepResult,
 )
+
 
 def norm(xp: Any, v: Array) -> Array:
     """Euclidean norm of ``(2, ...)`` vectors (x and y planes first): ``sqrt(x * x + y * y)``."""
