@@ -1,5 +1,7 @@
 """The batched core on hand-built situations whose outcome follows from the paper's equations."""
 
+import copy
+import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -530,13 +532,10 @@ def test_stepping_in_chunks_of_worlds_changes_no_bit(config: ODGConfig) -> None:
 @pytest.mark.parametrize(
     "config", [ODGConfig(), ODGConfig(n_defenders=6, n_attackers=8, crash_mode="continue")]
 )
-def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(
-    config: ODGConfig, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(config: ODGConfig) -> None:
     """On the CPU the contact force is evaluated only for pairs within reach: bit for bit the sums of
     the dense form that a GPU evaluates."""
     from odg_env.sim import kernels
-    from odg_env.sim.backend import Backend
 
     sim = BatchedODG(config, 400)
     p, xp, n = sim.params, sim.params.backend.xp, config.n_agents
@@ -553,12 +552,13 @@ def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(
     per_pair = kernels.contact_force(p, delta, kernels.norm(xp, delta), p.push_dist, on)
     pushing = np.abs(per_pair).sum(axis=0) > 0
     assert 50 < pushing.sum() < on.sum() / 2  # many pairs push, and most in play are out of reach
-    monkeypatch.setattr(Backend, "on_gpu", property(lambda self: True))
-    dense = kernels.partner_forces(p, delta, on)
+    gpu_like = copy.copy(p.backend)
+    object.__setattr__(gpu_like, "on_gpu", True)  # the GPU's form of the kernel, run on numpy
+    dense_p = dataclasses.replace(p, backend=gpu_like)
+    dense = kernels.partner_forces(dense_p, delta, on)
     assert not np.array_equal(dense, 0.0) and dense.shape == (2, n, 400)
-    far = kernels.partner_forces(p, delta, on & ~pushing)  # no pair pushes: exactly no force
+    far = kernels.partner_forces(dense_p, delta, on & ~pushing)  # no pair pushes: exactly no force
     np.testing.assert_array_equal(far, 0.0)
-    monkeypatch.undo()
     np.testing.assert_array_equal(kernels.partner_forces(p, delta, on & ~pushing), 0.0)
     np.testing.assert_array_equal(sparse, dense)
 

@@ -13,7 +13,7 @@ import ctypes
 import ctypes.util
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any, Literal
 
@@ -36,21 +36,22 @@ class Backend:
         xp: The array-API namespace the kernels call.
         device: Where the arrays live (``"cpu"`` for numpy; a ``torch.device`` for torch).
         float_dtype: The dtype of positions, velocities and rewards.
+        on_gpu: Arrays on an accelerator (derived from ``device``): kernels there avoid data-dependent
+            shapes, which cost a round trip to the host.
     """
 
     name: str
     xp: Any
     device: Any
     float_dtype: Any
+    on_gpu: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "on_gpu", self.name != "numpy" and self.device.type != "cpu")
 
     @property
     def is_numpy(self) -> bool:
         return self.name == "numpy"
-
-    @property
-    def on_gpu(self) -> bool:
-        """Arrays on an accelerator: kernels there avoid data-dependent shapes (a round trip to the host)."""
-        return not self.is_numpy and self.device.type != "cpu"
 
     def asarray(self, values: Any, dtype: Any = None) -> Array:
         """``values`` as an array of this backend on its device (``float_dtype`` unless ``dtype``)."""
@@ -79,7 +80,9 @@ def world_last(xp: Any, a: Array) -> Array:
     The layout change between the state (world-major) and the kernels (world-last, see
     :mod:`odg_env.sim.kernels`): all axes reversed.
     """
-    return a.T if a.ndim == 2 else xp.permute_dims(a, _REVERSED[a.ndim])  # (.T: the standard's, 2-D)
+    if type(a) is np.ndarray:
+        return a.T  # (numpy's .T reverses every axis; the standard's .T is for 2-D arrays only)
+    return a.T if a.ndim == 2 else xp.permute_dims(a, _REVERSED[a.ndim])
 
 
 def _numpy_namespace() -> SimpleNamespace:
@@ -98,6 +101,7 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.reshape = lambda x, shape: x.reshape(shape)
     ns.permute_dims = lambda x, axes: x.transpose(axes)
     ns.take = lambda x, indices, axis=None: x.take(indices, axis=axis)
+    ns.nonzero = lambda x: x.nonzero()
     ns.astype = lambda x, dtype, copy=True: x.astype(dtype, copy=copy)
     ns.concat = lambda arrays, axis=0: np.concatenate(arrays, axis=axis)
     ns.sum = lambda x, axis=None, dtype=None: np.add.reduce(x, axis=axis, dtype=dtype)

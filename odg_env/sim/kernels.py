@@ -140,7 +140,7 @@ def partner_forces(p: Params, delta: Array, on: Array) -> Array:
     near = xp.reshape(on & (square[0] + square[1] < p.push_reach_sq), (-1,))
     (j,) = xp.nonzero(near)  # flat (K, N, B) indices, in order
     if not j.shape[0]:
-        return xp.zeros_like(delta[:, 0])
+        return xp.zeros((2, *delta.shape[2:]), dtype=delta.dtype, device=p.backend.device)
     d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
     dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // on.shape[-1])
     push = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
