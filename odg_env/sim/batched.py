@@ -41,21 +41,32 @@ from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResu
 #: Pairwise terms (partner entries times worlds) a step computes at once on numpy: larger batches are
 #: stepped in chunks of worlds, so that a step's arrays (pairwise ``(K, N, worlds)``, per agent and the
 #: observations) stay in a core's cache instead of streaming through main memory (measured on a 2 MiB
-#: L2: 10-20% faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50) (every world is computed on its own, so the
-#: results are the same bit for bit; see :attr:`BatchedODG.chunk_worlds`).
+#: L2: 10-20% faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50). Every world is
+#: computed on its own, so the results are the same bit for bit (see :attr:`BatchedODG.chunk_worlds`).
 PAIR_BUDGET = 2**15
-#: The smallest automatic chunk: below it numpy's per-call overhead outweighs what the cache saves.
+#: The same for torch on the CPU, whose larger cost per operation favours larger chunks (3v3 at
+#: ``B = 65536``: 1.6x faster than one call in float32).
+TORCH_CPU_PAIR_BUDGET = 2**18
+#: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 64
 
 
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
-    """The worlds per chunk a numpy :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
+    """The worlds per chunk a :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
 
-    ``PAIR_BUDGET`` pairwise terms per chunk, and at least ``MIN_CHUNK`` worlds: a 3v3 game is stepped
-    1,820 worlds at a time, a 5v5 game 655, a 10v10 game 163, a 20v20 or 50v50 game 64.
+    At most ``PAIR_BUDGET`` pairwise terms per chunk on numpy (``TORCH_CPU_PAIR_BUDGET`` on torch's CPU)
+    and at least ``MIN_CHUNK`` worlds, in chunks of equal size: on numpy a 3v3 game is stepped at most
+    1,820 worlds at a time (4,096 worlds as 3 chunks of 1,366), a 5v5 game 655, a 10v10 game 163, a
+    20v20 or 50v50 game 64. On a GPU a step computes every world at once.
     """
+    backend = params.backend
+    if backend.on_gpu:
+        return int(num_worlds)
+    budget = PAIR_BUDGET if backend.is_numpy else TORCH_CPU_PAIR_BUDGET
     per_world = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1) * params.config.n_agents
-    return min(int(num_worlds), max(MIN_CHUNK, PAIR_BUDGET // per_world))
+    most = max(MIN_CHUNK, budget // per_world)
+    chunks = -(-int(num_worlds) // most)
+    return -(-int(num_worlds) // chunks)
 
 
 def _join_worlds(xp: Any, state: State, parts: list[tuple[State, StepResult]]) -> tuple[State, StepResult]:
@@ -179,9 +190,9 @@ class BatchedODG(WorldsRoster):
         backend: ``"numpy"`` (default) or ``"torch"``.
         device: For torch, ``"cpu"`` (default) or a CUDA device such as ``"cuda"``.
         dtype: ``"float64"`` or ``"float32"`` (torch only); default float64 on the CPU, float32 on a GPU.
-        chunk_worlds: Worlds a step computes at once (:attr:`chunk_worlds`); ``None`` (the default): on
-            numpy, :func:`auto_chunk_worlds` (a large batch of a large game is stepped in chunks that
-            fit a core's cache), on torch all of them. The results are the same for every value.
+        chunk_worlds: Worlds a step computes at most at once (:attr:`chunk_worlds`); ``None`` (the
+            default): :func:`auto_chunk_worlds` (on the CPU a large batch is stepped in chunks that fit a
+            core's cache; on a GPU all worlds at once). The results are the same for every value.
 
     Raises:
         ValueError: a bad ``num_worlds``, ``chunk_worlds``, backend, device or dtype, or a batch whose memory estimate
@@ -219,9 +230,7 @@ class BatchedODG(WorldsRoster):
         self.num_worlds = int(num_worlds)
         self.params = Params.build(config, self.backend)
         if chunk_worlds is None:
-            chunk = (
-                auto_chunk_worlds(self.params, self.num_worlds) if self.backend.is_numpy else self.num_worlds
-            )
+            chunk = auto_chunk_worlds(self.params, self.num_worlds)
         elif (
             isinstance(chunk_worlds, bool)
             or not isinstance(chunk_worlds, int | np.integer)
