@@ -110,10 +110,10 @@ def _worker(conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str
         views = {k: v[lo:hi] for k, v in _views(shm.buf, layout).items()}
         sim = BatchedODG(config, hi - lo)
 
-        def publish_state(keys: Sequence[str] = _STATE_KEYS) -> None:
+        def publish_state(keys: Sequence[str] = _STATE_KEYS, rows: Any = Ellipsis) -> None:
             s = sim.current_state
             for key in keys:
-                views[key][...] = getattr(s, key)
+                views[key][rows] = getattr(s, key)[rows]
 
         while True:
             cmd, arg = conn.recv()
@@ -131,8 +131,11 @@ def _worker(conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str
                     publish_state(_STEPPED_KEYS)
                 elif cmd == "reset":
                     mask, seeds = arg
-                    views["obs"][...] = sim.reset(seed=seeds, mask=mask)
-                    publish_state()
+                    obs = sim.reset(seed=seeds, mask=mask)
+                    # Only the reset worlds changed: the block holds the others' state and observations.
+                    rows = Ellipsis if mask.all() else np.flatnonzero(mask)
+                    views["obs"][rows] = obs[rows]
+                    publish_state(rows=rows)
                 elif cmd == "get_state":
                     reply = sim.get_state()
                 elif cmd == "set_state":
@@ -190,8 +193,8 @@ class ShardedODG(WorldsRoster):
         num_worlds: ``B``, at least ``workers``.
         workers: Processes (default 2); ``os.cpu_count()`` is the most that helps.
         copy: Return copies of the shared result arrays (default). With ``copy=False`` the arrays a
-            :meth:`step` or :meth:`reset` returns are views of the shared block, overwritten by the next
-            call: cheaper, for loops that consume each step's results before the next. Either way the
+            :meth:`step` or :meth:`reset` returns are read-only views of the shared block, overwritten by
+            the next call: cheaper, for loops that consume each step's results before the next. Either way the
             arrays have world-major shapes, and the step's state, rewards, flags and events are laid
             out world-last in memory, like :class:`BatchedODG`'s.
 
@@ -302,7 +305,11 @@ class ShardedODG(WorldsRoster):
     # ------------------------------------------------------------------ properties
     def _out(self, key: str) -> NDArray[Any]:
         v = self._views[key]
-        return v.copy(order="K") if self.copy else v  # (in the block's layout: no transposition)
+        if self.copy:
+            return v.copy(order="K")  # (in the block's layout: no transposition)
+        view = v.view()
+        view.flags.writeable = False  # the block is the workers' to write
+        return view
 
     @property
     def current_state(self) -> State:
