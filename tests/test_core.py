@@ -428,6 +428,25 @@ def test_get_and_set_state_continue_identically(num_worlds):
     np.testing.assert_array_equal(a.state(), b.state())
 
 
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_non_finite_actions_are_refused_and_huge_finite_ones_are_not(backend: str) -> None:
+    """Only a non-finite action is refused, naming it, whatever the sum of the others (which a check
+    may use as a shortcut: huge finite actions overflow it)."""
+    if backend == "torch":
+        pytest.importorskip("torch")
+    sim = BatchedODG(ODGConfig(), 3, backend=backend)
+    sim.reset(seed=0)
+    for value, world, agent in ((np.nan, 2, 5), (np.inf, 0, 0), (-np.inf, 1, 3)):
+        actions = np.zeros((3, 6, 2))
+        actions[world, agent, 1] = value
+        name = sim.config.agent_names[agent]
+        with pytest.raises(ValueError, match=f"action of {name} in world {world} is not finite"):
+            sim.step(sim.backend.asarray(actions))
+    huge = np.full((3, 6, 2), 1e308)  # finite, but their sum is not
+    out = sim.step(sim.backend.asarray(huge))
+    assert sim.backend.to_numpy(out.acted).all()  # accepted and clipped like any action
+
+
 def test_set_state_refuses_bad_states():
     sim = BatchedODG(ODGConfig(), 2)
     sim.reset(seed=0)

@@ -24,6 +24,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -501,10 +502,12 @@ class BatchedODG(WorldsRoster):
         if kind not in "fiu":
             raise TypeError(f"actions must be numeric (real numbers), got dtype {a.dtype}")
         a = be.asarray(a)
-        finite = xp.isfinite(a)
-        if active is not None:
+        # A finite sum means that every action is finite (a NaN or an infinity makes the sum one); the
+        # actions are checked one by one only otherwise, or when some worlds are inactive.
+        finite = None if active is None and math.isfinite(float(xp.sum(a))) else xp.isfinite(a)
+        if finite is not None and active is not None:
             finite = finite | ~be.asarray(active, dtype=xp.bool)[:, None, None]
-        if not bool(xp.all(finite)):
+        if finite is not None and not bool(xp.all(finite)):
             bad = np.argwhere(~be.to_numpy(xp.all(finite, axis=2)))
             world, agent = (int(v) for v in bad[0])
             value = be.to_numpy(a[world, agent]).tolist()
