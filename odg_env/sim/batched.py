@@ -504,7 +504,9 @@ class BatchedODG(WorldsRoster):
         a = be.asarray(a)
         # A finite sum means that every action is finite (a NaN or an infinity makes the sum one); the
         # actions are checked one by one only otherwise, or when some worlds are inactive.
-        finite = None if active is None and math.isfinite(float(xp.sum(a))) else xp.isfinite(a)
+        with np.errstate(over="ignore", invalid="ignore"):  # (huge or opposite infinite actions)
+            total = float(xp.sum(a)) if active is None else math.nan
+        finite = None if math.isfinite(total) else xp.isfinite(a)
         if finite is not None and active is not None:
             finite = finite | ~be.asarray(active, dtype=xp.bool)[:, None, None]
         if finite is not None and not bool(xp.all(finite)):
