@@ -70,8 +70,11 @@ def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     return -(-int(num_worlds) // chunks)
 
 
-def _join_worlds(xp: Any, state: State, parts: list[tuple[State, StepResult]]) -> tuple[State, StepResult]:
-    """One state and one result of all worlds from the ``(state, result)`` of consecutive chunks of them.
+def _join_worlds(
+    xp: Any, state: State, parts: list[tuple[State, StepResult]], obs: Array
+) -> tuple[State, StepResult]:
+    """One state and one result of all worlds from the ``(state, result)`` of consecutive chunks of them
+    (whose observations are already joined in ``obs``).
 
     The arrays the kernels return world-major as views of world-last memory are joined world-last, so the
     joined state is laid out as :func:`odg_env.sim.kernels.step` returns it (and reads it next step).
@@ -92,7 +95,7 @@ def _join_worlds(xp: Any, state: State, parts: list[tuple[State, StepResult]]) -
         outcome=cat([s.outcome for s in states]),
     )
     result = StepResult(
-        obs=xp.concat([r.obs for r in results], axis=0),
+        obs=obs,
         rewards=cat([r.rewards for r in results]),
         terminated=cat([r.terminated for r in results]),
         truncated=cat([r.truncated for r in results]),
@@ -559,13 +562,20 @@ class BatchedODG(WorldsRoster):
         b, c = self.num_worlds, self.chunk_worlds
         if c >= b:
             return kernels.step(self.params, state, actions)
-        parts = []
+        xp = self.backend.xp
+        parts, obs = [], None
         for lo in range(0, b, c):
             w = slice(lo, min(lo + c, b))
             part = State(state.pos[w], state.vel[w], state.alive[w], state.target[w], state.steps[w],
                          state.outcome[w])  # fmt: skip
-            parts.append(kernels.step(self.params, part, actions[w]))
-        return _join_worlds(self.backend.xp, state, parts)
+            new, result = kernels.step(self.params, part, actions[w])
+            # The observations, the largest output, go to their place at once (a chunk's own array is
+            # freed before the next chunk is stepped: the step's peak memory holds them once).
+            if obs is None:
+                obs = xp.empty((b, *result.obs.shape[1:]), dtype=result.obs.dtype, device=self.backend.device)
+            obs[w] = result.obs
+            parts.append((new, result._replace(obs=None)))
+        return _join_worlds(xp, state, parts, obs)
 
     def _advance(self, state: State, result: StepResult) -> StepResult:
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
