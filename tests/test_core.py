@@ -584,25 +584,28 @@ def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(config
 
 
 def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> None:
-    from odg_env.sim.batched import MIN_CHUNK, PAIR_BUDGET, TORCH_CPU_PAIR_BUDGET
+    from odg_env.sim.batched import CHUNK_BUDGET, MIN_CHUNK, TORCH_CPU_CHUNK_BUDGET
 
-    def pairs_per_world(sim: BatchedODG) -> int:
-        p = sim.params
-        return max(p.push_valid.shape[0], p.touch_valid.shape[0]) * sim.n_agents
+    def partners(sim: BatchedODG) -> int:
+        return max(sim.params.push_valid.shape[0], sim.params.touch_valid.shape[0])
 
-    for b in (4096, 5000, 65536):
-        sim = BatchedODG(ODGConfig(), b)
-        most = PAIR_BUDGET // pairs_per_world(sim)
+    for config, b in (
+        (ODGConfig(), 4096),
+        (ODGConfig(), 5000),
+        (ODGConfig(), 65536),
+        (ODGConfig(n_defenders=20, n_attackers=20), 1024),
+    ):
+        sim = BatchedODG(config, b)
+        most = CHUNK_BUDGET // partners(sim)
         chunks = -(-b // sim.chunk_worlds)
         assert sim.chunk_worlds <= most and chunks == -(-b // most)  # as few chunks as the budget allows
         assert chunks * sim.chunk_worlds - b < chunks  # of (nearly) equal size
     assert BatchedODG(ODGConfig(), 1000).chunk_worlds == 1000  # a batch within the budget: one call
-    big = BatchedODG(ODGConfig(n_defenders=50, n_attackers=50), 1024)
-    assert big.chunk_worlds == MIN_CHUNK  # a 50v50 world alone exceeds the budget: the smallest chunk
-    assert pairs_per_world(big) * MIN_CHUNK > PAIR_BUDGET
+    crowded = BatchedODG(ODGConfig(n_defenders=3, n_attackers=120), 4096)
+    assert partners(crowded) * MIN_CHUNK > CHUNK_BUDGET and crowded.chunk_worlds == MIN_CHUNK
     if importlib.util.find_spec("torch") is not None:
         on_torch = BatchedODG(ODGConfig(), 65536, backend="torch")
-        most = TORCH_CPU_PAIR_BUDGET // pairs_per_world(on_torch)
+        most = TORCH_CPU_CHUNK_BUDGET // partners(on_torch)
         assert most // 2 < on_torch.chunk_worlds <= most
     assert BatchedODG(ODGConfig(), 10, chunk_worlds=64).chunk_worlds == 10
     for bad in (0, -3, 2.5, True, "8"):

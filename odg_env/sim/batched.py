@@ -39,15 +39,16 @@ from odg_env.sim.observations import global_state, observe
 from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
-#: Pairwise terms (partner entries times worlds) a step computes at once on numpy: larger batches are
-#: stepped in chunks of worlds, so that a step's arrays (pairwise ``(K, N, worlds)``, per agent and the
-#: observations) stay in a core's cache instead of streaming through main memory (measured on a 2 MiB
-#: L2: 10-20% faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50). Every world is
-#: computed on its own, so the results are the same bit for bit (see :attr:`BatchedODG.chunk_worlds`).
-PAIR_BUDGET = 2**15
+#: Partner entries per agent (the pairwise arrays' partner axis ``K`` times the worlds) a step computes
+#: at once on numpy: larger batches are stepped in chunks of worlds, so that a step's arrays stay in a
+#: core's cache instead of streaming through main memory. Measured on a 2 MiB L2 at 3v3 to 50v50: 10-20%
+#: faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50 with 1,024; about 1,700 worlds
+#: of 3v3 and 100 of 50v50 a chunk did best. Every world is computed on its own, so the results are the
+#: same bit for bit (see :attr:`BatchedODG.chunk_worlds`).
+CHUNK_BUDGET = 5000
 #: The same for torch on the CPU, whose larger cost per operation favours larger chunks (3v3 at
-#: ``B = 65536``: 1.6x faster than one call in float32).
-TORCH_CPU_PAIR_BUDGET = 2**18
+#: ``B = 65536``: chunks of 13,108 worlds are 1.6x faster than one call in float32).
+TORCH_CPU_CHUNK_BUDGET = 40000
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 64
 
@@ -55,17 +56,17 @@ MIN_CHUNK = 64
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     """The worlds per chunk a :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
 
-    At most ``PAIR_BUDGET`` pairwise terms per chunk on numpy (``TORCH_CPU_PAIR_BUDGET`` on torch's CPU)
-    and at least ``MIN_CHUNK`` worlds, in chunks of equal size: on numpy a 3v3 game is stepped at most
-    1,820 worlds at a time (4,096 worlds as 3 chunks of 1,366), a 5v5 game 655, a 10v10 game 163, a
-    20v20 or 50v50 game 64. On a GPU a step computes every world at once.
+    At most ``CHUNK_BUDGET // K`` worlds on numpy (``TORCH_CPU_CHUNK_BUDGET // K`` on torch's CPU), where
+    ``K`` is the longest partner table of the game, and at least ``MIN_CHUNK``, in chunks of equal size:
+    on numpy a 3v3 game is stepped at most 1,666 worlds at a time (4,096 worlds as 3 chunks of 1,366), a
+    10v10 game 500, a 20v20 game 250 and a 50v50 game 100. On a GPU a step computes every world at once.
     """
     backend = params.backend
     if backend.on_gpu:
         return int(num_worlds)
-    budget = PAIR_BUDGET if backend.is_numpy else TORCH_CPU_PAIR_BUDGET
-    per_world = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1) * params.config.n_agents
-    most = max(MIN_CHUNK, budget // per_world)
+    budget = CHUNK_BUDGET if backend.is_numpy else TORCH_CPU_CHUNK_BUDGET
+    partners = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1)
+    most = max(MIN_CHUNK, budget // partners)
     chunks = -(-int(num_worlds) // most)
     return -(-int(num_worlds) // chunks)
 
