@@ -20,6 +20,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import math
 import multiprocessing as mp
 import signal
 import traceback
@@ -403,7 +404,9 @@ class ShardedODG(WorldsRoster):
         if m is not None:
             self._views["active"][...] = m
             buf[~m] = 0.0  # inactive worlds' actions need not be finite
-        if not np.isfinite(buf).all():
+        with np.errstate(over="ignore", invalid="ignore"):  # a finite sum: every action is finite
+            total = float(np.add.reduce(buf, axis=None))
+        if not math.isfinite(total) and not np.isfinite(buf).all():
             world, agent = (int(v) for v in np.argwhere(~np.isfinite(buf).all(axis=2))[0])
             name = self.config.agent_names[agent]
             raise ValueError(f"action of {name} in world {world} is not finite: {a[world, agent].tolist()}")
