@@ -414,7 +414,8 @@ class BatchedODG(WorldsRoster):
                 instead of the worlds' own streams (the Gymnasium envs pass their ``np_random``).
 
         Returns:
-            ``(B, N, obs_dim)`` observations of all worlds.
+            ``(B, N, obs_dim)`` observations of all worlds (a new array: after a step, the worlds not
+            reset get theirs copied from the step's observations, which the simulator keeps).
         """
         idx = self._selected(mask, "mask")
         worlds = idx.tolist()
