@@ -15,7 +15,8 @@ continuous_actions=True, max_cycles=25``) with uniformly random actions:
   ``--min-time`` seconds each; the table shows the median (and the JSON every repeat) and the
   process's CPU time over wall time during the repeats (``cpu/wall``: 1.00 is one busy core);
 * torch rows set ``torch.set_num_threads`` (recorded in the row); the "both cores" rows compare
-  ``ShardedODG`` (one batch over 1 and ``os.cpu_count()`` worker processes) and torch's intra-op
+  ``ShardedODG`` (one batch in 1 and ``os.cpu_count()`` shards: the first in the timing process, the
+  others in worker processes) and torch's intra-op
   threads with independent numpy processes started together (the ceiling);
 * peak memory is measured in a fresh process per row (not timed): the :mod:`tracemalloc` peak (the
   Python heap and numpy's array buffers; it does not see torch's allocator) and the growth of the
@@ -406,7 +407,7 @@ def independent_processes(num_worlds: int, processes: int, repeats: int, min_tim
 
 
 def sharded_row(num_worlds: int, workers: int, repeats: int, min_time: float) -> Row:
-    """``ShardedODG`` of ``num_worlds`` worlds over ``workers`` processes (3v3), results not copied."""
+    """``ShardedODG`` of ``num_worlds`` worlds in ``workers`` shards (3v3), results not copied."""
     config = ODGConfig()
     with ShardedODG(config, num_worlds, workers=workers, copy=False) as sim:
         rng = np.random.default_rng(0)
@@ -430,7 +431,7 @@ def sharded_row(num_worlds: int, workers: int, repeats: int, min_time: float) ->
     rate = statistics.median(rates)
     return Row(
         "both cores",
-        f"odg_env ShardedODG 3v3, numpy, {workers} worker{'s' * (workers != 1)}",
+        f"odg_env ShardedODG 3v3, numpy, {workers} shard{'s' * (workers != 1)}",
         num_worlds,
         n,
         rate,
@@ -441,7 +442,7 @@ def sharded_row(num_worlds: int, workers: int, repeats: int, min_time: float) ->
         processes=workers,
         cpu_per_wall=cpu,
         ns_per_pair_step=1e9 / (rate * n * (n - 1)),
-        note="cpu/wall is the parent's alone (it waits while the workers step)",
+        note="cpu/wall is the calling process's alone (it steps shard 0; the workers step the others)",
     )
 
 

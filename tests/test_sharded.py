@@ -1,4 +1,5 @@
-"""ShardedODG: worlds sharded over worker processes, bitwise equal to one BatchedODG with the same seeds."""
+"""ShardedODG: worlds in shards (the first in this process, the others in worker processes), bitwise
+equal to one BatchedODG with the same seeds."""
 
 from __future__ import annotations
 
@@ -110,11 +111,17 @@ def test_errors_name_the_global_world(sharded: ShardedODG) -> None:
         sharded.step(np.zeros((B, 3, 2)))
     with pytest.raises(TypeError, match="actions must be numeric"):
         sharded.step(np.full((B, CONFIG.n_agents, 2), "a"))
-    # A worker's own check comes back with its type and the worlds of its shard; nothing is restored.
+    # A shard's own check comes back with its type and the shard's worlds, from a worker process (shard
+    # 1) as from this one (shard 0); nothing is restored.
     before = sharded.get_state()
     bad = sharded.get_state()
     bad["pos"][8, 0, 0] = np.nan
-    with pytest.raises(ValueError, match=r"'pos' is not finite \(in worker 1, worlds 5..9\)"):
+    with pytest.raises(ValueError, match=r"'pos' is not finite \(in shard 1, worlds 5..9\)"):
+        sharded.set_state(bad)
+    assert np.array_equal(sharded.pos, before["pos"])
+    bad = sharded.get_state()
+    bad["vel"][2, 1, 0] = np.inf
+    with pytest.raises(ValueError, match=r"'vel' is not finite \(in shard 0, worlds 0..4\)"):
         sharded.set_state(bad)
     bad = sharded.get_state()
     bad["alive"] = bad["alive"].astype(np.float64)  # a wrong dtype in both shards
@@ -135,8 +142,12 @@ def test_bad_arguments_and_close() -> None:
         ShardedODG(CONFIG, 2, workers=3)
     with pytest.raises(TypeError, match="workers must be an int"):
         ShardedODG(CONFIG, 4, workers=1.5)  # type: ignore[arg-type]
-    sim = ShardedODG(CONFIG, 3, workers=1, copy=False)
+    alone = ShardedODG(CONFIG, 3, workers=1)  # one shard: this process alone, no worker process
+    assert alone._procs == [] and alone.reset(seed=1).shape == (3, CONFIG.n_agents, CONFIG.obs_dim)
+    alone.close()
+    sim = ShardedODG(CONFIG, 3, workers=3, copy=False)
     procs = list(sim._procs)
+    assert len(procs) == 2 and all(p.is_alive() for p in procs)
     out = sim.reset(seed=1)
     assert out.shape == (3, CONFIG.n_agents, CONFIG.obs_dim)
     sim.close()
@@ -149,8 +160,8 @@ def test_bad_arguments_and_close() -> None:
 def test_dead_worker_is_a_clear_error() -> None:
     sim = ShardedODG(CONFIG, 2, workers=2)
     sim.reset(seed=0)
-    sim._procs[1].kill()
-    sim._procs[1].join()
-    with pytest.raises(RuntimeError, match="worker 1 of ShardedODG exited unexpectedly"):
+    sim._procs[0].kill()  # the worker process of shard 1
+    sim._procs[0].join()
+    with pytest.raises(RuntimeError, match="the worker process of shard 1 of ShardedODG exited unexpectedly"):
         sim.step(np.zeros((2, CONFIG.n_agents, 2)))
     assert all(not p.is_alive() for p in sim._procs)

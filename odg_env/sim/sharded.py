@@ -1,12 +1,13 @@
-"""One batch of worlds on every core: :class:`BatchedODG` shards in worker processes.
+"""One batch of worlds on every core: :class:`BatchedODG` shards, one per core.
 
 :class:`ShardedODG` splits ``B`` worlds into ``workers`` contiguous shards, each a :class:`BatchedODG`
-(numpy backend) in its own process started with the ``spawn`` method. The actions go in, and the
-observations, rewards, flags, events and the state come out, through one block of
-:mod:`multiprocessing.shared_memory` that every process maps; a pipe per worker carries only the short
-commands and their replies. The shards run the same kernels as a single :class:`BatchedODG`, and every
-world keeps its own random stream, so the results are bitwise those of one ``BatchedODG`` of ``B``
-worlds with the same seeds.
+(numpy backend): the first in the calling process, the others in worker processes started with the
+``spawn`` method. The actions go in, and the observations, rewards, flags, events and the state come
+out, through one block of :mod:`multiprocessing.shared_memory` that every process maps; a pipe per
+worker carries only the short commands and their replies. Every command runs in all shards at once,
+the calling process's among them. The shards run the same kernels as a single :class:`BatchedODG`, and
+every world keeps its own random stream, so the results are bitwise those of one ``BatchedODG`` of
+``B`` worlds with the same seeds.
 
 Example:
     >>> import numpy as np
@@ -39,7 +40,7 @@ from odg_env.sim.batched import BatchedODG, WorldsRoster, _require_running, _see
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
-#: Exceptions of a worker that the parent raises with their own type (anything else: RuntimeError).
+#: Exceptions of a shard that are raised with their own type (anything else: RuntimeError).
 _PASSED_ON: dict[str, type[Exception]] = {"ValueError": ValueError, "TypeError": TypeError}
 #: Seconds :meth:`ShardedODG.close` waits for a worker to exit before terminating it.
 _JOIN_TIMEOUT = 5.0
@@ -101,58 +102,76 @@ _RESULT_KEYS = ("obs", "rewards", "terminated", "truncated", "acted")
 _EVENT_KEYS = ("contacts", "crashed", "hit_target", "intercepted", "defender_hit")
 
 
+class _Shard:
+    """One shard's :class:`BatchedODG` (worlds ``lo:hi``) and the commands on it, with its rows of the
+    shared block: in a worker process, or in the parent for the first shard."""
+
+    def __init__(self, config: ODGConfig, lo: int, hi: int, views: dict[str, NDArray[Any]]) -> None:
+        self.views = {k: v[lo:hi] for k, v in views.items()}
+        self.sim = BatchedODG(config, hi - lo)
+
+    def publish_state(self, keys: Sequence[str] = _STATE_KEYS, rows: Any = Ellipsis) -> None:
+        s = self.sim.current_state
+        for key in keys:
+            self.views[key][rows] = getattr(s, key)[rows]
+
+    def handle(self, cmd: str, arg: Any) -> Any:
+        """Carry out one command, writing its results into the block; the reply (or raise)."""
+        sim, views = self.sim, self.views
+        if cmd == "step":
+            out = sim.step(views["actions"], active=views["active"] if arg else None)
+            for key in _RESULT_KEYS:
+                views[key][...] = getattr(out, key)
+            for key in _EVENT_KEYS:
+                views[key][...] = getattr(out.events, key)
+            self.publish_state(_STEPPED_KEYS)
+        elif cmd == "reset":
+            mask, seeds = arg
+            obs = sim.reset(seed=seeds, mask=mask)
+            # Only the reset worlds changed: the block holds the others' state and observations.
+            rows = Ellipsis if mask.all() else np.flatnonzero(mask)
+            views["obs"][rows] = obs[rows]
+            self.publish_state(rows=rows)
+        elif cmd == "get_state":
+            return sim.get_state()
+        elif cmd == "set_state":
+            sim.set_state(arg)
+            self.publish_state()
+        elif cmd == "observe":
+            views["obs"][...] = sim.observe()
+        else:
+            raise RuntimeError(f"unknown command {cmd!r}")
+        return None
+
+
+def _error(err: Exception) -> tuple[str, str, str]:
+    return type(err).__name__, str(err), traceback.format_exc()
+
+
 def _worker(conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str, total: int) -> None:
-    """A worker's loop: a :class:`BatchedODG` of worlds ``lo:hi``, driven by commands from ``conn``."""
+    """A worker's loop: the :class:`_Shard` of worlds ``lo:hi``, driven by commands from ``conn``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes us
     shm = SharedMemory(name=shm_name)
-    views: dict[str, NDArray[Any]] = {}
+    shard: _Shard | None = None
     try:
         layout, _ = _layout(config, total)
-        views = {k: v[lo:hi] for k, v in _views(shm.buf, layout).items()}
-        sim = BatchedODG(config, hi - lo)
-
-        def publish_state(keys: Sequence[str] = _STATE_KEYS, rows: Any = Ellipsis) -> None:
-            s = sim.current_state
-            for key in keys:
-                views[key][rows] = getattr(s, key)[rows]
-
+        shard = _Shard(config, lo, hi, _views(shm.buf, layout))
         while True:
             cmd, arg = conn.recv()
             if cmd == "close":
                 conn.send(("ok", None))
                 return
             try:
-                reply: Any = None
-                if cmd == "step":
-                    out = sim.step(views["actions"], active=views["active"] if arg else None)
-                    for key in _RESULT_KEYS:
-                        views[key][...] = getattr(out, key)
-                    for key in _EVENT_KEYS:
-                        views[key][...] = getattr(out.events, key)
-                    publish_state(_STEPPED_KEYS)
-                elif cmd == "reset":
-                    mask, seeds = arg
-                    obs = sim.reset(seed=seeds, mask=mask)
-                    # Only the reset worlds changed: the block holds the others' state and observations.
-                    rows = Ellipsis if mask.all() else np.flatnonzero(mask)
-                    views["obs"][rows] = obs[rows]
-                    publish_state(rows=rows)
-                elif cmd == "get_state":
-                    reply = sim.get_state()
-                elif cmd == "set_state":
-                    sim.set_state(arg)
-                    publish_state()
-                elif cmd == "observe":
-                    views["obs"][...] = sim.observe()
-                else:
-                    raise RuntimeError(f"unknown command {cmd!r}")
-                conn.send(("ok", reply))
+                reply = shard.handle(cmd, arg)
             except Exception as err:  # reported to the parent, which raises it
-                conn.send(("error", (type(err).__name__, str(err), traceback.format_exc())))
+                conn.send(("error", _error(err)))
+            else:
+                conn.send(("ok", reply))
     except (EOFError, KeyboardInterrupt, BrokenPipeError):  # the parent went away
         return
     finally:
-        views.clear()
+        if shard is not None:
+            shard.views.clear()
         with contextlib.suppress(BufferError):  # a view still alive: the mapping goes with the process
             shm.close()
 
@@ -176,23 +195,26 @@ def _shutdown(procs: list[Any], conns: list[Connection], shm: SharedMemory) -> N
 
 
 class ShardedODG(WorldsRoster):
-    """``num_worlds`` games advanced together by ``workers`` processes, one shard of worlds each.
+    """``num_worlds`` games advanced together in ``workers`` shards of worlds, one per core.
 
     The same API as :class:`BatchedODG` (numpy backend) for :meth:`reset`, :meth:`step`,
     :meth:`observe`, :meth:`state`, :meth:`get_state`, :meth:`set_state` and the state properties, with
-    the same results bit for bit: world ``k`` is seeded with ``seed + k`` whatever shard it is in. Worker
-    ``i`` holds the contiguous worlds ``bounds[i]:bounds[i + 1]``.
+    the same results bit for bit: world ``k`` is seeded with ``seed + k`` whatever shard it is in. Shard
+    ``i`` holds the contiguous worlds ``bounds[i]:bounds[i + 1]``. This process steps shard 0 itself
+    while worker processes step the others (``workers - 1`` processes: the calling process's core is
+    one of the cores used, and it is not left waiting).
 
-    The workers are started with the ``spawn`` method when the simulator is made (a second or two each)
-    and stopped by :meth:`close`, at the end of a ``with`` block, when the simulator is garbage-collected
-    or when the interpreter exits. An error in a worker (a bad state to restore, say) is raised in the
-    parent as the same ``ValueError`` or ``TypeError``; a worker that dies raises a ``RuntimeError`` and
-    closes the simulator. An interrupted command (``KeyboardInterrupt``) closes it too.
+    The worker processes are started with the ``spawn`` method when the simulator is made (a second or
+    two each) and stopped by :meth:`close`, at the end of a ``with`` block, when the simulator is
+    garbage-collected or when the interpreter exits. An error in a shard (a bad state to restore, say)
+    is raised as the same ``ValueError`` or ``TypeError``, naming the shard and its worlds; a worker that
+    dies raises a ``RuntimeError`` and closes the simulator. An interrupted command
+    (``KeyboardInterrupt``) closes it too.
 
     Args:
         config: The game.
         num_worlds: ``B``, at least ``workers``.
-        workers: Processes (default 2); ``os.cpu_count()`` is the most that helps.
+        workers: Shards (default 2), each on a core of its own; ``os.cpu_count()`` is the most that helps.
         copy: Return copies of the shared result arrays (default). With ``copy=False`` the arrays a
             :meth:`step` or :meth:`reset` returns are read-only views of the shared block, overwritten by
             the next call: cheaper, for loops that consume each step's results before the next. Either way the
@@ -228,10 +250,11 @@ class ShardedODG(WorldsRoster):
         self._views["target"][...] = np.asarray(config.target_position)
         self._views["alive"][...] = True
         ctx = mp.get_context("spawn")
-        self._conns: list[Connection] = []
+        self._conns: list[Connection] = []  # of shards 1, 2, ...
         self._procs: list[Any] = []
+        self._local: _Shard | None = None
         self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns, self._shm)
-        for i in range(self.workers):
+        for i in range(1, self.workers):
             parent, child = ctx.Pipe()
             lo, hi = self.bounds[i], self.bounds[i + 1]
             proc = ctx.Process(
@@ -244,6 +267,7 @@ class ShardedODG(WorldsRoster):
             child.close()
             self._conns.append(parent)
             self._procs.append(proc)
+        self._local = _Shard(config, self.bounds[0], self.bounds[1], self._views)
         self._closed = False
         self._round([("observe", None)] * self.workers)  # every worker is up and its shard is built
 
@@ -253,6 +277,7 @@ class ShardedODG(WorldsRoster):
         self._closed = True
         if hasattr(self, "_views"):
             self._views = {}
+        self._local = None  # (its views of the block go with it)
         self._finalizer()
 
     def __enter__(self) -> ShardedODG:
@@ -262,18 +287,24 @@ class ShardedODG(WorldsRoster):
         self.close()
 
     def _round(self, commands: Sequence[tuple[str, Any]]) -> list[Any]:
-        """Send one command to each worker and collect every reply; raise the first error."""
-        if self._closed:
+        """Carry out one command in each shard (shard 0 here, while the workers do theirs) and collect
+        every reply; raise the first error."""
+        if self._closed or self._local is None:
             raise RuntimeError("this ShardedODG is closed")
         replies: list[Any] = []
         errors: list[tuple[int, str, str, str]] = []
         try:
-            for i, (conn, command) in enumerate(zip(self._conns, commands, strict=True)):
+            for i, (conn, command) in enumerate(zip(self._conns, commands[1:], strict=True), start=1):
                 try:
                     conn.send(command)
                 except OSError as err:
                     raise self._died(i) from err
-            for i, conn in enumerate(self._conns):
+            try:
+                replies.append(self._local.handle(*commands[0]))
+            except Exception as err:  # raised below, after the workers have answered
+                errors.append((0, *_error(err)))
+                replies.append(None)
+            for i, conn in enumerate(self._conns, start=1):
                 try:
                     status, payload = conn.recv()
                 except (EOFError, OSError) as err:
@@ -290,17 +321,18 @@ class ShardedODG(WorldsRoster):
         if errors:
             i, kind, message, trace = errors[0]
             lo, hi = self.bounds[i], self.bounds[i + 1]
-            where = f" (in worker {i}, worlds {lo}..{hi - 1})"
+            where = f" (in shard {i}, worlds {lo}..{hi - 1})"
             if kind in _PASSED_ON:
                 raise _PASSED_ON[kind](message + where)
             raise RuntimeError(f"{kind}: {message}{where}\n{trace}")
         return replies
 
     def _died(self, i: int) -> RuntimeError:
-        self._procs[i].join(0.5)
-        code = self._procs[i].exitcode
+        proc = self._procs[i - 1]
+        proc.join(0.5)
         return RuntimeError(
-            f"worker {i} of ShardedODG exited unexpectedly (exit code {code}); simulator closed"
+            f"the worker process of shard {i} of ShardedODG exited unexpectedly (exit code "
+            f"{proc.exitcode}); simulator closed"
         )
 
     # ------------------------------------------------------------------ properties
