@@ -294,26 +294,42 @@ def mpe2_tag() -> tuple[Any, str] | str:
     return "; ".join(errors)
 
 
+def measure_alternating(
+    runs: list[Callable[[int], int]], repeats: int, min_time: float
+) -> list[tuple[list[float], float]]:
+    """:func:`measure` of several loops whose repeats alternate (A, B, A, B, ...), so that a drift of
+    the machine's speed during the run affects each alike and their ratio stays fair."""
+    counts = [calibrate(run, min_time) for run in runs]
+    rates: list[list[float]] = [[] for _ in runs]
+    cpu: list[float] = [0.0 for _ in runs]
+    for _ in range(repeats):
+        for i, (run, k) in enumerate(zip(runs, counts, strict=True)):
+            r, c = timed(run, k, 1)
+            rates[i] += r
+            cpu[i] += c / repeats
+    return list(zip(rates, cpu, strict=True))
+
+
 def bench_pettingzoo(repeats: int, min_time: float) -> list[Row]:
-    rows = []
-    odg = odg_env.parallel_env()
-    rates, cpu = measure(parallel_env_loop(odg, seed=0), repeats, min_time)
-    rows.append(
-        Row("ParallelEnv", "odg_env parallel_env (3v3)", 1, 6, statistics.median(rates), rates,
-            backend="numpy", cpu_per_wall=cpu)
-    )  # fmt: skip
+    """odg_env's ``parallel_env`` and MPE2's ``simple_tag``, their repeats alternating."""
+    odg_run = parallel_env_loop(odg_env.parallel_env(), seed=0)
     found = mpe2_tag()
     if isinstance(found, str):
-        rows.append(Row("ParallelEnv", "MPE2 simple_tag", 1, 6, note=f"skipped: {found}"))
-        return rows
+        rates, cpu = measure(odg_run, repeats, min_time)
+        return [
+            Row("ParallelEnv", "odg_env parallel_env (3v3)", 1, 6, statistics.median(rates), rates,
+                backend="numpy", cpu_per_wall=cpu),
+            Row("ParallelEnv", "MPE2 simple_tag", 1, 6, note=f"skipped: {found}"),
+        ]  # fmt: skip
     module, name = found
-    mpe = module.parallel_env(**MPE2_KWARGS)
-    rates, cpu = measure(parallel_env_loop(mpe, seed=0), repeats, min_time)
-    rows.append(
-        Row("ParallelEnv", f"MPE2 {name} (mpe2 {_version('mpe2')})", 1, 6, statistics.median(rates), rates,
-            cpu_per_wall=cpu)
-    )  # fmt: skip
-    return rows
+    mpe_run = parallel_env_loop(module.parallel_env(**MPE2_KWARGS), seed=0)
+    (odg_rates, odg_cpu), (mpe_rates, mpe_cpu) = measure_alternating([odg_run, mpe_run], repeats, min_time)
+    return [
+        Row("ParallelEnv", "odg_env parallel_env (3v3)", 1, 6, statistics.median(odg_rates), odg_rates,
+            backend="numpy", cpu_per_wall=odg_cpu, note="repeats alternating with MPE2's"),
+        Row("ParallelEnv", f"MPE2 {name} (mpe2 {_version('mpe2')})", 1, 6, statistics.median(mpe_rates),
+            mpe_rates, cpu_per_wall=mpe_cpu, note="repeats alternating with odg_env's"),
+    ]  # fmt: skip
 
 
 def core_row(
