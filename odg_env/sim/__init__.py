@@ -7,7 +7,8 @@
 - :mod:`~odg_env.sim.spawn`: the initial placement and the per-world random streams;
 - :mod:`~odg_env.sim.backend`: numpy or torch under one array-API source;
 - :mod:`~odg_env.sim.batched`: :class:`BatchedODG`, the stateful shell;
-- :mod:`~odg_env.sim.sharded`: :class:`ShardedODG`, one batch sharded over worker processes (every core);
+- :mod:`~odg_env.sim.sharded`: :class:`ShardedODG`, one batch in shards, one per core (this process and
+  worker processes);
 - :mod:`~odg_env.sim.world`: :class:`WorldView`, a read-only snapshot of one world.
 """
 
