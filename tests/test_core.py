@@ -250,8 +250,9 @@ def test_reset_by_mask_leaves_other_worlds_untouched():
 @pytest.mark.parametrize("backend", ["numpy", "torch"])
 def test_reset_by_mask_returns_every_worlds_current_observations(backend: str) -> None:
     """A masked reset computes only the reset worlds' observations and copies the others' from the last
-    step: the result must equal a full observation, leave the step's own array alone, and stay right
-    when the state changed since that step (a second reset, a restored state)."""
+    step: the result must equal a full observation, leave the step's own array alone, stay right when
+    the state changed since that step (a second reset, a restored state) and when the caller wrote into
+    the arrays it was given."""
     if backend == "torch":
         pytest.importorskip("torch")
     sim = BatchedODG(ODGConfig.from_kwargs(preset="3v4", alive_flags=True), 6, backend=backend)
@@ -260,6 +261,8 @@ def test_reset_by_mask_returns_every_worlds_current_observations(backend: str) -
     resets = 0
     for t in range(80):
         out = sim.step(sim.backend.asarray(rng.uniform(-1, 1, (6, 7, 2))))
+        if t % 2:  # the caller's arrays are the caller's: writing into them changes no later result
+            out.obs[...] = 7.0
         step_obs = sim.backend.to_numpy(out.obs).copy()
         mask = sim.done | (rng.random(6) < 0.1)
         if mask.any():
@@ -267,6 +270,7 @@ def test_reset_by_mask_returns_every_worlds_current_observations(backend: str) -
             obs = sim.reset(mask=mask)
             np.testing.assert_array_equal(sim.backend.to_numpy(obs), sim.backend.to_numpy(sim.observe()))
             np.testing.assert_array_equal(sim.backend.to_numpy(out.obs), step_obs)  # not written to
+            obs[...] = -3.0  # nor into the reset's
             if t % 7 == 0:  # a second reset right after: the last step's observations are stale now
                 obs = sim.reset(mask=mask[::-1].copy())
                 np.testing.assert_array_equal(sim.backend.to_numpy(obs), sim.backend.to_numpy(sim.observe()))

@@ -250,19 +250,11 @@ class BatchedODG(WorldsRoster):
         self.chunk_worlds = chunk
         self.streams = WorldStreams(self.num_worlds)
         b, n = self.num_worlds, config.n_agents
-        be, xp = self.backend, self.backend.xp
-        self._state = State(
-            pos=xp.zeros((b, n, 2), dtype=be.float_dtype, device=be.device),
-            vel=xp.zeros((b, n, 2), dtype=be.float_dtype, device=be.device),
-            alive=xp.ones((b, n), dtype=xp.bool, device=be.device),
-            target=be.asarray(np.tile(np.asarray(config.target_position), (b, 1))),
-            steps=xp.zeros((b,), dtype=xp.int64, device=be.device),
-            outcome=xp.zeros((b,), dtype=xp.int8, device=be.device),
-        )
+        self._state = self._fresh(np.zeros((b, n, 2)), np.tile(np.asarray(config.target_position), (b, 1)))
         self._needs_reset = np.ones(b, dtype=bool)  # host: which worlds must be reset before a step
-        #: The state a step left and that step's observations of it (``None`` before the first step): a
-        #: reset of some worlds computes only theirs and copies the rest (the identity of the immutable
-        #: state says whether the observations are still current).
+        #: The state a step left and a private copy of that step's observations of it (``None`` before
+        #: the first step, after a reset and for one world): a reset of some worlds computes only theirs
+        #: and takes the rest from it (the identity of the immutable state says whether it is current).
         self._last_obs: tuple[State, Array] | None = None
 
     # ------------------------------------------------------------------ properties
@@ -438,13 +430,13 @@ class BatchedODG(WorldsRoster):
         fresh = self._fresh(pos, target)
         before, self._state = self._state, self._put(idx, fresh)
         self._needs_reset[idx] = False
-        if len(worlds) == self.num_worlds or self._last_obs is None or self._last_obs[0] is not before:
+        last, self._last_obs = self._last_obs, None
+        if len(worlds) == self.num_worlds or last is None or last[0] is not before:
             return self.observe()
         # The other worlds' observations are those of the last step (their state is unchanged): only
-        # the reset worlds' are computed, from their fresh start.
-        xp = self.backend.xp
-        obs = xp.asarray(self._last_obs[1], copy=True)
-        obs[self.backend.asarray(idx, dtype=xp.int64)] = observe(self.params, fresh)
+        # the reset worlds' are computed, from their fresh start, into the copy the step kept.
+        obs = last[1]
+        obs[self.backend.asarray(idx, dtype=self.backend.xp.int64)] = observe(self.params, fresh)
         return obs
 
     def _fresh(self, pos: NDArray[np.float64], target: NDArray[np.float64]) -> State:
@@ -582,7 +574,9 @@ class BatchedODG(WorldsRoster):
     def _advance(self, state: State, result: StepResult) -> StepResult:
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
         self._state = state
-        self._last_obs = (state, result.obs)
+        # (A copy: the caller may write into the arrays it gets. One world has no partial reset.)
+        obs = self.backend.xp.asarray(result.obs, copy=True) if self.num_worlds > 1 else None
+        self._last_obs = None if obs is None else (state, obs)
         self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
         return result
 
