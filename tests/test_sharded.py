@@ -60,25 +60,31 @@ def test_bitwise_equal_to_one_batch(sharded: ShardedODG) -> None:
 
 def test_views_of_the_block_are_read_only_and_masked_resets_stay_exact() -> None:
     """With copy=False the results are read-only views; a masked reset rewrites only the reset worlds'
-    rows of the block, and every world's observation and state still equals BatchedODG's."""
+    rows of the block, and every world's observation and state still equals BatchedODG's. The contacts,
+    published only when read, are the step's even when read after the reset that follows it."""
     ref = BatchedODG(CONFIG, 6)
     with ShardedODG(CONFIG, 6, workers=2, copy=False) as sim:
         np.testing.assert_array_equal(sim.reset(seed=2), ref.reset(seed=2))
         rng = np.random.default_rng(8)
-        resets = 0
-        for _ in range(30):
+        resets = contacts = 0
+        for t in range(30):
             actions = rng.uniform(-1, 1, (6, CONFIG.n_agents, 2))
             out = sim.step(actions)
-            ref.step(actions)
+            expected = ref.step(actions)
             with pytest.raises(ValueError, match="read-only"):
                 out.obs[0, 0, 0] = 1.0
+            if t % 2:
+                assert_same(out, expected)
             mask = ref.done | (rng.random(6) < 0.2)
             if mask.any():
                 resets += 1
                 np.testing.assert_array_equal(sim.reset(mask=mask), ref.reset(mask=mask))
                 for name in ("pos", "vel", "alive", "target", "steps", "outcome"):
                     np.testing.assert_array_equal(getattr(sim, name), getattr(ref, name))
-        assert resets > 5
+            np.testing.assert_array_equal(out.events.contacts, expected.events.contacts)
+            np.testing.assert_array_equal(out.events.collisions, expected.events.collisions)
+            contacts += int(expected.events.contacts.sum())
+        assert resets > 5 and contacts > 0
 
 
 def test_state_round_trip_with_batched(sharded: ShardedODG) -> None:

@@ -256,6 +256,10 @@ class BatchedODG(WorldsRoster):
         #: the first step, after a reset and for one world): a reset of some worlds computes only theirs
         #: and takes the rest from it (the identity of the immutable state says whether it is current).
         self._last_obs: tuple[State, Array] | None = None
+        #: Where a step writes its observations (a :class:`~odg_env.sim.sharded.ShardedODG` shard's rows
+        #: of the shared block), or ``None``: a new array each step. Its owner never writes into it, so
+        #: the simulator then keeps no copy of them.
+        self._obs_out: Array | None = None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -410,6 +414,27 @@ class BatchedODG(WorldsRoster):
             reset get theirs copied from the step's observations, which the simulator keeps).
         """
         idx = self._selected(mask, "mask")
+        before = self._state
+        fresh = self._restart(idx, seed, generators)
+        if fresh is None:
+            return self.observe()
+        last, self._last_obs = self._last_obs, None
+        if len(idx) == self.num_worlds or last is None or last[0] is not before:
+            return self.observe()
+        # The other worlds' observations are those of the last step (their state is unchanged): only
+        # the reset worlds' are computed, from their fresh start, into the copy the step kept.
+        obs = last[1]
+        obs[self.backend.asarray(idx, dtype=self.backend.xp.int64)] = observe(self.params, fresh)
+        return obs
+
+    def _restart(
+        self,
+        idx: NDArray[np.intp],
+        seed: int | Sequence[int | None] | None = None,
+        generators: Sequence[np.random.Generator] | None = None,
+    ) -> State | None:
+        """:meth:`reset` of the worlds ``idx`` without the observations: the state of the new episodes
+        (of those worlds alone, in ``idx`` order), or ``None`` if ``idx`` is empty."""
         worlds = idx.tolist()
         if seed is not None:
             self.streams.seed(worlds, _seeds(seed, len(worlds)))
@@ -422,22 +447,15 @@ class BatchedODG(WorldsRoster):
             self.streams.ensure_seeded(worlds)
             sources = [self.streams.world(k) for k in worlds]
         if not worlds:
-            return self.observe()
+            return None
         c = self.config
         pos, target = spawn(
             sources, self.params.radius, c.target_radius, c.target_position, c.random_target, c.canvas
         )
         fresh = self._fresh(pos, target)
-        before, self._state = self._state, self._put(idx, fresh)
+        self._state = self._put(idx, fresh)
         self._needs_reset[idx] = False
-        last, self._last_obs = self._last_obs, None
-        if len(worlds) == self.num_worlds or last is None or last[0] is not before:
-            return self.observe()
-        # The other worlds' observations are those of the last step (their state is unchanged): only
-        # the reset worlds' are computed, from their fresh start, into the copy the step kept.
-        obs = last[1]
-        obs[self.backend.asarray(idx, dtype=self.backend.xp.int64)] = observe(self.params, fresh)
-        return obs
+        return fresh
 
     def _fresh(self, pos: NDArray[np.float64], target: NDArray[np.float64]) -> State:
         """The state of ``len(pos)`` worlds at the start of an episode, agents at ``pos`` and the target at ``target``."""
@@ -555,9 +573,13 @@ class BatchedODG(WorldsRoster):
         """:func:`odg_env.sim.kernels.step` of every world, ``chunk_worlds`` worlds per kernel call."""
         b, c = self.num_worlds, self.chunk_worlds
         if c >= b:
-            return kernels.step(self.params, state, actions)
+            new, result = kernels.step(self.params, state, actions)
+            if self._obs_out is None:
+                return new, result
+            self._obs_out[...] = result.obs
+            return new, result._replace(obs=self._obs_out)
         xp = self.backend.xp
-        parts, obs = [], None
+        parts, obs = [], self._obs_out
         for lo in range(0, b, c):
             w = slice(lo, min(lo + c, b))
             part = State(state.pos[w], state.vel[w], state.alive[w], state.target[w], state.steps[w],
@@ -575,7 +597,8 @@ class BatchedODG(WorldsRoster):
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
         self._state = state
         # (A copy: the caller may write into the arrays it gets. One world has no partial reset.)
-        obs = self.backend.xp.asarray(result.obs, copy=True) if self.num_worlds > 1 else None
+        keep = self.num_worlds > 1 and self._obs_out is None
+        obs = self.backend.xp.asarray(result.obs, copy=True) if keep else None
         self._last_obs = None if obs is None else (state, obs)
         self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
         return result

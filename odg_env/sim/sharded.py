@@ -106,9 +106,15 @@ class _Shard:
     """One shard's :class:`BatchedODG` (worlds ``lo:hi``) and the commands on it, with its rows of the
     shared block: in a worker process, or in the parent for the first shard."""
 
-    def __init__(self, config: ODGConfig, lo: int, hi: int, views: dict[str, NDArray[Any]]) -> None:
+    def __init__(
+        self, config: ODGConfig, lo: int, hi: int, views: dict[str, NDArray[Any]], lazy_contacts: bool
+    ) -> None:
         self.views = {k: v[lo:hi] for k, v in views.items()}
         self.sim = BatchedODG(config, hi - lo)
+        self.sim._obs_out = self.views["obs"]  # the step writes its observations into the block
+        #: Publish the contacts only when asked (``"contacts"``), from the events of the last step.
+        self.lazy_contacts = lazy_contacts
+        self.events: Events | None = None
 
     def publish_state(self, keys: Sequence[str] = _STATE_KEYS, rows: Any = Ellipsis) -> None:
         s = self.sim.current_state
@@ -121,17 +127,23 @@ class _Shard:
         if cmd == "step":
             out = sim.step(views["actions"], active=views["active"] if arg else None)
             for key in _RESULT_KEYS:
-                views[key][...] = getattr(out, key)
-            for key in _EVENT_KEYS:
+                if getattr(out, key) is not views[key]:  # (the observations are there already)
+                    views[key][...] = getattr(out, key)
+            self.events = out.events
+            for key in _EVENT_KEYS[self.lazy_contacts :]:  # (contacts come first)
                 views[key][...] = getattr(out.events, key)
             self.publish_state(_STEPPED_KEYS)
+        elif cmd == "contacts":
+            if self.events is not None:
+                views["contacts"][...] = self.events.contacts
         elif cmd == "reset":
             mask, seeds = arg
-            obs = sim.reset(seed=seeds, mask=mask)
-            # Only the reset worlds changed: the block holds the others' state and observations.
-            rows = Ellipsis if mask.all() else np.flatnonzero(mask)
-            views["obs"][rows] = obs[rows]
-            self.publish_state(rows=rows)
+            # Only the reset worlds change: the block holds the others' state and observations.
+            rows = np.flatnonzero(mask)
+            fresh = sim._restart(rows, seed=seeds)
+            if fresh is not None:
+                views["obs"][rows] = observe(sim.params, fresh)
+                self.publish_state(rows=rows)
         elif cmd == "get_state":
             return sim.get_state()
         elif cmd == "set_state":
@@ -148,14 +160,16 @@ def _error(err: Exception) -> tuple[str, str, str]:
     return type(err).__name__, str(err), traceback.format_exc()
 
 
-def _worker(conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str, total: int) -> None:
+def _worker(
+    conn: Connection, config: ODGConfig, lo: int, hi: int, shm_name: str, total: int, lazy_contacts: bool
+) -> None:
     """A worker's loop: the :class:`_Shard` of worlds ``lo:hi``, driven by commands from ``conn``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes us
     shm = SharedMemory(name=shm_name)
     shard: _Shard | None = None
     try:
         layout, _ = _layout(config, total)
-        shard = _Shard(config, lo, hi, _views(shm.buf, layout))
+        shard = _Shard(config, lo, hi, _views(shm.buf, layout), lazy_contacts)
         while True:
             cmd, arg = conn.recv()
             if cmd == "close":
@@ -217,8 +231,10 @@ class ShardedODG(WorldsRoster):
         workers: Shards (default 2), each on a core of its own; ``os.cpu_count()`` is the most that helps.
         copy: Return copies of the shared result arrays (default). With ``copy=False`` the arrays a
             :meth:`step` or :meth:`reset` returns are read-only views of the shared block, overwritten by
-            the next call: cheaper, for loops that consume each step's results before the next. Either way the
-            arrays have world-major shapes, and the step's state, rewards, flags and events are laid
+            the next call: cheaper, for loops that consume each step's results before the next (the
+            step's ``events.contacts``, and the ``collisions`` counted from them, are then published by
+            the shards only when first read, in one more round trip). Either way the arrays have
+            world-major shapes, and the step's state, rewards, flags and events are laid
             out world-last in memory, like :class:`BatchedODG`'s.
 
     Raises:
@@ -259,7 +275,7 @@ class ShardedODG(WorldsRoster):
             lo, hi = self.bounds[i], self.bounds[i + 1]
             proc = ctx.Process(
                 target=_worker,
-                args=(child, config, lo, hi, self._shm.name, b),
+                args=(child, config, lo, hi, self._shm.name, b, not self.copy),
                 name=f"odg-shard-{i}",
                 daemon=True,
             )
@@ -267,7 +283,7 @@ class ShardedODG(WorldsRoster):
             child.close()
             self._conns.append(parent)
             self._procs.append(proc)
-        self._local = _Shard(config, self.bounds[0], self.bounds[1], self._views)
+        self._local = _Shard(config, self.bounds[0], self.bounds[1], self._views, not self.copy)
         self._closed = False
         self._round([("observe", None)] * self.workers)  # every worker is up and its shard is built
 
@@ -452,9 +468,17 @@ class ShardedODG(WorldsRoster):
             terminated=self._out("terminated"),
             truncated=self._out("truncated"),
             acted=self._out("acted"),
-            events=Events(**{key: self._out(key) for key in _EVENT_KEYS}),
+            events=Events(
+                contacts=self._contacts if not self.copy else self._out("contacts"),
+                **{key: self._out(key) for key in _EVENT_KEYS[1:]},
+            ),
             outcome=outcome,
         )
+
+    def _contacts(self) -> NDArray[np.bool_]:
+        """The last step's contacts, which the shards publish only when asked (``copy=False``)."""
+        self._round([("contacts", None)] * self.workers)
+        return self._out("contacts")
 
     # ------------------------------------------------------------------ views
     def observe(self) -> NDArray[np.float32]:
