@@ -1,9 +1,10 @@
 """Golden numbers of short fa_maddpg runs: hashes of their final weights, logs and evaluations.
 
-``tests/data/fa_maddpg_golden.json`` holds what these runs gave when it was written (with the torch and
-numpy versions and the machine); ``tests/test_fa_maddpg_golden.py`` reruns them and asks for the same bits,
-so that a refactor of the training machinery cannot change a result unnoticed. Rewrite the file (only
-after a deliberate change of the numbers) with::
+``tests/data/fa_maddpg_golden.json`` holds what these runs gave, one record per platform they were run on
+(the torch and numpy versions and the CPU, :func:`versions`); ``tests/test_fa_maddpg_golden.py`` reruns
+them and asks for the same bits as the record of its platform, so that a refactor of the training
+machinery cannot change a result unnoticed. Add or rewrite this platform's record (after a deliberate
+change of the numbers, rewrite every platform's) with::
 
     python tests/fa_maddpg_golden.py --write
 """
@@ -43,7 +44,40 @@ CASES: dict[str, tuple[dict[str, Any], int | None]] = {
 
 
 def versions() -> dict[str, str]:
-    return {"torch": torch.__version__, "numpy": np.__version__, "machine": platform.machine()}
+    """What the bits of a run depend on besides the code: the libraries, and the CPU (numpy and torch
+    pick vectorised kernels by the CPU's instruction sets, and those round float32 ``tanh`` or a matrix
+    product differently at times)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # (another numpy layout)
+        features = {}
+    return {
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "machine": platform.machine(),
+        "cpu_vendor": _cpu_vendor(),
+        "numpy_cpu_features": " ".join(sorted(k for k, on in features.items() if on)),
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+    }
+
+
+def _cpu_vendor() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("vendor_id"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def golden_cases() -> tuple[dict[str, Any] | None, list[dict[str, str]]]:
+    """The recorded cases of this platform (:func:`versions`), or ``None``, and every recorded platform."""
+    records = json.loads(GOLDEN.read_text(encoding="utf-8"))["records"]
+    here = versions()
+    cases = next((r["cases"] for r in records if r["versions"] == here), None)
+    return cases, [r["versions"] for r in records]
 
 
 def _hash_tree(h: Any, obj: Any) -> None:
@@ -121,8 +155,13 @@ if __name__ == "__main__":
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        result = {"versions": versions(), "cases": run_all(Path(tmp))}
-    text = json.dumps(result, indent=2, sort_keys=True) + "\n"
-    if "--write" in sys.argv:
+        record = {"versions": versions(), "cases": run_all(Path(tmp))}
+    print(json.dumps(record, indent=2, sort_keys=True))
+    if "--write" in sys.argv:  # this platform's record, replaced or added; the others kept
+        others = [
+            r
+            for r in json.loads(GOLDEN.read_text(encoding="utf-8"))["records"]
+            if r["versions"] != record["versions"]
+        ]
+        text = json.dumps({"records": [*others, record]}, indent=2, sort_keys=True) + "\n"
         GOLDEN.write_text(text, encoding="utf-8")
-    print(text)

@@ -61,6 +61,24 @@ def assert_same_weights(a: TrainConfig, b: TrainConfig) -> None:
         torch.testing.assert_close(x, y, rtol=0, atol=0)
 
 
+def assert_same_run(a: TrainConfig, b: TrainConfig) -> None:
+    """The same episodes in both logs (outcome, length, crashes, intercepts, stored rows and updates
+    exactly; rewards to 1e-9), the same weights to 1e-6: what two backends can promise, as their float64
+    kernels may round an operation differently (torch's and numpy's vectorised math differ by an ulp at
+    times, depending on the CPU)."""
+    log_a, log_b = read_log(a), read_log(b)
+    assert len(log_a) == len(log_b)
+    for x, y in zip(log_a, log_b, strict=True):
+        assert x.keys() == y.keys()
+        for key, value in y.items():
+            if isinstance(value, float):
+                assert x[key] == pytest.approx(value, rel=0, abs=1e-9), (x["episode"], key)
+            else:
+                assert x[key] == value, (x["episode"], key)
+    for u, v in zip(weights(a), weights(b), strict=True):
+        torch.testing.assert_close(u, v, rtol=0, atol=1e-6)
+
+
 # ---------------------------------------------------------------- the whole loop
 @pytest.mark.parametrize(
     "fields",
@@ -82,17 +100,8 @@ def test_device_loop_without_noise_is_the_numpy_loop(tmp_path: Path, fields: dic
     dev = tiny(tmp_path, "torch", noise_sigma=0.0, sim_backend="torch", **fields)
     assert ref.loop_backend == "numpy" and dev.loop_backend == "torch"
     s_ref, s_dev = train(ref), train(dev)
-    log_ref, log_dev = read_log(ref), read_log(dev)
-    assert len(log_dev) == len(log_ref) == 12
-    for a, b in zip(log_dev, log_ref, strict=True):
-        assert a.keys() == b.keys()
-        for key, value in b.items():
-            if isinstance(value, float):
-                assert a[key] == pytest.approx(value, rel=0, abs=1e-9), (a["episode"], key)
-            else:
-                assert a[key] == value, (a["episode"], key)
-    for x, y in zip(weights(dev), weights(ref), strict=True):
-        torch.testing.assert_close(x, y, rtol=0, atol=1e-6)
+    assert len(read_log(dev)) == 12
+    assert_same_run(dev, ref)
     for key in ("episodes", "env_steps", "updates", "buffer_size"):
         assert s_dev[key] == s_ref[key], key
     assert s_dev["updates"] > 0
@@ -125,15 +134,15 @@ def test_device_loop_with_noise_is_deterministic_and_resumes_exactly(tmp_path: P
 
 def test_a_run_moves_between_the_numpy_and_the_device_loop_on_resume(tmp_path: Path) -> None:
     """sim_backend (like device) may change on resume: the state carries over; without noise and in
-    float64 the run is the same one."""
+    float64 the run is the same one (to the two backends' parity, :func:`assert_same_run`)."""
     full = tiny(tmp_path, "full", noise_sigma=0.0)
     train(full)
     part = tiny(tmp_path, "part", noise_sigma=0.0)
     train(part, stop_at_episode=5)  # numpy loop
     train(part.replace(sim_backend="torch"), resume=True, stop_at_episode=9)  # device loop
     train(part, resume=True)  # numpy again, from a device-loop checkpoint
-    assert read_log(part) == read_log(full)
-    assert_same_weights(part, full)
+    assert len(read_log(part)) == 12
+    assert_same_run(part, full)
 
 
 def test_device_run_checkpoint_exports_and_evaluates(tmp_path: Path) -> None:

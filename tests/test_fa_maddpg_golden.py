@@ -14,7 +14,7 @@ from fa_maddpg.config import TrainConfig
 from fa_maddpg.policy import load_policy
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fa_maddpg_golden import GOLDEN, run_all, versions
+from fa_maddpg_golden import golden_cases, run_all, versions
 
 RESULTS = Path(__file__).parent.parent / "results" / "runs"
 
@@ -22,17 +22,22 @@ RESULTS = Path(__file__).parent.parent / "results" / "runs"
 def test_short_runs_give_the_recorded_weights_logs_and_evaluations(tmp_path):
     """Five short runs (every algorithm, parallel worlds, interrupted and resumed, and a run written by an
     earlier version resumed now): the same final weights, log and evaluation, bit for bit."""
-    golden = json.loads(GOLDEN.read_text(encoding="utf-8"))
-    if golden["versions"] != versions():
-        pytest.skip(f"golden numbers are for {golden['versions']}, this is {versions()}")
-    assert run_all(tmp_path) == golden["cases"]
+    cases, platforms = golden_cases()
+    if cases is None:
+        pytest.skip(f"no golden numbers for this platform {versions()}; recorded: {platforms}")
+    assert run_all(tmp_path) == cases
 
 
 def test_committed_policies_replay_their_recorded_evaluation():
     """The seed-0 policies under results/runs play the first episodes of their eval.json again.
 
-    The same episodes (lengths and outcomes exactly), and returns to 1e-9: the simulator's sums may
-    round in another order than the one that recorded them (odg-env 0.1.0).
+    The same number of episodes, and returns to a relative 1e-5. The policy is float32 numpy, whose
+    ``tanh`` and matrix products use the vectorised kernels of the CPU's instruction sets (numpy
+    dispatches them at run time), which round differently at times; the game's contacts amplify an ulp
+    of an action over an episode. On one machine, numpy's AVX2 kernels against its baseline ones
+    (``NPY_DISABLE_CPU_FEATURES=X86_V3``) moved these returns by up to 7e-7 relative, and an AMD EPYC
+    against the machine that recorded them by up to 5e-7; a change of the game or the policy moves them
+    by whole units.
     """
     runs = sorted(RESULTS.glob("*/*/seed0/policy.npz"))
     assert len(runs) == 12  # 4 scenarios x 3 algorithms
@@ -44,4 +49,4 @@ def test_committed_policies_replay_their_recorded_evaluation():
         got = evaluate(policy.act, config.env_config(crash_mode="freeze"), steps=300, seed=recorded["seed"])
         k = len(got["episode_rewards"])
         assert k > 5, d
-        np.testing.assert_allclose(got["episode_rewards"], recorded["episode_rewards"][:k], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got["episode_rewards"], recorded["episode_rewards"][:k], rtol=1e-5, atol=0)
