@@ -109,39 +109,40 @@ def spawn(
     # One draw per world of (entities, candidates, 2) centres, exactly rng.uniform(-canvas, canvas)
     # (which is low + (high - low) * next_double), the affine map applied to all worlds at once.
     draws = np.empty((w, n_entities, CANDIDATES, 2))
-    for k, rng in enumerate(rngs):
-        rng.random(out=draws[k])
-    draws *= canvas - (-canvas)
-    draws += -canvas
-    # World-last planes (entities, candidates, W) of x and y: every operation below then runs over a
+    for row, rng in zip(draws, rngs, strict=True):
+        rng.random(out=row)
+    # World-last (2, entities, candidates, W): x and y planes, every operation below then runs over a
     # contiguous row of worlds (numpy is many times slower over a short trailing axis).
-    cand_x, cand_y = np.transpose(draws, (3, 1, 2, 0)).copy()
+    cand = np.multiply(np.transpose(draws, (3, 1, 2, 0)), canvas - (-canvas), order="C")
+    cand += -canvas
     # Each agent's clearance from the entities placed before it (the target first): (N, N + 1, 1, 1).
     all_radii = np.concatenate([[target_radius], radii])
     clearance = (all_radii[None, :] + radii[:, None])[:, :, None, None]
-    placed_x, placed_y = np.empty((n + 1, w)), np.empty((n + 1, w))  # the target is entity 0
+    placed = np.empty((2, n + 1, w))  # the target is entity 0
     first = 0
     if random_target:
-        placed_x[0], placed_y[0] = cand_x[0, 0], cand_y[0, 0]
+        placed[:, 0] = cand[:, 0, 0]
         first = 1
     else:
-        placed_x[0], placed_y[0] = target_position
-    worlds = np.arange(w)
+        placed[:, 0] = np.asarray(target_position, dtype=np.float64)[:, None]
+    columns = np.arange(w)
     for k in range(n):
-        cx, cy = cand_x[first + k], cand_y[first + k]  # (C, W)
-        gap_x = cx[None] - placed_x[: k + 1, None]  # (k + 1, C, W)
-        gap_y = cy[None] - placed_y[: k + 1, None]
-        dist = np.sqrt(gap_x * gap_x + gap_y * gap_y)
-        ok = np.logical_and.reduce(dist >= clearance[k, : k + 1], axis=0)  # (C, W)
-        pick = ok.argmax(axis=0)  # the first candidate that fits
-        placed_x[k + 1], placed_y[k + 1] = cx[pick, worlds], cy[pick, worlds]
-        for world in np.flatnonzero(~np.logical_or.reduce(ok, axis=0)).tolist():
-            prev = np.stack([placed_x[: k + 1, world], placed_y[: k + 1, world]], axis=1)
-            placed_x[k + 1, world], placed_y[k + 1, world] = _place_one(
-                rngs[world], prev, all_radii[: k + 1], radii[k], canvas
+        c = cand[:, first + k]  # (2, C, W)
+        gap = c[:, None] - placed[:, : k + 1, None]  # (2, k + 1, C, W)
+        gap *= gap
+        ok = np.logical_and.reduce(np.sqrt(gap[0] + gap[1]) >= clearance[k, : k + 1], axis=0)  # (C, W)
+        # The first candidate that fits, as a flat index into each (C, W) plane of c.
+        pick = ok.argmax(axis=0) * w + columns
+        placed[:, k + 1] = np.reshape(c, (2, -1)).take(pick, axis=1)
+        fits = np.logical_or.reduce(ok, axis=0)
+        if fits.all():
+            continue
+        for world in np.flatnonzero(~fits).tolist():  # (rare: every candidate overlaps)
+            placed[:, k + 1, world] = _place_one(
+                rngs[world], placed[:, : k + 1, world].T, all_radii[: k + 1], radii[k], canvas
             )
-    placed = np.stack([placed_x.T, placed_y.T], axis=2)  # (W, N + 1, 2)
-    return placed[:, 1:], placed[:, 0]
+    out = np.transpose(placed, (2, 1, 0)).copy()  # (W, N + 1, 2)
+    return out[:, 1:], out[:, 0]
 
 
 def _place_one(
