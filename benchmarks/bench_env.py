@@ -550,16 +550,24 @@ def bench_vmas(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Ro
 def bench_jaxmarl(
     repeats: int, min_time: float, sizes: tuple[int, ...], python: str | None
 ) -> tuple[list[Row], dict[str, Any]]:
-    """JaxMARL rows: from ``bench_jaxmarl.py`` run by ``python``, or in-process when jax imports here."""
+    """JaxMARL rows: from ``bench_jaxmarl.py`` run by ``python`` (XLA on every core, then pinned to one
+    core), or in-process when jax imports here (every core only)."""
     args = ["--sizes", *map(str, sizes), "--repeats", str(repeats), "--min-time", str(min_time), "--json"]
     if python is not None:
-        proc = subprocess.run(
-            [python, str(HERE / "bench_jaxmarl.py"), *args], capture_output=True, text=True, check=False
-        )
-        if proc.returncode != 0:
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
-            return [Row("JaxMARL", "MPE_simple_tag_v3", 0, 6, note=f"failed: {tail[0]}")], {}
-        payload = json.loads(proc.stdout.strip().splitlines()[-1])
+        payload: dict[str, Any] = {"rows": []}
+        for cpus in ([], ["--cpus", "1"]):
+            proc = subprocess.run(
+                [python, str(HERE / "bench_jaxmarl.py"), *args, *cpus],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            if proc.returncode != 0:
+                tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+                return [Row("JaxMARL", "MPE_simple_tag_v3", 0, 6, note=f"failed: {tail[0]}")], {}
+            part = json.loads(proc.stdout.strip().splitlines()[-1])
+            payload["rows"] += part["rows"]
+            payload["versions"] = part["versions"]
     else:
         try:
             import jax  # noqa: F401
@@ -579,6 +587,9 @@ def bench_jaxmarl(
         row = Row(**{k: v for k, v in r.items() if k in known})
         row.backend = "jax cpu"
         row.note = "; ".join([row.note, *(f"{k} {v:.1f} s" for k, v in extra.items() if k == "compile_s")])
+        row.processes = 1
+        if "cpus" in extra:
+            row.note += f"; pinned to {extra['cpus']} core"
         rows.append(row)
     return rows, {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
 
@@ -720,9 +731,18 @@ def goals(rows: list[Row]) -> list[dict[str, Any]]:
     mpe = next(
         (r.env_steps_per_s for r in rows if r.group == "ParallelEnv" and r.contender.startswith("MPE2")), None
     )
-    jax_4096 = rate("JaxMARL", 4096, "JaxMARL")
+    jax_4096 = next(
+        (r.env_steps_per_s for r in rows if r.group == "JaxMARL" and r.num_envs == 4096
+         and "core" not in r.contender and r.env_steps_per_s), None,
+    )  # fmt: skip
+    jax_4096_1 = next(
+        (r.env_steps_per_s for r in rows if r.group == "JaxMARL" and r.num_envs == 4096
+         and r.contender.endswith(", 1 core") and r.env_steps_per_s), None,
+    )  # fmt: skip
     goal("numpy B=4096 / MPE2 single env >= 500", numpy_4096 / mpe if numpy_4096 and mpe else None, 500)
     goal("numpy B=4096 / JaxMARL B=4096 >= 2", numpy_4096 / jax_4096 if numpy_4096 and jax_4096 else None, 2)
+    goal("numpy B=4096 / JaxMARL B=4096 pinned to one core (both on one core) >= 2",
+         numpy_4096 / jax_4096_1 if numpy_4096 and jax_4096_1 else None, 2)  # fmt: skip
     sharded_4096 = next(
         (r.env_steps_per_s for r in rows if r.group == "both cores" and r.num_envs == 4096
          and "ShardedODG" in r.contender and (r.processes or 0) > 1 and r.env_steps_per_s), None,

@@ -15,6 +15,8 @@ own table. The method is the one of ``bench_env.py``:
   ``min(64, 64 MiB)`` batches, cycled) and passed to the jitted step;
 * resets are included: JaxMARL's ``step`` auto-resets finished worlds (it computes a fresh reset state
   every step and selects it where the episode ended); each world's key is split inside the jitted step;
+* ``--cpus 1`` pins the process (and XLA's threads) to one core, for a comparison with a
+  single-threaded simulator on equal terms; by default XLA uses every core;
 * compilation is excluded (timed separately and reported as ``compile_s``); a warm-up calibrates the
   loop; then ``--repeats`` repeats of at least ``--min-time`` seconds; the median is reported and every
   repeat is kept. Each repeat ends with ``block_until_ready``.
@@ -131,10 +133,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--min-time", type=float, default=1.0)
     parser.add_argument("--json", action="store_true", help="print one JSON object (rows, versions) only")
+    parser.add_argument(
+        "--cpus",
+        type=int,
+        default=None,
+        help="run on this many cores only (CPU affinity, set before jax loads)",
+    )
     args = parser.parse_args(argv)
+    if args.cpus is not None:
+        cores = sorted(os.sched_getaffinity(0))
+        if not 1 <= args.cpus <= len(cores):
+            parser.error(f"--cpus must be between 1 and {len(cores)}, got {args.cpus}")
+        os.sched_setaffinity(0, cores[: args.cpus])
     rows = []
     for b in args.sizes:
         row = bench(b, args.repeats, args.min_time)
+        if args.cpus is not None:
+            row["contender"] += f", {args.cpus} core{'s' * (args.cpus != 1)}"
+            row["cpus"] = args.cpus
         rows.append(row)
         if not args.json:
             print(
@@ -145,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     info = {
         "versions": versions(),
         "xla_flags": os.environ.get("XLA_FLAGS"),
+        "cpus": len(os.sched_getaffinity(0)),
         "python": sys.version.split()[0],
     }
     if args.json:
