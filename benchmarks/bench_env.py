@@ -167,10 +167,16 @@ def parallel_env_loop(env: Any, seed: int) -> Callable[[int], int]:
 
 
 def core_loop(
-    config: ODGConfig, num_worlds: int, seed: int, backend: str = "numpy", dtype: str | None = None
+    config: ODGConfig,
+    num_worlds: int,
+    seed: int,
+    backend: str = "numpy",
+    dtype: str | None = None,
+    device: str | None = None,
 ) -> Callable[[int], int]:
-    """The batched core: ``step`` then ``reset(mask=done)`` of the finished worlds."""
-    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
+    """The batched core: ``step`` then ``reset(mask=done)`` of the finished worlds (each step reads the
+    outcome back to the host, so a GPU step is complete when the loop goes on)."""
+    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype, device=device)
     rng = np.random.default_rng(seed)
     pool_size = min(ACTION_POOL, max(2, POOL_BYTES // (num_worlds * config.n_agents * 16)))
     host = rng.uniform(-1.0, 1.0, (pool_size, num_worlds, config.n_agents, 2))
@@ -341,16 +347,23 @@ def core_row(
     backend: str = "numpy",
     dtype: str | None = None,
     threads: int | None = None,
+    device: str | None = None,
 ) -> Row:
-    """One ``BatchedODG`` row; torch rows run with ``threads`` intra-op threads."""
+    """One ``BatchedODG`` row; torch rows run with ``threads`` intra-op threads (on ``device``)."""
     previous = _torch_threads(threads) if backend == "torch" else None
     try:
-        rates, cpu = measure(core_loop(config, b, 0, backend, dtype), repeats, min_time)
+        rates, cpu = measure(core_loop(config, b, 0, backend, dtype, device), repeats, min_time)
     finally:
         if previous is not None:
             _torch_threads(previous)
     n = config.n_agents
-    label = "numpy" if backend == "numpy" else f"torch cpu {dtype}, {threads} thread{'s' * (threads != 1)}"
+    where = device or "cpu"
+    label = (
+        "numpy"
+        if backend == "numpy"
+        else f"torch {where} {dtype}"
+        + (f", {threads} thread{'s' * (threads != 1)}" if where == "cpu" else "")
+    )
     rate = statistics.median(rates)
     return Row(
         group,
@@ -371,15 +384,20 @@ def bench_core(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Ro
     return [core_row("batched core", ODGConfig(), b, repeats, min_time) for b in sizes]
 
 
-def bench_torch(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Row]:
+def bench_torch(repeats: int, min_time: float, sizes: tuple[int, ...], device: str = "cpu") -> list[Row]:
+    """The torch backend on one thread on the CPU, or on ``device`` (e.g. ``cuda``)."""
     try:
-        import torch  # noqa: F401
+        import torch
     except ImportError as err:
-        return [Row("torch backend", "odg_env BatchedODG, torch cpu", 0, 6, note=f"skipped: {err}")]
+        return [Row("torch backend", f"odg_env BatchedODG, torch {device}", 0, 6, note=f"skipped: {err}")]
+    if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
+        return [Row("torch backend", f"odg_env BatchedODG, torch {device}", 0, 6, note="skipped: no CUDA")]
     rows = []
     for dtype in TORCH_DTYPES:
         for b in sizes:
-            rows.append(core_row("torch backend", ODGConfig(), b, repeats, min_time, "torch", dtype, 1))
+            rows.append(
+                core_row("torch backend", ODGConfig(), b, repeats, min_time, "torch", dtype, 1, device)
+            )
     return rows
 
 
@@ -796,6 +814,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--jaxmarl-python", default=None, help="a Python with jaxmarl and jax installed: run bench_jaxmarl.py"
     )
+    parser.add_argument(
+        "--torch-device",
+        default="cpu",
+        help="the device of the torch section's rows (default cpu; e.g. cuda)",
+    )
+    parser.add_argument(
+        "--torch-sizes", type=int, nargs="+", default=None, help="the torch section's batch sizes B"
+    )
     args = parser.parse_args(argv)
     repeats = args.repeats if args.repeats is not None else (3 if args.quick else 7)
     min_time = args.min_time if args.min_time is not None else (0.2 if args.quick else 1.0)
@@ -804,7 +830,7 @@ def main(argv: list[str] | None = None) -> int:
     quick = args.quick
     sizes = (1, 32) if quick else BATCH_SIZES
     vec_sizes = (1, 32) if quick else MAKE_VEC_SIZES
-    torch_sizes = (32,) if quick else TORCH_SIZES
+    torch_sizes = tuple(args.torch_sizes) if args.torch_sizes else (32,) if quick else TORCH_SIZES
     cores_sizes = (64,) if quick else CORES_SIZES
     jax_sizes = (32,) if quick else JAXMARL_SIZES
 
@@ -821,7 +847,7 @@ def main(argv: list[str] | None = None) -> int:
     sections: dict[str, Callable[[], list[Row]]] = {
         "pettingzoo": lambda: bench_pettingzoo(repeats, min_time),
         "core": lambda: bench_core(repeats, min_time, sizes),
-        "torch": lambda: bench_torch(repeats, min_time, torch_sizes),
+        "torch": lambda: bench_torch(repeats, min_time, torch_sizes, args.torch_device),
         "cores": lambda: bench_cores(repeats, min_time, cores_sizes, cores_sizes[0] // 2),
         "make_vec": lambda: bench_make_vec(repeats, min_time, vec_sizes),
         "vmas": lambda: bench_vmas(repeats, min_time, vec_sizes),

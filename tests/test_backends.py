@@ -17,6 +17,9 @@ import pytest
 from odg_env import BatchedODG, ODGConfig
 from odg_env.sim import estimate_memory
 
+sys.path.insert(0, os.path.dirname(__file__))
+from torch_device import TORCH_DEVICE, host
+
 torch = pytest.importorskip("torch")
 pytestmark = pytest.mark.torch
 
@@ -51,7 +54,7 @@ def test_float32_tracks_float64_step_by_step(kwargs: dict) -> None:
     config = ODGConfig.from_kwargs(**kwargs)
     b, n = 64, config.n_agents
     ref = BatchedODG(config, b)
-    f32 = BatchedODG(config, b, backend="torch", dtype="float32")
+    f32 = BatchedODG(config, b, backend="torch", device=TORCH_DEVICE, dtype="float32")
     ref.reset(seed=3)
     rng = np.random.default_rng(0)
     mismatches = agent_steps = events = 0
@@ -59,15 +62,16 @@ def test_float32_tracks_float64_step_by_step(kwargs: dict) -> None:
         _sync_from(f32, ref)
         actions = rng.uniform(-1.5, 1.5, (b, n, 2))
         want = ref.step(actions)
-        got = f32.step(torch.from_numpy(actions).to(torch.float32))
+        got = f32.step(torch.from_numpy(actions).to(TORCH_DEVICE, torch.float32))
         assert got.obs.dtype == torch.float32 and got.rewards.dtype == torch.float32
-        np.testing.assert_allclose(f32.pos.numpy(), ref.pos, rtol=0, atol=F32_STATE_ATOL)
-        np.testing.assert_allclose(f32.vel.numpy(), ref.vel, rtol=0, atol=F32_STATE_ATOL)
-        np.testing.assert_allclose(got.rewards.numpy(), want.rewards, rtol=0, atol=F32_REWARD_ATOL)
-        np.testing.assert_allclose(got.obs.numpy(), want.obs, rtol=0, atol=F32_OBS_ATOL)
+        assert got.obs.device.type == torch.device(TORCH_DEVICE).type
+        np.testing.assert_allclose(host(f32.pos), ref.pos, rtol=0, atol=F32_STATE_ATOL)
+        np.testing.assert_allclose(host(f32.vel), ref.vel, rtol=0, atol=F32_STATE_ATOL)
+        np.testing.assert_allclose(host(got.rewards), want.rewards, rtol=0, atol=F32_REWARD_ATOL)
+        np.testing.assert_allclose(host(got.obs), want.obs, rtol=0, atol=F32_OBS_ATOL)
         flags_got = [got.terminated, got.truncated, *got.events[1:]]
         flags_want = [want.terminated, want.truncated, *want.events[1:]]
-        mismatches += sum(int((g.numpy() != w).sum()) for g, w in zip(flags_got, flags_want, strict=True))
+        mismatches += sum(int((host(g) != w).sum()) for g, w in zip(flags_got, flags_want, strict=True))
         agent_steps += b * n
         events += int(want.events.contacts.sum() + want.events.hit_target.sum())
         done = ref.done
@@ -78,54 +82,61 @@ def test_float32_tracks_float64_step_by_step(kwargs: dict) -> None:
 
 
 def test_torch_takes_and_returns_tensors_on_its_device() -> None:
-    sim = BatchedODG(ODGConfig(), 8, backend="torch")
+    sim = BatchedODG(ODGConfig(), 8, backend="torch", device=TORCH_DEVICE)
     obs = sim.reset(seed=0)
-    assert isinstance(obs, torch.Tensor) and obs.device.type == "cpu" and obs.dtype == torch.float32
-    assert sim.pos.dtype == torch.float64  # float64 by default on the CPU
-    out = sim.step(torch.zeros(8, 6, 2))
+    device = torch.device(TORCH_DEVICE).type
+    assert isinstance(obs, torch.Tensor) and obs.device.type == device and obs.dtype == torch.float32
+    # float64 by default on the CPU, float32 on a GPU
+    assert sim.pos.dtype == (torch.float64 if device == "cpu" else torch.float32)
+    out = sim.step(torch.zeros(8, 6, 2, device=TORCH_DEVICE))
     for field in (out.obs, out.rewards, out.terminated, out.truncated, out.acted, out.outcome, *out.events):
-        assert isinstance(field, torch.Tensor)
+        assert isinstance(field, torch.Tensor) and field.device.type == device
     np_sim = BatchedODG(ODGConfig(), 8)
     np_sim.reset(seed=0)
     np_out = np_sim.step(np.zeros((8, 6, 2)))
-    np.testing.assert_allclose(out.rewards.numpy(), np_out.rewards, rtol=0, atol=1e-12)
+    atol = 1e-12 if device == "cpu" else F32_REWARD_ATOL
+    np.testing.assert_allclose(host(out.rewards), np_out.rewards, rtol=0, atol=atol)
     # A device mask resets like a host one.
-    sim.reset(mask=torch.tensor([True] + [False] * 7))
+    sim.reset(mask=torch.tensor([True] + [False] * 7, device=TORCH_DEVICE))
     assert sim.done.tolist() == [False] * 8
 
 
 def test_world_k_plays_the_same_episode_on_either_backend() -> None:
     config = ODGConfig.from_kwargs(preset="3v4", random_target=True)
-    a, b = BatchedODG(config, 5), BatchedODG(config, 5, backend="torch")
-    np.testing.assert_array_equal(a.reset(seed=9), b.reset(seed=9).numpy())
-    np.testing.assert_array_equal(a.target, b.target.numpy())
+    a = BatchedODG(config, 5)
+    b = BatchedODG(config, 5, backend="torch", device=TORCH_DEVICE, dtype="float64")
+    np.testing.assert_array_equal(a.reset(seed=9), host(b.reset(seed=9)))
+    np.testing.assert_array_equal(a.target, host(b.target))
     rng = np.random.default_rng(1)
     ended = 0
     for _ in range(60):
         act = rng.uniform(-1, 1, (5, config.n_agents, 2))
-        np.testing.assert_array_equal(a.step(act).outcome, b.step(torch.from_numpy(act)).outcome.numpy())
-        np.testing.assert_allclose(a.pos, b.pos.numpy(), rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(
+            a.step(act).outcome, host(b.step(torch.from_numpy(act).to(TORCH_DEVICE)).outcome)
+        )
+        np.testing.assert_allclose(a.pos, host(b.pos), rtol=0, atol=1e-9)
         done = a.done
         assert done.tolist() == b.done.tolist()
         if done.any():
             ended += int(done.sum())
-            np.testing.assert_array_equal(a.reset(mask=done), b.reset(mask=done).numpy())
+            np.testing.assert_array_equal(a.reset(mask=done), host(b.reset(mask=done)))
     assert ended > 5
 
 
 def test_torch_rejects_bad_actions_clearly() -> None:
-    sim = BatchedODG(ODGConfig(), 2, backend="torch")
+    sim = BatchedODG(ODGConfig(), 2, backend="torch", device=TORCH_DEVICE)
     sim.reset(seed=0)
-    bad = torch.zeros(2, 6, 2)
+    bad = torch.zeros(2, 6, 2, device=TORCH_DEVICE)
     bad[1, 4, 0] = float("nan")
     with pytest.raises(ValueError, match="attacker_1 in world 1 is not finite"):
         sim.step(bad)
     with pytest.raises(TypeError, match="numeric"):
-        sim.step(torch.zeros(2, 6, 2, dtype=torch.bool))
+        sim.step(torch.zeros(2, 6, 2, dtype=torch.bool, device=TORCH_DEVICE))
     with pytest.raises(TypeError, match="numeric"):
-        sim.step(torch.zeros(2, 6, 2, dtype=torch.complex64))
+        sim.step(torch.zeros(2, 6, 2, dtype=torch.complex64, device=TORCH_DEVICE))
     with pytest.raises(ValueError, match="shape"):
-        sim.step(torch.zeros(2, 6, 3))
+        sim.step(torch.zeros(2, 6, 3, device=TORCH_DEVICE))
+    sim.step(torch.zeros(2, 6, 2))  # host actions are moved to the device
 
 
 @pytest.mark.parametrize(

@@ -23,6 +23,7 @@ from odg_env.envs.parallel import INFO_KEYS
 
 sys.path.insert(0, str(Path(__file__).parent))
 from reference import ReferenceWorld, RefStep
+from torch_device import TORCH_DEVICE
 
 STATE_ATOL = 1e-9
 OBS_ATOL = 1e-6
@@ -161,8 +162,13 @@ def run_batched_parity(
 ) -> Counts:
     """Step ``BatchedODG`` and one reference world per batch entry with the same actions; compare all."""
     counts = Counts()
+    torch = backend == "torch"
     core = BatchedODG(
-        config, num_worlds=num_worlds, backend=backend, dtype="float64" if backend == "torch" else None
+        config,
+        num_worlds=num_worlds,
+        backend=backend,
+        device=TORCH_DEVICE if torch else None,
+        dtype="float64" if torch else None,
     )
     sim: Any = _HostView(core)
     obs = core.backend.to_numpy(core.reset(seed=seed))
