@@ -1,0 +1,140 @@
+"""Two checkouts of odg_env side by side: the speed ratio of one loop, in alternating fresh processes.
+
+On a machine whose speed drifts, only a comparison made in the same minutes means anything. This script
+runs the same timed loop against two checkouts in turn (``old``, then ``new``, ``--pairs`` times), each
+in a fresh process that imports odg_env from that checkout (``PYTHONPATH``), and prints each pair's
+env-steps/s and their ratio, then the median ratio::
+
+    git worktree add /tmp/old <commit>
+    python benchmarks/ab_commits.py --old /tmp/old --new . --loop sharded --pairs 8
+
+Loops (3v3, random actions, finished worlds reset by mask as in ``bench_env.py``; about ``--seconds``
+seconds of timed steps each, after a warm-up):
+
+* ``core``: ``BatchedODG`` of ``--worlds`` worlds (default 4096);
+* ``sharded``: ``ShardedODG`` of ``--worlds`` worlds (default 8192) in 2 shards, ``copy=False``;
+* ``parallel``: the PettingZoo ``parallel_env``, resetting when the episode ends.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+LOOPS = ("core", "sharded", "parallel")
+
+
+def child(loop: str, worlds: int, seconds: float) -> float:
+    """Env-steps/s of ``loop`` with the odg_env this process imports."""
+    from odg_env import BatchedODG, ODGConfig, parallel_env
+    from odg_env.sim import ShardedODG
+
+    config = ODGConfig()
+    rng = np.random.default_rng(0)
+    if loop == "parallel":
+        env = parallel_env()
+        env.reset(seed=0)
+        actions = rng.uniform(-1.0, 1.0, (64, config.n_agents, 2)).astype(np.float32)
+        t = 0
+
+        def run(k: int) -> int:
+            nonlocal t
+            for _ in range(k):
+                if not env.agents:
+                    env.reset()
+                a = actions[t % 64]
+                t += 1
+                env.step({agent: a[i] for i, agent in enumerate(env.agents)})
+            return k
+
+    else:
+        sim = (
+            ShardedODG(config, worlds, workers=2, copy=False)
+            if loop == "sharded"
+            else BatchedODG(config, worlds)
+        )
+        sim.reset(seed=0)
+        pool = rng.uniform(-1.0, 1.0, (16, worlds, config.n_agents, 2))
+        t = 0
+
+        def run(k: int) -> int:
+            nonlocal t
+            for _ in range(k):
+                sim.step(pool[t % 16])
+                t += 1
+                done = sim.done
+                if done.any():
+                    sim.reset(mask=done)
+            return k * worlds
+
+    run(20)  # warm-up
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        steps += run(10)
+    rate = steps / (time.perf_counter() - t0)
+    if loop == "sharded":
+        sim.close()  # type: ignore[union-attr]
+    return rate
+
+
+def measure(checkout: Path, args: argparse.Namespace) -> float:
+    env = {**os.environ, "PYTHONPATH": str(checkout.resolve())}
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        args.loop,
+        "--worlds",
+        str(args.worlds),
+        "--seconds",
+        str(args.seconds),
+    ]
+    out = subprocess.run(cmd, env=env, cwd="/", capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--old", type=Path, help="the checkout to compare against (its repository root)")
+    parser.add_argument("--new", type=Path, default=Path(__file__).resolve().parent.parent)
+    parser.add_argument("--loop", choices=LOOPS, default="core")
+    parser.add_argument(
+        "--worlds", type=int, default=None, help="B (default 4096 for core, 8192 for sharded)"
+    )
+    parser.add_argument("--pairs", type=int, default=6)
+    parser.add_argument("--seconds", type=float, default=2.0)
+    parser.add_argument("--child", choices=LOOPS, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worlds is None:
+        args.worlds = 8192 if (args.child or args.loop) == "sharded" else 4096
+    if args.child:
+        print(child(args.child, args.worlds, args.seconds))
+        return 0
+    if args.old is None:
+        parser.error("--old is required")
+    for path in (args.old, args.new):
+        if not (path / "odg_env" / "__init__.py").is_file():
+            parser.error(f"{path} is not an odg_env checkout (no odg_env/__init__.py)")
+    if args.pairs < 1 or args.seconds <= 0:
+        parser.error(f"--pairs must be >= 1 and --seconds > 0, got {args.pairs} and {args.seconds}")
+    ratios = []
+    print(
+        f"loop {args.loop}, B={args.worlds if args.loop != 'parallel' else 1}: old {args.old}, new {args.new}"
+    )
+    for i in range(args.pairs):
+        old, new = measure(args.old, args), measure(args.new, args)
+        ratios.append(new / old)
+        print(f"pair {i + 1}: old {old:12,.0f}  new {new:12,.0f}  new/old {new / old:.3f}", flush=True)
+    print(f"median new/old {statistics.median(ratios):.3f} (min {min(ratios):.3f}, max {max(ratios):.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
