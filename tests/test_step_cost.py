@@ -51,3 +51,22 @@ def test_core_rows_have_no_ratio_without_mpe2(step_cost: Any, capsys: pytest.Cap
     printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r.get("target") for r in printed] == ["core"]
     assert printed[0]["worlds"] == 2 and printed[0]["py_calls"] > 0
+
+
+def test_ab_commits_compares_two_checkouts_in_fresh_processes(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """``benchmarks/ab_commits.py``: each pair runs both checkouts; a checkout must hold odg_env."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    import ab_commits
+
+    root = BENCH.parent
+    argv = ["--old", str(root), "--new", str(root), "--loop", "core", "--worlds", "8"]
+    assert ab_commits.main([*argv, "--pairs", "2", "--seconds", "0.05"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    pairs = [line for line in lines if line.startswith("pair ")]
+    assert len(pairs) == 2 and lines[-1].startswith("median new/old")
+    ratios = [float(line.rsplit(" ", 1)[1]) for line in pairs]
+    assert all(r > 0 for r in ratios)
+    with pytest.raises(SystemExit):
+        ab_commits.main(["--old", str(tmp_path)])  # not a checkout
