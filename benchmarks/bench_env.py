@@ -573,6 +573,7 @@ def bench_jaxmarl(
     args = ["--sizes", *map(str, sizes), "--repeats", str(repeats), "--min-time", str(min_time), "--json"]
     if python is not None:
         payload: dict[str, Any] = {"rows": []}
+        failed: list[Row] = []
         for cpus in ([], ["--cpus", "1"]):
             proc = subprocess.run(
                 [python, str(HERE / "bench_jaxmarl.py"), *args, *cpus],
@@ -580,12 +581,16 @@ def bench_jaxmarl(
                 text=True,
                 check=False,
             )
-            if proc.returncode != 0:
+            if proc.returncode != 0:  # (the other run's rows are kept)
                 tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
-                return [Row("JaxMARL", "MPE_simple_tag_v3", 0, 6, note=f"failed: {tail[0]}")], {}
+                name = "MPE_simple_tag_v3" + (", 1 core" if cpus else "")
+                failed.append(Row("JaxMARL", name, 0, 6, note=f"failed: {tail[0]}"))
+                continue
             part = json.loads(proc.stdout.strip().splitlines()[-1])
             payload["rows"] += part["rows"]
             payload["versions"] = part["versions"]
+        if not payload["rows"]:
+            return failed, {}
     else:
         try:
             import jax  # noqa: F401
@@ -609,6 +614,8 @@ def bench_jaxmarl(
         if "cpus" in extra:
             row.note += f"; pinned to {extra['cpus']} core"
         rows.append(row)
+    if python is not None:
+        rows += failed
     return rows, {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
 
 

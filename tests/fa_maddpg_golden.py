@@ -48,15 +48,17 @@ def versions() -> dict[str, str]:
     pick vectorised kernels by the CPU's instruction sets, and those round float32 ``tanh`` or a matrix
     product differently at times)."""
     try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:  # (another numpy layout)
-        features = {}
+        from numpy._core import _multiarray_umath as umath
+
+        targets = [t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t)]
+    except (ImportError, AttributeError):  # (another numpy layout)
+        targets = ["unknown"]
     return {
         "torch": torch.__version__,
         "numpy": np.__version__,
         "machine": platform.machine(),
         "cpu_vendor": _cpu_vendor(),
-        "numpy_cpu_features": " ".join(sorted(k for k, on in features.items() if on)),
+        "numpy_cpu_dispatch": " ".join(targets),  # the kernels numpy may dispatch to, e.g. X86_V3
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
     }
 

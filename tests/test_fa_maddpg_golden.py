@@ -31,7 +31,7 @@ def test_short_runs_give_the_recorded_weights_logs_and_evaluations(tmp_path):
 def test_committed_policies_replay_their_recorded_evaluation():
     """The seed-0 policies under results/runs play the first episodes of their eval.json again.
 
-    The same number of episodes, and returns to a relative 1e-5. The policy is float32 numpy, whose
+    The first episodes that end within 300 steps (at least 6), their returns to a relative 1e-5. The policy is float32 numpy, whose
     ``tanh`` and matrix products use the vectorised kernels of the CPU's instruction sets (numpy
     dispatches them at run time), which round differently at times; the game's contacts amplify an ulp
     of an action over an episode. On one machine, numpy's AVX2 kernels against its baseline ones

@@ -100,11 +100,34 @@ def test_state_round_trip_with_batched(sharded: ShardedODG) -> None:
             assert got[key] == want[key]
         else:
             assert np.array_equal(got[key], want[key]), key
+    # A masked reset right after set_state returns every world's observations of the restored state.
+    mask = np.zeros(B, dtype=bool)
+    mask[[0, 7]] = True
+    assert np.array_equal(sharded.reset(mask=mask), ref.reset(mask=mask))
     actions = np.random.default_rng(0).uniform(-1, 1, (B, CONFIG.n_agents, 2))
     assert_same(sharded.step(actions), ref.step(actions))
     ref.reset(mask=ref.done)
     sharded.reset(mask=sharded.done)
     assert np.array_equal(sharded.observe(), ref.observe())
+
+
+def test_chunked_shards_and_masked_steps_without_copies() -> None:
+    """Shards larger than a kernel chunk write every chunk's observations into the block; masked steps
+    and masked resets with copy=False equal BatchedODG's."""
+    config = ODGConfig(n_defenders=20, n_attackers=20, max_cycles=6)
+    b = 600
+    ref = BatchedODG(config, b)
+    with ShardedODG(config, b, workers=2, copy=False) as sim:
+        assert sim._local is not None and sim._local.sim.chunk_worlds < b // 2  # (two chunks a shard)
+        np.testing.assert_array_equal(sim.reset(seed=1), ref.reset(seed=1))
+        rng = np.random.default_rng(2)
+        for t in range(8):
+            actions = rng.uniform(-1, 1, (b, config.n_agents, 2))
+            active = None if t % 3 else rng.random(b) < 0.7
+            assert_same(sim.step(actions, active=active), ref.step(actions, active=active))
+            done = ref.done
+            if done.any():
+                np.testing.assert_array_equal(sim.reset(mask=done), ref.reset(mask=done))
 
 
 def test_errors_name_the_global_world(sharded: ShardedODG) -> None:

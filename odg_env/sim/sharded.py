@@ -149,6 +149,7 @@ class _Shard:
         elif cmd == "set_state":
             sim.set_state(arg)
             self.publish_state()
+            views["obs"][...] = sim.observe()  # (a masked reset next keeps the other rows)
         elif cmd == "observe":
             views["obs"][...] = sim.observe()
         else:
@@ -233,7 +234,7 @@ class ShardedODG(WorldsRoster):
             :meth:`step` or :meth:`reset` returns are read-only views of the shared block, overwritten by
             the next call: cheaper, for loops that consume each step's results before the next (the
             step's ``events.contacts``, and the ``collisions`` counted from them, are then published by
-            the shards only when first read, in one more round trip). Either way the arrays have
+            the shards only when first read, in one more round trip, so read them before :meth:`close`). Either way the arrays have
             world-major shapes, and the step's state, rewards, flags and events are laid
             out world-last in memory, like :class:`BatchedODG`'s.
 
