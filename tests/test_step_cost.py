@@ -69,4 +69,5 @@ def test_ab_commits_compares_two_checkouts_in_fresh_processes(
     ratios = [float(line.rsplit(" ", 1)[1]) for line in pairs]
     assert all(r > 0 for r in ratios)
     with pytest.raises(SystemExit):
-        ab_commits.main(["--old", str(tmp_path)])  # not a checkout
+        ab_commits.main(["--old", str(tmp_path)])
+    assert "is not an odg_env checkout" in capsys.readouterr().err
