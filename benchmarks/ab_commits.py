@@ -8,8 +8,8 @@ env-steps/s and their ratio, then the median ratio::
     git worktree add /tmp/old <commit>
     python benchmarks/ab_commits.py --old /tmp/old --new . --loop sharded --pairs 8
 
-Loops (3v3, random actions, finished worlds reset by mask as in ``bench_env.py``; about ``--seconds``
-seconds of timed steps each, after a warm-up):
+Loops (``bench_env.py``'s own, 3v3, random actions; one timed repeat of at least ``--seconds``
+seconds each, after ``bench_env.py``'s warm-up):
 
 * ``core``: ``BatchedODG`` of ``--worlds`` worlds (default 4096);
 * ``sharded``: ``ShardedODG`` of ``--worlds`` worlds (default 8192) in 2 shards, ``copy=False``;
@@ -23,65 +23,29 @@ import os
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 LOOPS = ("core", "sharded", "parallel")
 
 
 def child(loop: str, worlds: int, seconds: float) -> float:
-    """Env-steps/s of ``loop`` with the odg_env this process imports."""
-    from odg_env import BatchedODG, ODGConfig, parallel_env
+    """Env-steps/s of ``loop`` (``bench_env.py``'s loops) with the odg_env this process imports."""
+    import bench_env  # (beside this file; it imports odg_env from PYTHONPATH)
+
+    from odg_env import ODGConfig, parallel_env
     from odg_env.sim import ShardedODG
 
     config = ODGConfig()
-    rng = np.random.default_rng(0)
     if loop == "parallel":
-        env = parallel_env()
-        env.reset(seed=0)
-        actions = rng.uniform(-1.0, 1.0, (64, config.n_agents, 2)).astype(np.float32)
-        t = 0
-
-        def run(k: int) -> int:
-            nonlocal t
-            for _ in range(k):
-                if not env.agents:
-                    env.reset()
-                a = actions[t % 64]
-                t += 1
-                env.step({agent: a[i] for i, agent in enumerate(env.agents)})
-            return k
-
+        run = bench_env.parallel_env_loop(parallel_env(), seed=0)
+    elif loop == "core":
+        run = bench_env.core_loop(config, worlds, seed=0)
     else:
-        sim = (
-            ShardedODG(config, worlds, workers=2, copy=False)
-            if loop == "sharded"
-            else BatchedODG(config, worlds)
-        )
-        sim.reset(seed=0)
-        pool = rng.uniform(-1.0, 1.0, (16, worlds, config.n_agents, 2))
-        t = 0
-
-        def run(k: int) -> int:
-            nonlocal t
-            for _ in range(k):
-                sim.step(pool[t % 16])
-                t += 1
-                done = sim.done
-                if done.any():
-                    sim.reset(mask=done)
-            return k * worlds
-
-    run(20)  # warm-up
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        steps += run(10)
-    rate = steps / (time.perf_counter() - t0)
-    if loop == "sharded":
-        sim.close()  # type: ignore[union-attr]
-    return rate
+        with ShardedODG(config, worlds, workers=2, copy=False) as sim:
+            rates, _ = bench_env.measure(bench_env.masked_reset_loop(sim, config, worlds, 0), 1, seconds)
+        return rates[0]
+    rates, _ = bench_env.measure(run, 1, seconds)
+    return rates[0]
 
 
 def measure(checkout: Path, args: argparse.Namespace) -> float:

@@ -177,10 +177,18 @@ def core_loop(
     """The batched core: ``step`` then ``reset(mask=done)`` of the finished worlds (each step reads the
     outcome back to the host, so a GPU step is complete when the loop goes on)."""
     sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype, device=device)
+    return masked_reset_loop(sim, config, num_worlds, seed, sim.backend.asarray)
+
+
+def masked_reset_loop(
+    sim: Any, config: ODGConfig, num_worlds: int, seed: int, convert: Callable[[Any], Any] = np.asarray
+) -> Callable[[int], int]:
+    """:func:`core_loop`'s loop on any simulator of the batched API (``BatchedODG``, ``ShardedODG``):
+    ``step`` then ``reset(mask=done)``; the action pool goes through ``convert`` before timing."""
     rng = np.random.default_rng(seed)
     pool_size = min(ACTION_POOL, max(2, POOL_BYTES // (num_worlds * config.n_agents * 16)))
     host = rng.uniform(-1.0, 1.0, (pool_size, num_worlds, config.n_agents, 2))
-    pool = [sim.backend.asarray(a) for a in host]  # on the backend, in its dtype, before timing
+    pool = [convert(a) for a in host]  # on the simulator's backend, in its dtype
     sim.reset(seed=seed)
     t = 0
 
@@ -444,23 +452,7 @@ def sharded_row(num_worlds: int, workers: int, repeats: int, min_time: float) ->
     """``ShardedODG`` of ``num_worlds`` worlds in ``workers`` shards (3v3), results not copied."""
     config = ODGConfig()
     with ShardedODG(config, num_worlds, workers=workers, copy=False) as sim:
-        rng = np.random.default_rng(0)
-        pool_size = min(ACTION_POOL, max(2, POOL_BYTES // (num_worlds * config.n_agents * 16)))
-        pool = rng.uniform(-1.0, 1.0, (pool_size, num_worlds, config.n_agents, 2))
-        sim.reset(seed=0)
-        t = 0
-
-        def run(k: int) -> int:
-            nonlocal t
-            for _ in range(k):
-                sim.step(pool[t % pool_size])
-                t += 1
-                done = sim.done
-                if done.any():
-                    sim.reset(mask=done)
-            return k * num_worlds
-
-        rates, cpu = measure(run, repeats, min_time)
+        rates, cpu = measure(masked_reset_loop(sim, config, num_worlds, 0), repeats, min_time)
     n = config.n_agents
     rate = statistics.median(rates)
     return Row(
