@@ -15,13 +15,15 @@ import numpy as np
 import pytest
 
 from odg_env import BatchedODG, ODGConfig
-from odg_env.sim import estimate_memory
+from odg_env.sim import estimate_memory, make_backend
 
 sys.path.insert(0, os.path.dirname(__file__))
-from torch_device import TORCH_DEVICE, host
+from torch_device import TORCH_DEVICE
 
 torch = pytest.importorskip("torch")
 pytestmark = pytest.mark.torch
+#: A host numpy copy of a tensor of the test device (the backend's own read-back).
+host = make_backend("torch", TORCH_DEVICE).to_numpy
 
 #: float32 tolerances for one step from a float64 state: positions and velocities are O(1) with a float32
 #: ulp of 1.2e-7; a step does a few dozen operations, and the soft contact force amplifies a position

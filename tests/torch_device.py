@@ -7,13 +7,5 @@ machine that has one.
 from __future__ import annotations
 
 import os
-from typing import Any
-
-import numpy as np
 
 TORCH_DEVICE = os.environ.get("ODG_TEST_TORCH_DEVICE", "cpu")
-
-
-def host(tensor: Any) -> np.ndarray:
-    """A host numpy copy of a tensor on any device."""
-    return tensor.detach().cpu().numpy()  # type: ignore[no-any-return]

@@ -234,9 +234,9 @@ class ShardedODG(WorldsRoster):
             :meth:`step` or :meth:`reset` returns are read-only views of the shared block, overwritten by
             the next call: cheaper, for loops that consume each step's results before the next (the
             step's ``events.contacts``, and the ``collisions`` counted from them, are then published by
-            the shards only when first read, in one more round trip, so read them before :meth:`close`). Either way the arrays have
-            world-major shapes, and the step's state, rewards, flags and events are laid
-            out world-last in memory, like :class:`BatchedODG`'s.
+            the shards only when first read, in one more round trip, so read them before
+            :meth:`close`). Either way the arrays have world-major shapes, and the step's state,
+            rewards, flags and events are laid out world-last in memory, like :class:`BatchedODG`'s.
 
     Raises:
         ValueError: a bad ``num_worlds`` or ``workers``, or a batch too large for the memory.
