@@ -31,9 +31,9 @@ def test_short_runs_give_the_recorded_weights_logs_and_evaluations(tmp_path):
 def test_committed_policies_replay_their_recorded_evaluation():
     """The seed-0 policies under results/runs play the first episodes of their eval.json again.
 
-    The first episodes that end within 300 steps (at least 6), their returns to a relative 1e-5. The policy is float32 numpy, whose
-    ``tanh`` and matrix products use the vectorised kernels of the CPU's instruction sets (numpy
-    dispatches them at run time), which round differently at times; the game's contacts amplify an ulp
+    The first episodes that end within 300 steps (at least 6), their returns to a relative 1e-5. The
+    policy is float32 numpy, whose ``tanh`` and matrix products use the vectorised kernels of the CPU's
+    instruction sets (numpy dispatches them at run time), which round differently at times; the game's contacts amplify an ulp
     of an action over an episode. On one machine, numpy's AVX2 kernels against its baseline ones
     (``NPY_DISABLE_CPU_FEATURES=X86_V3``) moved these returns by up to 7e-7 relative, and an AMD EPYC
     against the machine that recorded them by up to 5e-7; a change of the game or the policy moves them
