@@ -554,6 +554,40 @@ def test_stepping_in_chunks_of_worlds_changes_no_bit(config: ODGConfig) -> None:
 
 
 @pytest.mark.parametrize(
+    "config", [ODGConfig(), ODGConfig(n_defenders=7, n_attackers=5, crash_mode="continue")]
+)
+def test_padding_a_batch_against_4k_aliasing_changes_no_bit(
+    config: ODGConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """numpy steps a batch (or chunk) of a multiple of ``ALIASED_WORLDS`` worlds with one more, a copy
+    of its last world, and drops it: every output, the state after masked and plain steps and resets
+    included, is bit for bit what the batch gives unpadded."""
+    from odg_env.sim import batched, kernels
+
+    monkeypatch.setattr(batched, "ALIASED_WORLDS", 10**9)  # (no batch is ever padded)
+    plain = _play(BatchedODG(config, 32), 40, seed=4)
+    plain_chunked = _play(BatchedODG(config, 32, chunk_worlds=16), 40, seed=4)
+    monkeypatch.setattr(batched, "ALIASED_WORLDS", 16)
+    widths: list[int] = []
+    step = kernels.step
+
+    def spy(p: Any, s: Any, a: Any) -> Any:
+        widths.append(int(s.steps.shape[0]))
+        return step(p, s, a)
+
+    monkeypatch.setattr(kernels, "step", spy)
+    padded = _play(BatchedODG(config, 32), 40, seed=4)
+    assert set(widths) == {33}  # the batch of 32 ran as 33 worlds
+    widths.clear()
+    padded_chunked = _play(BatchedODG(config, 32, chunk_worlds=16), 40, seed=4)
+    assert set(widths) == {17}  # each chunk of 16 as 17
+    for want, got in ((plain, padded), (plain_chunked, padded_chunked), (plain, padded_chunked)):
+        for t, (a, b) in enumerate(zip(want, got, strict=True)):
+            for x, y in zip(a, b, strict=True):
+                assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y), t
+
+
+@pytest.mark.parametrize(
     "config", [ODGConfig(), ODGConfig(n_defenders=6, n_attackers=8, crash_mode="continue")]
 )
 def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(config: ODGConfig) -> None:

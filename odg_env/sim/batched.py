@@ -51,6 +51,13 @@ CHUNK_BUDGET = 5000
 TORCH_CPU_CHUNK_BUDGET = 40000
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 64
+#: numpy steps a batch (or chunk) of a multiple of this many worlds with one more, a copy of its last
+#: world, whose results it drops. The kernels' world-last float64 arrays of such a batch are whole
+#: multiples of 4 KiB, so the heap places every array at the same offset modulo 4 KiB from the previous
+#: one, and the CPU stalls on the false dependencies between the loads and stores of each elementwise
+#: operation ("4K aliasing"): 3v3 at 1,024 worlds steps 20% slower than at 1,000 or 1,025 (one world
+#: of padding costs a copy of the step's inputs).
+ALIASED_WORLDS = 512
 
 
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
@@ -147,6 +154,38 @@ def available_memory(backend: Backend) -> int | None:
         return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
         return None
+
+
+def _pad_world(xp: Any, a: Any) -> Any:
+    """A state's arrays, or an ``(B, ...)`` array, with a copy of the last world appended (world-last
+    in memory, as the kernels read them)."""
+    if isinstance(a, State):
+        return State(**{f.name: _pad_world(xp, getattr(a, f.name)) for f in dataclasses.fields(State)})
+    t = world_last(xp, a)
+    return world_last(xp, xp.concat([t, t[..., -1:]], axis=-1))
+
+
+def _first_worlds(x: Any, w: int) -> Any:
+    """The first ``w`` worlds of a :class:`State` or a :class:`StepResult` (views)."""
+    if isinstance(x, State):
+        return State(**{f.name: getattr(x, f.name)[:w] for f in dataclasses.fields(State)})
+    ev = x.events
+    return StepResult(
+        obs=x.obs[:w],
+        rewards=x.rewards[:w],
+        terminated=x.terminated[:w],
+        truncated=x.truncated[:w],
+        acted=x.acted[:w],
+        events=Events(
+            contacts=lambda: ev.contacts[:w],
+            collisions=lambda: ev.collisions[:w],
+            crashed=ev.crashed[:w],
+            hit_target=ev.hit_target[:w],
+            intercepted=ev.intercepted[:w],
+            defender_hit=ev.defender_hit[:w],
+        ),
+        outcome=x.outcome[:w],
+    )
 
 
 def _gib(n: int) -> str:
@@ -573,7 +612,7 @@ class BatchedODG(WorldsRoster):
         """:func:`odg_env.sim.kernels.step` of every world, ``chunk_worlds`` worlds per kernel call."""
         b, c = self.num_worlds, self.chunk_worlds
         if c >= b:
-            new, result = kernels.step(self.params, state, actions)
+            new, result = self._kernel_call(state, actions)
             if self._obs_out is None:
                 return new, result
             self._obs_out[...] = result.obs
@@ -584,7 +623,7 @@ class BatchedODG(WorldsRoster):
             w = slice(lo, min(lo + c, b))
             part = State(state.pos[w], state.vel[w], state.alive[w], state.target[w], state.steps[w],
                          state.outcome[w])  # fmt: skip
-            new, result = kernels.step(self.params, part, actions[w])
+            new, result = self._kernel_call(part, actions[w])
             # The observations, the largest output, go to their place at once (a chunk's own array is
             # freed before the next chunk is stepped: the step's peak memory holds them once).
             if obs is None:
@@ -592,6 +631,16 @@ class BatchedODG(WorldsRoster):
             obs[w] = result.obs
             parts.append((new, result._replace(obs=None)))
         return _join_worlds(xp, state, parts, obs)
+
+    def _kernel_call(self, state: State, actions: Array) -> tuple[State, StepResult]:
+        """One :func:`odg_env.sim.kernels.step` of the worlds of ``state``, padded on numpy with a copy of
+        the last world when their count is a multiple of :data:`ALIASED_WORLDS`."""
+        w = state.steps.shape[0]
+        if not self.backend.is_numpy or w % ALIASED_WORLDS:
+            return kernels.step(self.params, state, actions)
+        xp = self.backend.xp
+        new, result = kernels.step(self.params, _pad_world(xp, state), _pad_world(xp, actions))
+        return _first_worlds(new, w), _first_worlds(result, w)
 
     def _advance(self, state: State, result: StepResult) -> StepResult:
         """Make ``state`` the current one and mark the worlds ``result`` ended as needing a reset."""
