@@ -559,15 +559,15 @@ def test_stepping_in_chunks_of_worlds_changes_no_bit(config: ODGConfig) -> None:
 def test_padding_a_batch_against_4k_aliasing_changes_no_bit(
     config: ODGConfig, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """numpy steps a batch (or chunk) of a multiple of ``ALIASED_WORLDS`` worlds with one more, a copy
-    of its last world, and drops it: every output, the state after masked and plain steps and resets
-    included, is bit for bit what the batch gives unpadded."""
+    """numpy steps a batch (or chunk) whose agents times worlds is a multiple of ``ALIASED_ENTRIES`` with
+    one world more, a copy of its last world, and drops it: every output, the state after masked and
+    plain steps and resets included, is bit for bit what the batch gives unpadded."""
     from odg_env.sim import batched, kernels
 
-    monkeypatch.setattr(batched, "ALIASED_WORLDS", 10**9)  # (no batch is ever padded)
+    monkeypatch.setattr(batched, "ALIASED_ENTRIES", 10**9)  # (no batch is ever padded)
     plain = _play(BatchedODG(config, 32), 40, seed=4)
     plain_chunked = _play(BatchedODG(config, 32, chunk_worlds=16), 40, seed=4)
-    monkeypatch.setattr(batched, "ALIASED_WORLDS", 16)
+    monkeypatch.setattr(batched, "ALIASED_ENTRIES", 16 * config.n_agents)
     widths: list[int] = []
     step = kernels.step
 

@@ -51,13 +51,15 @@ CHUNK_BUDGET = 5000
 TORCH_CPU_CHUNK_BUDGET = 40000
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 64
-#: numpy steps a batch (or chunk) of a multiple of this many worlds with one more, a copy of its last
-#: world, whose results it drops. The kernels' world-last float64 arrays of such a batch are whole
-#: multiples of 4 KiB, so the heap places every array at the same offset modulo 4 KiB from the previous
-#: one, and the CPU stalls on the false dependencies between the loads and stores of each elementwise
-#: operation ("4K aliasing"): 3v3 at 1,024 worlds steps 20% slower than at 1,000 or 1,025 (one world
-#: of padding costs a copy of the step's inputs).
-ALIASED_WORLDS = 512
+#: numpy steps a batch (or chunk) of ``W`` worlds of ``N`` agents as ``W + 1``, with a copy of its last
+#: world whose results it drops, when ``N * W`` is a multiple of this. Then every per-agent float64 array
+#: of the kernels, ``(N, W)``, ``(2, N, W)`` or ``(K, N, W)``, is a whole multiple of 4 KiB, the heap puts
+#: each array at the same offset modulo 4 KiB as the one before it, and the CPU stalls on false
+#: dependencies between the loads and the stores of every elementwise operation ("4K aliasing"). Measured
+#: (the loop of ``benchmarks/bench_env.py``): 3v3 at 1,024 worlds 20% slower than at 1,000 or 1,025,
+#: 10v10 at 256 and 384 and 20v20 at 128 about 10% slower than their neighbours. The padding costs a copy
+#: of the step's inputs.
+ALIASED_ENTRIES = 512
 
 
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
@@ -634,9 +636,9 @@ class BatchedODG(WorldsRoster):
 
     def _kernel_call(self, state: State, actions: Array) -> tuple[State, StepResult]:
         """One :func:`odg_env.sim.kernels.step` of the worlds of ``state``, padded on numpy with a copy of
-        the last world when their count is a multiple of :data:`ALIASED_WORLDS`."""
+        the last world when agents times worlds is a multiple of :data:`ALIASED_ENTRIES`."""
         w = state.steps.shape[0]
-        if not self.backend.is_numpy or w % ALIASED_WORLDS:
+        if not self.backend.is_numpy or (self.n_agents * w) % ALIASED_ENTRIES:
             return kernels.step(self.params, state, actions)
         xp = self.backend.xp
         new, result = kernels.step(self.params, _pad_world(xp, state), _pad_world(xp, actions))
