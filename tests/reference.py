@@ -40,6 +40,41 @@ def softplus(x: float) -> float:
     return max(x, 0.0) + math.log1p(math.exp(-abs(x)))
 
 
+def spawn(config: ODGConfig, rng: np.random.Generator) -> tuple[list[list[float]], list[float]]:
+    """One world's initial agent positions and target, drawn as ``odg_env.sim.spawn`` documents it:
+    the target (when random), then every agent in global order, each at the first candidate of its
+    block that overlaps nothing placed before it; all first blocks drawn at once, further blocks for an
+    entity whose block overlaps entirely."""
+    candidates, canvas = 8, config.canvas
+    radii = [float(config.agent_radius[0 if i < config.n_defenders else 1]) for i in range(config.n_agents)]  # type: ignore[index]
+    entities = ([config.target_radius] if config.random_target else []) + radii
+    first_blocks = rng.random((len(entities), candidates, 2)).tolist()
+    placed: list[tuple[float, float, float]] = []  # x, y, radius
+    if not config.random_target:
+        placed.append(
+            (float(config.target_position[0]), float(config.target_position[1]), config.target_radius)
+        )
+    for e, radius in enumerate(entities):
+        block = [
+            (-canvas + (canvas - -canvas) * u, -canvas + (canvas - -canvas) * v) for u, v in first_blocks[e]
+        ]
+        while True:
+            fits = [
+                (x, y)
+                for x, y in block
+                if all(
+                    math.sqrt((x - px) * (x - px) + (y - py) * (y - py)) >= pr + radius
+                    for px, py, pr in placed
+                )
+            ]
+            if fits:
+                placed.append((*fits[0], radius))
+                break
+            block = [tuple(c) for c in rng.uniform(-canvas, canvas, (candidates, 2)).tolist()]
+    target = placed[0][:2]
+    return [[x, y] for x, y, _ in placed[1:]], [target[0], target[1]]
+
+
 def pair_kind(team_a: int, team_b: int) -> str:
     """The :data:`odg_env.PAIR_KINDS` name of a pair of teams."""
     if team_a != team_b:

@@ -23,6 +23,7 @@ from odg_env.envs.parallel import INFO_KEYS
 
 sys.path.insert(0, str(Path(__file__).parent))
 from reference import ReferenceWorld, RefStep
+from reference import spawn as reference_spawn
 from torch_device import TORCH_DEVICE
 
 STATE_ATOL = 1e-9
@@ -582,3 +583,25 @@ def test_reference_observation_order_and_timeout() -> None:
     _close("obs", expected, obs, 1e-7, "reset")
     r = ref.step(np.zeros((5, 2)))
     assert r.outcome == "timeout" and r.truncated == [True] * 5 and r.terminated == [False] * 5
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        ODGConfig(),
+        ODGConfig(n_defenders=4, n_attackers=3, agent_radius=(0.08, 0.04), random_target=True),
+        ODGConfig(n_defenders=10, n_attackers=10, random_target=True),
+        ODGConfig(n_defenders=50, n_attackers=50),  # crowded: most worlds draw further blocks
+    ],
+    ids=["3v3", "4v3-radii-random-target", "10v10-random-target", "50v50"],
+)
+def test_the_batched_spawn_is_the_documented_one(config: ODGConfig) -> None:
+    """World ``k`` of a batch reset with ``seed`` spawns bit for bit as the plain-Python placement of
+    ``tests/reference.py`` draws from ``default_rng(seed + k)``, further blocks included."""
+    worlds = 6 if config.n_agents > 50 else 40
+    sim = BatchedODG(config, worlds)
+    for seed in (0, 1000):
+        sim.reset(seed=seed)
+        for k in range(worlds):
+            pos, target = reference_spawn(config, np.random.default_rng(seed + k))
+            assert sim.pos[k].tolist() == pos and sim.target[k].tolist() == target, (seed, k)

@@ -5,9 +5,12 @@ Every world has its own PCG64 stream (:class:`WorldStreams`), so world ``k`` of 
 the backend: the spawns are drawn here with numpy and then moved to the simulator's device.
 
 Entities are placed in a fixed order, the target first (when it is random), then the agents in the
-global agent order; each draws a block of candidate centres uniform in the canvas and takes the first
-that overlaps nothing placed before it (centre distance ``>=`` the sum of radii). The rare entity whose
-whole block fails draws further blocks from its own world's stream.
+global agent order; each takes the first of a block of :data:`CANDIDATES` candidate centres, uniform
+in the canvas, that overlaps nothing placed before it (centre distance ``sqrt(dx * dx + dy * dy) >=``
+the sum of the radii). A world draws the first blocks of all its entities at once, as
+``rng.random((entities, CANDIDATES, 2))`` mapped to ``-canvas + 2 * canvas * u``; the rare entity
+whose whole block overlaps then draws further blocks, ``rng.uniform(-canvas, canvas, (CANDIDATES, 2))``
+each, from its world's stream, at its turn. ``tests/reference.py`` places one world so, in plain Python.
 """
 
 from __future__ import annotations
@@ -112,9 +115,12 @@ def spawn(
     for row, rng in zip(draws, rngs, strict=True):
         rng.random(out=row)
     # World-last (2, entities, candidates, W): x and y planes, every operation below then runs over a
-    # contiguous row of worlds (numpy is many times slower over a short trailing axis).
-    cand = np.multiply(np.transpose(draws, (3, 1, 2, 0)), canvas - (-canvas), order="C")
-    cand += -canvas
+    # contiguous row of worlds (numpy is many times slower over a short trailing axis). A last, NaN
+    # candidate stands for "none of the block fits".
+    cand = np.empty((2, n_entities, CANDIDATES + 1, w))
+    np.multiply(np.transpose(draws, (3, 1, 2, 0)), canvas - (-canvas), out=cand[:, :, :CANDIDATES])
+    cand[:, :, :CANDIDATES] += -canvas
+    cand[:, :, CANDIDATES] = np.nan
     # Each agent's clearance from the entities placed before it (the target first): (N, N + 1, 1, 1).
     all_radii = np.concatenate([[target_radius], radii])
     clearance = (all_radii[None, :] + radii[:, None])[:, :, None, None]
@@ -126,18 +132,17 @@ def spawn(
     else:
         placed[:, 0] = np.asarray(target_position, dtype=np.float64)[:, None]
     columns = np.arange(w)
+    ok = np.ones((CANDIDATES + 1, w), dtype=bool)  # which candidates fit; the NaN one always "fits"
     for k in range(n):
-        c = cand[:, first + k]  # (2, C, W)
-        gap = c[:, None] - placed[:, : k + 1, None]  # (2, k + 1, C, W)
+        c = cand[:, first + k]  # (2, C + 1, W)
+        gap = c[:, None, :CANDIDATES] - placed[:, : k + 1, None]  # (2, k + 1, C, W)
         gap *= gap
-        ok = np.logical_and.reduce(np.sqrt(gap[0] + gap[1]) >= clearance[k, : k + 1], axis=0)  # (C, W)
-        # The first candidate that fits, as a flat index into each (C, W) plane of c.
-        pick = ok.argmax(axis=0) * w + columns
-        placed[:, k + 1] = np.reshape(c, (2, -1)).take(pick, axis=1)
-        fits = np.logical_or.reduce(ok, axis=0)
-        if fits.all():
+        np.logical_and.reduce(np.sqrt(gap[0] + gap[1]) >= clearance[k, : k + 1], axis=0, out=ok[:CANDIDATES])
+        pick = ok.argmax(axis=0)  # the first candidate that fits, CANDIDATES if none does
+        placed[:, k + 1] = c[:, pick, columns]
+        if pick.max() < CANDIDATES:
             continue
-        for world in np.flatnonzero(~fits).tolist():  # (rare: every candidate overlaps)
+        for world in np.flatnonzero(pick == CANDIDATES).tolist():  # (rare: every candidate overlaps)
             placed[:, k + 1, world] = _place_one(
                 rngs[world], placed[:, : k + 1, world].T, all_radii[: k + 1], radii[k], canvas
             )
