@@ -30,18 +30,19 @@ def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows
     velocities, ``(N, B)`` alive flags (and the same ``(B, N)``, ``alive_rows``, for the alive bits).
 
     Built by one gather: each world's pieces (relative positions, velocities, and relative positions
-    with the sentinel for frozen agents, ``3 N`` in all) are stacked as ``(2, 3 N, B)`` planes, and
-    ``Params.obs_columns`` picks every agent's observation out of them (rows of ``B`` contiguous
-    values); the x and y planes are then interleaved into the world-major result.
+    with the sentinel for frozen agents, ``3 N`` in all) are laid out world-major as ``(B, 3 N, 2)``
+    (x and y interleaved: two transposing copies of ``O(N)`` values a world), and ``Params.obs_columns``
+    picks every agent's observation out of each world's row of pairs.
     """
     xp = p.backend.xp
     n, b = alive.shape
     rel = xp.astype(rel, xp.float32)
     seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so
-    planes = xp.take(xp.concat([rel, xp.astype(vel, xp.float32), seen], axis=1), p.obs_columns, axis=1)
-    obs = xp.empty((b, n * (n + 1), 2), dtype=xp.float32, device=p.backend.device)
-    obs[:, :, 0] = planes[0].T  # (one transposing copy per plane: numpy is slow to interleave pairs)
-    obs[:, :, 1] = planes[1].T
+    planes = xp.concat([rel, xp.astype(vel, xp.float32), seen], axis=1)  # (2, 3 N, B)
+    pieces = xp.empty((b, 3 * n, 2), dtype=xp.float32, device=p.backend.device)
+    pieces[:, :, 0] = planes[0].T  # (one transposing copy per plane: numpy is slow to interleave pairs)
+    pieces[:, :, 1] = planes[1].T
+    obs = xp.take(pieces, p.obs_columns, axis=1)  # (B, N (N + 1), 2)
     obs = xp.reshape(obs, (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
