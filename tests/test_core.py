@@ -622,24 +622,31 @@ def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(config
 
 
 def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> None:
-    from odg_env.sim.batched import CHUNK_BUDGET, MIN_CHUNK, TORCH_CPU_CHUNK_BUDGET
+    from odg_env.sim.batched import CHUNK_BUDGET, MIN_CHUNK, PAIR_BYTES, TORCH_CPU_CHUNK_BUDGET
 
     def partners(sim: BatchedODG) -> int:
         return max(sim.params.push_valid.shape[0], sim.params.touch_valid.shape[0])
+
+    def pair_bytes(sim: BatchedODG, worlds: int) -> int:  # a chunk's (2, K, N, W) float64 vectors
+        return 2 * partners(sim) * sim.n_agents * worlds * 8
 
     for config, b in (
         (ODGConfig(), 4096),
         (ODGConfig(), 5000),
         (ODGConfig(), 65536),
         (ODGConfig(n_defenders=20, n_attackers=20), 1024),
+        (ODGConfig(n_defenders=50, n_attackers=50), 1024),
     ):
         sim = BatchedODG(config, b)
-        most = CHUNK_BUDGET // partners(sim)
+        most = min(CHUNK_BUDGET // partners(sim), PAIR_BYTES // pair_bytes(sim, 1))
         chunks = -(-b // sim.chunk_worlds)
-        assert sim.chunk_worlds <= most and chunks == -(-b // most)  # as few chunks as the budget allows
+        assert sim.chunk_worlds <= most and chunks == -(-b // most)  # as few chunks as the budgets allow
         assert chunks * sim.chunk_worlds - b < chunks  # of (nearly) equal size
+        assert pair_bytes(sim, sim.chunk_worlds) <= PAIR_BYTES
+    assert BatchedODG(ODGConfig(n_defenders=20, n_attackers=20), 1024).chunk_worlds == 205  # partner budget
+    assert BatchedODG(ODGConfig(n_defenders=50, n_attackers=50), 1024).chunk_worlds == 52  # bytes budget
     assert BatchedODG(ODGConfig(), 1000).chunk_worlds == 1000  # a batch within the budget: one call
-    crowded = BatchedODG(ODGConfig(n_defenders=3, n_attackers=120), 4096)
+    crowded = BatchedODG(ODGConfig(n_defenders=3, n_attackers=200, agent_radius=0.02), 4096)
     assert partners(crowded) * MIN_CHUNK > CHUNK_BUDGET and crowded.chunk_worlds == MIN_CHUNK
     if importlib.util.find_spec("torch") is not None:
         on_torch = BatchedODG(ODGConfig(), 65536, backend="torch")

@@ -49,8 +49,13 @@ CHUNK_BUDGET = 5000
 #: The same for torch on the CPU, whose larger cost per operation favours larger chunks (3v3 at
 #: ``B = 65536``: chunks of 13,108 worlds are 1.6x faster than one call in float32).
 TORCH_CPU_CHUNK_BUDGET = 40000
+#: The most bytes of a chunk's pairwise vectors (``(2, K, N, W)`` float64) on numpy: in large games the
+#: partner tables alone would allow chunks whose pairwise arrays stream through main memory. Measured on
+#: a 512 KiB-L2 AMD EPYC at 50v50 with 1,024 worlds: 47 worlds a chunk (3.8 MB) 7% faster than 94
+#: (7.5 MB), six alternating runs; 20v20 (250 worlds, 2.6 MB) and smaller games are not limited by it.
+PAIR_BYTES = 4 * 2**20
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
-MIN_CHUNK = 64
+MIN_CHUNK = 32
 #: numpy steps a batch (or chunk) of ``W`` worlds of ``N`` agents as ``W + 1``, with a copy of its last
 #: world whose results it drops, when ``N * W`` is a multiple of this. Then every per-agent float64 array
 #: of the kernels, ``(N, W)``, ``(2, N, W)`` or ``(K, N, W)``, is a whole multiple of 4 KiB, the heap puts
@@ -66,16 +71,20 @@ def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     """The worlds per chunk a :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
 
     At most ``CHUNK_BUDGET // K`` worlds on numpy (``TORCH_CPU_CHUNK_BUDGET // K`` on torch's CPU), where
-    ``K`` is the longest partner table of the game, and at least ``MIN_CHUNK``, in chunks of equal size:
-    on numpy a 3v3 game is stepped at most 1,666 worlds at a time (4,096 worlds as 3 chunks of 1,366), a
-    10v10 game 500, a 20v20 game 250 and a 50v50 game 100. On a GPU a step computes every world at once.
+    ``K`` is the longest partner table of the game, and on numpy at most as many as keep the pairwise
+    vectors within :data:`PAIR_BYTES`; at least ``MIN_CHUNK``; in chunks of equal size. On numpy a 3v3
+    game is stepped at most 1,666 worlds at a time (4,096 worlds as 3 chunks of 1,366), a 10v10 game 500,
+    a 20v20 game 250 and a 50v50 game 52. On a GPU a step computes every world at once.
     """
     backend = params.backend
     if backend.on_gpu:
         return int(num_worlds)
-    budget = CHUNK_BUDGET if backend.is_numpy else TORCH_CPU_CHUNK_BUDGET
     partners = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1)
-    most = max(MIN_CHUNK, budget // partners)
+    if backend.is_numpy:
+        pair_bytes = 2 * partners * params.config.n_agents * 8
+        most = max(MIN_CHUNK, min(CHUNK_BUDGET // partners, PAIR_BYTES // pair_bytes))
+    else:
+        most = max(MIN_CHUNK, TORCH_CPU_CHUNK_BUDGET // partners)
     chunks = -(-int(num_worlds) // most)
     return -(-int(num_worlds) // chunks)
 
