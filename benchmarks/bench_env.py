@@ -270,6 +270,29 @@ def _in_fresh_process(
     return result
 
 
+def _row_worker(name: str, args: tuple[Any, ...], queue: Any) -> None:
+    queue.put(globals()[name](*args))
+
+
+def fresh(row: Callable[..., Row], *args: Any) -> Row:
+    """``row(*args)`` measured in a fresh process (``spawn``), as pyperf runs every benchmark.
+
+    A row measured after others in one process inherits their heap: in a run of every section,
+    ``ShardedODG`` (whose calling process steps shard 0) made 1.38M env-steps/s after the B = 65536 rows,
+    against 1.68M in a ``--only cores`` run minutes later. Each row of the batched sections starts clean,
+    like the independent processes of its ceiling row and JaxMARL's own process.
+    """
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_row_worker, args=(row.__name__, args, queue))
+    proc.start()
+    try:
+        result: Row = queue.get()
+    finally:
+        proc.join()
+    return result
+
+
 def peak_memory_mib(
     config: ODGConfig, num_worlds: int, backend: str = "numpy", dtype: str | None = None
 ) -> tuple[float | None, float]:
@@ -389,7 +412,7 @@ def core_row(
 
 
 def bench_core(repeats: int, min_time: float, sizes: tuple[int, ...]) -> list[Row]:
-    return [core_row("batched core", ODGConfig(), b, repeats, min_time) for b in sizes]
+    return [fresh(core_row, "batched core", ODGConfig(), b, repeats, min_time) for b in sizes]
 
 
 def bench_torch(repeats: int, min_time: float, sizes: tuple[int, ...], device: str = "cpu") -> list[Row]:
@@ -404,7 +427,7 @@ def bench_torch(repeats: int, min_time: float, sizes: tuple[int, ...], device: s
     for dtype in TORCH_DTYPES:
         for b in sizes:
             rows.append(
-                core_row("torch backend", ODGConfig(), b, repeats, min_time, "torch", dtype, 1, device)
+                fresh(core_row, "torch backend", ODGConfig(), b, repeats, min_time, "torch", dtype, 1, device)
             )
     return rows
 
@@ -474,11 +497,11 @@ def sharded_row(num_worlds: int, workers: int, repeats: int, min_time: float) ->
 
 def bench_cores(repeats: int, min_time: float, sizes: tuple[int, ...], half: int) -> list[Row]:
     cores = os.cpu_count() or 1
-    rows = [core_row("both cores", ODGConfig(), sizes[0], repeats, min_time)]
+    rows = [fresh(core_row, "both cores", ODGConfig(), sizes[0], repeats, min_time)]
     for workers in sorted({1, cores}):
-        rows.append(sharded_row(sizes[0], workers, repeats, min_time))
+        rows.append(fresh(sharded_row, sizes[0], workers, repeats, min_time))
     if cores > 1:  # the batch of the JaxMARL comparison on every core, as XLA runs it
-        rows.append(sharded_row(half, cores, repeats, min_time))
+        rows.append(fresh(sharded_row, half, cores, repeats, min_time))
     try:
         import torch  # noqa: F401
     except ImportError as err:
@@ -486,7 +509,9 @@ def bench_cores(repeats: int, min_time: float, sizes: tuple[int, ...], half: int
     else:
         for dtype in TORCH_DTYPES:
             for b in sizes:
-                rows.append(core_row("both cores", ODGConfig(), b, repeats, min_time, "torch", dtype, cores))
+                rows.append(
+                    fresh(core_row, "both cores", ODGConfig(), b, repeats, min_time, "torch", dtype, cores)
+                )
     rows.append(independent_processes(half, cores, repeats, min_time))
     return rows
 
@@ -613,7 +638,7 @@ def bench_jaxmarl(
 
 def bench_scaling(repeats: int, min_time: float) -> list[Row]:
     return [
-        core_row("agents", ODGConfig(n_defenders=nd, n_attackers=na), SCALING_BATCH, repeats, min_time)
+        fresh(core_row, "agents", ODGConfig(n_defenders=nd, n_attackers=na), SCALING_BATCH, repeats, min_time)
         for nd, na in SCALING_AGENTS
     ]
 
@@ -906,6 +931,8 @@ def main(argv: list[str] | None = None) -> int:
                 "resets": "included (PettingZoo: reset at episode end; core: reset(mask=done); make_vec: autoreset)",
                 "peak_memory": "fresh process: tracemalloc peak and peak-RSS growth over construction, reset "
                 "and 3 steps",
+                "processes": "every row of the core, torch, cores and agents sections in a fresh process "
+                "(since 2026-12-22 afternoon); the PettingZoo and MPE2 rows alternate in this one",
                 "mpe2_kwargs": MPE2_KWARGS,
                 **extra,
             },
