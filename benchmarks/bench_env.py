@@ -274,7 +274,7 @@ def _row_worker(name: str, args: tuple[Any, ...], queue: Any) -> None:
     queue.put(globals()[name](*args))
 
 
-def fresh(row: Callable[..., Row], *args: Any) -> Row:
+def fresh(row: Callable[..., Any], *args: Any) -> Any:
     """``row(*args)`` measured in a fresh process (``spawn``), as pyperf runs every benchmark.
 
     A row measured after others in one process inherits their heap: in a run of every section,
@@ -287,7 +287,7 @@ def fresh(row: Callable[..., Row], *args: Any) -> Row:
     proc = ctx.Process(target=_row_worker, args=(row.__name__, args, queue))
     proc.start()
     try:
-        result: Row = queue.get()
+        result = queue.get()
     finally:
         proc.join()
     return result
@@ -636,11 +636,35 @@ def bench_jaxmarl(
     return rows, {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
 
 
+def scaling_rows(repeats: int, min_time: float) -> list[Row]:
+    """``BatchedODG`` of every game of ``SCALING_AGENTS`` at ``SCALING_BATCH``, their repeats alternating
+    (the scaling goal is a ratio of two of these rows)."""
+    configs = [ODGConfig(n_defenders=nd, n_attackers=na) for nd, na in SCALING_AGENTS]
+    runs = [core_loop(config, SCALING_BATCH, 0) for config in configs]
+    rows = []
+    for config, (rates, cpu) in zip(configs, measure_alternating(runs, repeats, min_time), strict=True):
+        n, rate = config.n_agents, statistics.median(rates)
+        rows.append(
+            Row(
+                "agents",
+                f"odg_env BatchedODG {config.n_defenders}v{config.n_attackers}, numpy",
+                SCALING_BATCH,
+                n,
+                rate,
+                rates,
+                backend="numpy",
+                dtype="float64",
+                threads=1,
+                cpu_per_wall=cpu,
+                ns_per_pair_step=1e9 / (rate * n * (n - 1)),
+                note="repeats alternating with the other games' (one fresh process)",
+            )
+        )
+    return rows
+
+
 def bench_scaling(repeats: int, min_time: float) -> list[Row]:
-    return [
-        fresh(core_row, "agents", ODGConfig(n_defenders=nd, n_attackers=na), SCALING_BATCH, repeats, min_time)
-        for nd, na in SCALING_AGENTS
-    ]
+    return fresh(scaling_rows, repeats, min_time)
 
 
 def bench_memory(num_worlds: int) -> list[Row]:
@@ -931,8 +955,9 @@ def main(argv: list[str] | None = None) -> int:
                 "resets": "included (PettingZoo: reset at episode end; core: reset(mask=done); make_vec: autoreset)",
                 "peak_memory": "fresh process: tracemalloc peak and peak-RSS growth over construction, reset "
                 "and 3 steps",
-                "processes": "every row of the core, torch, cores and agents sections in a fresh process "
-                "(since 2026-12-22 afternoon); the PettingZoo and MPE2 rows alternate in this one",
+                "processes": "every row of the core, torch and cores sections in a fresh process, the agents "
+                "section's rows in one, their repeats alternating (since 2026-12-22 afternoon); the "
+                "PettingZoo and MPE2 rows alternate in this one",
                 "mpe2_kwargs": MPE2_KWARGS,
                 **extra,
             },
