@@ -48,6 +48,7 @@ import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -229,8 +230,8 @@ def _rss_now_kib() -> int:
 
 
 def _memory_worker(
-    nd: int, na: int, num_worlds: int, backend: str, dtype: str | None, trace: bool, queue: Any
-) -> None:
+    nd: int, na: int, num_worlds: int, backend: str, dtype: str | None, trace: bool
+) -> tuple[float, float]:
     """In a fresh process: tracemalloc peak (or NaN) and peak-RSS growth (MiB) of a simulator's first steps."""
     if backend == "torch":
         import torch
@@ -254,43 +255,26 @@ def _memory_worker(
     if trace:
         tracemalloc.stop()
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    queue.put((peak / 2**20, (peak_kib - base_kib) / 1024))
-
-
-def _in_fresh_process(
-    config: ODGConfig, num_worlds: int, backend: str, dtype: str | None, trace: bool
-) -> Any:
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    args = (config.n_defenders, config.n_attackers, num_worlds, backend, dtype, trace, queue)
-    proc = ctx.Process(target=_memory_worker, args=args)
-    proc.start()
-    result = queue.get()
-    proc.join()
-    return result
-
-
-def _row_worker(name: str, args: tuple[Any, ...], queue: Any) -> None:
-    queue.put(globals()[name](*args))
+    return peak / 2**20, (peak_kib - base_kib) / 1024
 
 
 def fresh(row: Callable[..., Any], *args: Any) -> Any:
-    """``row(*args)`` measured in a fresh process (``spawn``), as pyperf runs every benchmark.
+    """``row(*args)`` run in a fresh process (``spawn``), as pyperf runs every benchmark; its exception,
+    or a ``BrokenProcessPool`` if the process dies, is raised here.
 
     A row measured after others in one process inherits their heap: in a run of every section,
     ``ShardedODG`` (whose calling process steps shard 0) made 1.38M env-steps/s after the B = 65536 rows,
     against 1.68M in a ``--only cores`` run minutes later. Each row of the batched sections starts clean,
     like the independent processes of its ceiling row and JaxMARL's own process.
     """
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_row_worker, args=(row.__name__, args, queue))
-    proc.start()
-    try:
-        result = queue.get()
-    finally:
-        proc.join()
-    return result
+    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
+        return pool.submit(row, *args).result()
+
+
+def _in_fresh_process(
+    config: ODGConfig, num_worlds: int, backend: str, dtype: str | None, trace: bool
+) -> Any:
+    return fresh(_memory_worker, config.n_defenders, config.n_attackers, num_worlds, backend, dtype, trace)
 
 
 def peak_memory_mib(

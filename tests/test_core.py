@@ -483,6 +483,8 @@ def test_one_world_spawn_equals_the_batched_spawn(cfg):
         two = spawn([np.random.default_rng(seed), np.random.default_rng(seed + 1)], *args)
         np.testing.assert_array_equal(one[0][0], two[0][0])
         np.testing.assert_array_equal(one[1][0], two[1][0])
+    none = spawn([], *args)  # no world to place
+    assert none[0].shape == (0, cfg.n_agents, 2) and none[1].shape == (0, 2)
 
 
 @pytest.mark.parametrize(

@@ -591,7 +591,7 @@ def test_reference_observation_order_and_timeout() -> None:
         ODGConfig(),
         ODGConfig(n_defenders=4, n_attackers=3, agent_radius=(0.08, 0.04), random_target=True),
         ODGConfig(n_defenders=10, n_attackers=10, random_target=True),
-        ODGConfig(n_defenders=50, n_attackers=50),  # crowded: most worlds draw further blocks
+        ODGConfig(n_defenders=50, n_attackers=50),  # crowded: some worlds draw further blocks
     ],
     ids=["3v3", "4v3-radii-random-target", "10v10-random-target", "50v50"],
 )

@@ -130,6 +130,30 @@ def test_chunked_shards_and_masked_steps_without_copies() -> None:
                 np.testing.assert_array_equal(sim.reset(mask=done), ref.reset(mask=done))
 
 
+def test_padded_shards_equal_one_batch() -> None:
+    """Shards whose agents times worlds is a multiple of ``ALIASED_ENTRIES`` step with a world of
+    padding (3v3, 512 worlds a shard), in this process and in the worker: results equal BatchedODG's."""
+    from odg_env.sim.batched import ALIASED_ENTRIES
+
+    config = ODGConfig(max_cycles=8)
+    b = 1024
+    assert (config.n_agents * b // 2) % ALIASED_ENTRIES == 0 and (config.n_agents * b) % ALIASED_ENTRIES == 0
+    ref = BatchedODG(config, b)
+    with ShardedODG(config, b, workers=2, copy=False) as sim:
+        assert sim.bounds == [0, 512, 1024]
+        np.testing.assert_array_equal(sim.reset(seed=4), ref.reset(seed=4))
+        rng = np.random.default_rng(4)
+        for t in range(12):
+            actions = rng.uniform(-1, 1, (b, config.n_agents, 2))
+            active = None if t % 4 else rng.random(b) < 0.6
+            assert_same(sim.step(actions, active=active), ref.step(actions, active=active))
+            for name in ("pos", "vel", "alive", "target", "steps", "outcome"):
+                assert np.array_equal(getattr(sim, name), getattr(ref, name)), name
+            done = ref.done
+            if done.any():
+                np.testing.assert_array_equal(sim.reset(mask=done), ref.reset(mask=done))
+
+
 def test_errors_name_the_global_world(sharded: ShardedODG) -> None:
     sharded.reset(seed=0)
     actions = np.zeros((B, CONFIG.n_agents, 2))

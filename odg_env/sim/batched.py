@@ -41,9 +41,10 @@ from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResu
 
 #: Partner entries per agent (the pairwise arrays' partner axis ``K`` times the worlds) a step computes
 #: at once on numpy: larger batches are stepped in chunks of worlds, so that a step's arrays stay in a
-#: core's cache instead of streaming through main memory. Measured on a 2 MiB L2 at 3v3 to 50v50: 10-20%
-#: faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50 with 1,024; about 1,700 worlds
-#: of 3v3 and 100 of 50v50 a chunk did best. Every world is computed on its own, so the results are the
+#: core's cache instead of streaming through main memory. Measured on an Intel Xeon with a 2 MiB L2 at
+#: 3v3 to 50v50: 10-20% faster than one call at 3v3 and 5v5 with 4,096 worlds, 1.6x at 50v50 with 1,024;
+#: about 1,700 worlds of 3v3 and 100 of 50v50 a chunk did best there (on the AMD EPYC below, 50v50 does
+#: best at about 50: see :data:`PAIR_BYTES`). Every world is computed on its own, so the results are the
 #: same bit for bit (see :attr:`BatchedODG.chunk_worlds`).
 CHUNK_BUDGET = 5000
 #: The same for torch on the CPU, whose larger cost per operation favours larger chunks (3v3 at
@@ -51,8 +52,9 @@ CHUNK_BUDGET = 5000
 TORCH_CPU_CHUNK_BUDGET = 40000
 #: The most bytes of a chunk's pairwise vectors (``(2, K, N, W)`` float64) on numpy: in large games the
 #: partner tables alone would allow chunks whose pairwise arrays stream through main memory. Measured on
-#: a 512 KiB-L2 AMD EPYC at 50v50 with 1,024 worlds: 47 worlds a chunk (3.8 MB) 7% faster than 94
-#: (7.5 MB), six alternating runs; 20v20 (250 worlds, 2.6 MB) and smaller games are not limited by it.
+#: a 512 KiB-L2 AMD EPYC at 50v50 with 1,024 worlds: 52 worlds a chunk (4.2 MB) 7% faster than 94
+#: (7.5 MB) in six alternating runs, 47 (3.8 MB) 8%; 20v20 (at most 250 worlds, 3.2 MB) and smaller games
+#: are not limited by it.
 PAIR_BYTES = 4 * 2**20
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 32

@@ -108,6 +108,8 @@ def spawn(
         ``(W, N, 2)`` agent positions and ``(W, 2)`` target positions.
     """
     w, n = len(rngs), len(radii)
+    if not w:
+        return np.empty((0, n, 2)), np.empty((0, 2))
     n_entities = n + (1 if random_target else 0)
     # One draw per world of (entities, candidates, 2) centres, exactly rng.uniform(-canvas, canvas)
     # (which is low + (high - low) * next_double), the affine map applied to all worlds at once.
