@@ -63,6 +63,20 @@ class Backend:
             return np.ascontiguousarray(a)
         return a.contiguous()
 
+    def worlds_inner(self, a: Array) -> Array:
+        """``a`` (world axis last) with its worlds adjacent in memory: ``a`` itself when they are (or
+        there is one world), else a C-ordered copy.
+
+        The kernels read the state so. torch lays an elementwise result out like its first operand, so a
+        world-major state (fresh from a reset or :meth:`BatchedODG.set_state`) would keep every later
+        step world-major, with the x and y of one agent innermost (numpy picks C order when its operands
+        disagree, and gets there by itself).
+        """
+        if a.shape[-1] == 1:
+            return a
+        inner = a.strides[-1] == a.itemsize if self.is_numpy else a.stride(-1) == 1
+        return a if inner else self.contiguous(a)
+
     def to_numpy(self, a: Array) -> np.ndarray:
         """A host numpy copy-or-view of ``a`` (a device-to-host copy for a CUDA tensor)."""
         if self.is_numpy:

@@ -273,13 +273,8 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     Returns:
         The new state and the step's results (world-major, like the state).
     """
-    xp = p.backend.xp
-    pos, vel, alive, target = (
-        world_last(xp, s.pos),
-        world_last(xp, s.vel),
-        world_last(xp, s.alive),
-        world_last(xp, s.target),
-    )
+    be, xp = p.backend, p.backend.xp
+    pos, vel, alive, target = (be.worlds_inner(world_last(xp, a)) for a in (s.pos, s.vel, s.alive, s.target))
     force = forces(p, pos, target, alive, world_last(xp, actions))
     pos1, vel1 = integrate(p, pos, vel, force, alive)
 
