@@ -111,23 +111,31 @@ def test_state_round_trip_with_batched(sharded: ShardedODG) -> None:
     assert np.array_equal(sharded.observe(), ref.observe())
 
 
+def play_side_by_side(sim: ShardedODG, ref: BatchedODG, steps: int, seed: int, masked_every: int) -> None:
+    """Seeded reset, ``steps`` random steps (every ``masked_every``-th masked) and masked resets of the
+    ended worlds: results, state and reset observations equal ``ref``'s at every step."""
+    b, n = ref.num_worlds, ref.n_agents
+    np.testing.assert_array_equal(sim.reset(seed=seed), ref.reset(seed=seed))
+    rng = np.random.default_rng(seed)
+    for t in range(steps):
+        actions = rng.uniform(-1, 1, (b, n, 2))
+        active = None if t % masked_every else rng.random(b) < 0.6
+        assert_same(sim.step(actions, active=active), ref.step(actions, active=active))
+        for name in ("pos", "vel", "alive", "target", "steps", "outcome"):
+            assert np.array_equal(getattr(sim, name), getattr(ref, name)), name
+        done = ref.done
+        if done.any():
+            np.testing.assert_array_equal(sim.reset(mask=done), ref.reset(mask=done))
+
+
 def test_chunked_shards_and_masked_steps_without_copies() -> None:
     """Shards larger than a kernel chunk write every chunk's observations into the block; masked steps
     and masked resets with copy=False equal BatchedODG's."""
     config = ODGConfig(n_defenders=20, n_attackers=20, max_cycles=6)
     b = 600
-    ref = BatchedODG(config, b)
     with ShardedODG(config, b, workers=2, copy=False) as sim:
         assert sim._local is not None and sim._local.sim.chunk_worlds < b // 2  # (two chunks a shard)
-        np.testing.assert_array_equal(sim.reset(seed=1), ref.reset(seed=1))
-        rng = np.random.default_rng(2)
-        for t in range(8):
-            actions = rng.uniform(-1, 1, (b, config.n_agents, 2))
-            active = None if t % 3 else rng.random(b) < 0.7
-            assert_same(sim.step(actions, active=active), ref.step(actions, active=active))
-            done = ref.done
-            if done.any():
-                np.testing.assert_array_equal(sim.reset(mask=done), ref.reset(mask=done))
+        play_side_by_side(sim, BatchedODG(config, b), steps=8, seed=2, masked_every=3)
 
 
 def test_padded_shards_equal_one_batch() -> None:
@@ -138,20 +146,9 @@ def test_padded_shards_equal_one_batch() -> None:
     config = ODGConfig(max_cycles=8)
     b = 1024
     assert (config.n_agents * b // 2) % ALIASED_ENTRIES == 0 and (config.n_agents * b) % ALIASED_ENTRIES == 0
-    ref = BatchedODG(config, b)
     with ShardedODG(config, b, workers=2, copy=False) as sim:
         assert sim.bounds == [0, 512, 1024]
-        np.testing.assert_array_equal(sim.reset(seed=4), ref.reset(seed=4))
-        rng = np.random.default_rng(4)
-        for t in range(12):
-            actions = rng.uniform(-1, 1, (b, config.n_agents, 2))
-            active = None if t % 4 else rng.random(b) < 0.6
-            assert_same(sim.step(actions, active=active), ref.step(actions, active=active))
-            for name in ("pos", "vel", "alive", "target", "steps", "outcome"):
-                assert np.array_equal(getattr(sim, name), getattr(ref, name)), name
-            done = ref.done
-            if done.any():
-                np.testing.assert_array_equal(sim.reset(mask=done), ref.reset(mask=done))
+        play_side_by_side(sim, BatchedODG(config, b), steps=12, seed=4, masked_every=4)
 
 
 def test_errors_name_the_global_world(sharded: ShardedODG) -> None:
