@@ -168,6 +168,11 @@ def test_metrics_have_one_definition() -> None:
     assert metrics.team_win_rate([1, 2, 2, 3], "defender") == 0.5
     with pytest.raises(ValueError, match="draw"):
         metrics.outcome_codes(["draw"])
+    # No episode (an evaluation shorter than one): an empty list, which numpy makes float64.
+    none = metrics.outcome_codes([])
+    assert none.dtype == np.int8 and none.shape == (0,)
+    with pytest.raises(TypeError, match="float64"):
+        metrics.outcome_codes([1.0])
 
 
 # ---------------------------------------------------------------------- shipped opponents

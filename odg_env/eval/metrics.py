@@ -49,6 +49,8 @@ def outcome_codes(outcomes: ArrayLike) -> NDArray[np.int8]:
         ValueError: for a name that is not an outcome of a finished episode, or a code out of range.
     """
     a = np.asarray(outcomes)
+    if not a.size:  # no episode (an empty list is float64 to numpy)
+        return np.zeros(a.shape, dtype=np.int8)
     if a.dtype.kind in "US":
         names = {n: i for i, n in enumerate(OUTCOMES) if i}
         bad = sorted({str(x) for x in a.ravel().tolist()} - set(names))
