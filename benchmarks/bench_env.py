@@ -271,12 +271,6 @@ def fresh(row: Callable[..., Any], *args: Any) -> Any:
         return pool.submit(row, *args).result()
 
 
-def _in_fresh_process(
-    config: ODGConfig, num_worlds: int, backend: str, dtype: str | None, trace: bool
-) -> Any:
-    return fresh(_memory_worker, config.n_defenders, config.n_attackers, num_worlds, backend, dtype, trace)
-
-
 def peak_memory_mib(
     config: ODGConfig, num_worlds: int, backend: str = "numpy", dtype: str | None = None
 ) -> tuple[float | None, float]:
@@ -286,8 +280,9 @@ def peak_memory_mib(
     not include tracemalloc's own bookkeeping. tracemalloc does not see torch's allocator: ``None``
     for torch.
     """
-    traced = _in_fresh_process(config, num_worlds, backend, dtype, True)[0] if backend == "numpy" else None
-    rss = _in_fresh_process(config, num_worlds, backend, dtype, False)[1]
+    args = (config.n_defenders, config.n_attackers, num_worlds, backend, dtype)
+    traced = fresh(_memory_worker, *args, True)[0] if backend == "numpy" else None
+    rss = fresh(_memory_worker, *args, False)[1]
     return traced, rss
 
 

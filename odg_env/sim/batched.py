@@ -102,7 +102,7 @@ def _join_worlds(
     """
 
     def cat(arrays: list[Array]) -> Array:
-        return world_last(xp, xp.concat([world_last(xp, a) for a in arrays], axis=-1))
+        return _cat_worlds(xp, arrays)
 
     states = [s for s, _ in parts]
     results = [r for _, r in parts]
@@ -169,13 +169,18 @@ def available_memory(backend: Backend) -> int | None:
         return None
 
 
+def _cat_worlds(xp: Any, arrays: list[Array]) -> Array:
+    """World-major arrays joined along their world axis, laid out world-last in memory (as the kernels
+    return and read them)."""
+    return world_last(xp, xp.concat([world_last(xp, a) for a in arrays], axis=-1))
+
+
 def _pad_world(xp: Any, a: Any) -> Any:
     """A state's arrays, or an ``(B, ...)`` array, with a copy of the last world appended (world-last
     in memory, as the kernels read them)."""
     if isinstance(a, State):
         return State(**{f.name: _pad_world(xp, getattr(a, f.name)) for f in dataclasses.fields(State)})
-    t = world_last(xp, a)
-    return world_last(xp, xp.concat([t, t[..., -1:]], axis=-1))
+    return _cat_worlds(xp, [a, a[-1:]])
 
 
 def _first_worlds(x: Any, w: int) -> Any:
