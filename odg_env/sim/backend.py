@@ -109,6 +109,9 @@ def _numpy_namespace() -> SimpleNamespace:
     """
     # vars(), not dir() + getattr(): the latter would import numpy's lazily loaded submodules.
     ns = SimpleNamespace(**{k: v for k, v in vars(np).items() if not k.startswith("_")})
+    # where and concatenate without the __array_function__ dispatch of other array types (the kernels
+    # pass numpy arrays only; NEP 18 names the undispatched function ``_implementation``).
+    ns.where = getattr(np.where, "_implementation", np.where)
     ns.any = lambda x, axis=None: np.logical_or.reduce(x, axis=axis)
     ns.all = lambda x, axis=None: np.logical_and.reduce(x, axis=axis)
     ns.min = lambda x, axis=None: np.minimum.reduce(x, axis=axis)
@@ -117,7 +120,8 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.take = lambda x, indices, axis=None: x.take(indices, axis=axis)
     ns.nonzero = lambda x: x.nonzero()
     ns.astype = lambda x, dtype, copy=True: x.astype(dtype, copy=copy)
-    ns.concat = lambda arrays, axis=0: np.concatenate(arrays, axis=axis)
+    concatenate = getattr(np.concatenate, "_implementation", np.concatenate)
+    ns.concat = lambda arrays, axis=0: concatenate(arrays, axis=axis)
     ns.sum = lambda x, axis=None, dtype=None: np.add.reduce(x, axis=axis, dtype=dtype)
     ns.clip = lambda x, min, max: np.minimum(np.maximum(x, min), max)
     return ns

@@ -654,7 +654,7 @@ class BatchedODG(WorldsRoster):
         """One :func:`odg_env.sim.kernels.step` of the worlds of ``state``, padded on numpy with a copy of
         the last world when agents times worlds is a multiple of :data:`ALIASED_ENTRIES`."""
         w = state.steps.shape[0]
-        if not self.backend.is_numpy or (self.n_agents * w) % ALIASED_ENTRIES:
+        if not self.backend.is_numpy or (self.params.team.shape[0] * w) % ALIASED_ENTRIES:
             return kernels.step(self.params, state, actions)
         xp = self.backend.xp
         new, result = kernels.step(self.params, _pad_world(xp, state), _pad_world(xp, actions))
@@ -715,7 +715,7 @@ class BatchedODG(WorldsRoster):
 
 def _require_running(ended: NDArray[np.bool_]) -> None:
     """Refuse to step the worlds of ``ended`` (``(B,)`` bool, those to step that have ended)."""
-    if ended.any():
+    if np.count_nonzero(ended):  # (the cheapest test of a small bool array; ended.any() costs a wrapper)
         worlds = np.flatnonzero(ended)[:8].tolist()
         raise RuntimeError(f"worlds {worlds} have ended (or were never reset); call reset first")
 

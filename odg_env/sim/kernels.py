@@ -61,12 +61,19 @@ def ordered_sum(x: Array, axis: int) -> Array:
     from the same world alone; a fixed order keeps every world's result independent of the batch size
     and the backend.
     """
+    if axis == 0:
+        if x.shape[0] == 1:
+            return x[0]
+        total = x[0] + x[1]
+        for k in range(2, x.shape[0]):
+            total += x[k]  # in place: one temporary for the whole sum
+        return total
     lead = (slice(None),) * axis
     if x.shape[axis] == 1:
         return x[(*lead, 0)]
     total = x[(*lead, 0)] + x[(*lead, 1)]
     for k in range(2, x.shape[axis]):
-        total += x[(*lead, k)]  # in place: one temporary for the whole sum
+        total += x[(*lead, k)]
     return total
 
 
@@ -118,16 +125,20 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     k = p.push_valid.shape[0]
     bodies = xp.concat([pos, target[:, None, :]], axis=1)  # (2, N + 1, B)
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
-    # (The target is always in play: Params.push_alive names the agent itself in its place.)
-    on = p.push_valid & alive & partners(xp, alive, p.push_alive, k)
-    return xp.clip(actions, -1.0, 1.0) * p.max_force + partner_forces(p, delta, on)
+    # Both agents in play (the target always is: Params.push_alive names the agent itself in its place).
+    on = alive & partners(xp, alive, p.push_alive, k)
+    force = xp.clip(actions, -1.0, 1.0) * p.max_force
+    push = partner_forces(p, delta, on)
+    return force if push is None else force + push
 
 
-def partner_forces(p: Params, delta: Array, on: Array) -> Array:
-    """``(2, N, B)`` each agent's sum of :func:`contact_force` over its partners of ``Params.push``.
+def partner_forces(p: Params, delta: Array, on: Array) -> Array | None:
+    """``(2, N, B)`` each agent's sum of :func:`contact_force` over its partners of ``Params.push``, or
+    ``None`` where no pair is close enough to push (every force is then exactly 0).
 
     Args:
-        delta: ``(2, K, N, B)`` offsets from each partner; on: ``(K, N, B)`` pairs in play.
+        delta: ``(2, K, N, B)`` offsets from each partner; on: ``(K, N, B)`` pairs of agents in play
+            (``Params.push_valid`` says which entries are real partners).
 
     On the CPU the force is evaluated only for the pairs closer than ``Params.push_reach_sq`` (most
     pairs of agents are far apart, and their force is exactly 0), with the same values and the same
@@ -135,12 +146,13 @@ def partner_forces(p: Params, delta: Array, on: Array) -> Array:
     """
     xp = p.backend.xp
     if p.backend.on_gpu:
-        return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on), axis=1)
+        return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on & p.push_valid), axis=1)
     square = delta * delta
+    # (push_reach_sq is -inf for the padding entries of the table: they are never near.)
     near = xp.reshape(on & (square[0] + square[1] < p.push_reach_sq), (-1,))
     (j,) = xp.nonzero(near)  # flat (K, N, B) indices, in order
     if not j.shape[0]:
-        return xp.zeros((2, *delta.shape[2:]), dtype=delta.dtype, device=p.backend.device)
+        return None
     d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
     dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // on.shape[-1])
     push = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
@@ -160,8 +172,8 @@ def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> 
     xp = p.backend.xp
     c = p.config
     new_vel = vel * (1.0 - c.damping) + force * p.inv_mass_dt
-    speed = norm(xp, new_vel)
-    new_vel = new_vel * xp.minimum(p.max_speed / xp.where(speed > 0.0, speed, xp.inf), 1.0)
+    # |v| clipped to max_speed: v * max_speed / |v| above the limit, v * 1.0 (exactly v) within it.
+    new_vel = new_vel * (p.max_speed / xp.maximum(norm(xp, new_vel), p.max_speed))
     return xp.where(alive, pos + new_vel * c.dt, pos), xp.where(alive, new_vel, vel)
 
 
@@ -170,7 +182,8 @@ class Touch:
 
     Attributes:
         dist: ``(M, N, B)`` distance from agent ``i`` to its ``m``-th touch partner.
-        live: ``(M, N, B)`` a real partner, and both agents alive at the start of the step.
+        live: ``(M, N, B)`` both agents alive at the start of the step (a padding entry of the table
+            never touches: its ``Params.touch_dist`` is ``-inf``).
         opponent: ``(M, N, B)`` partners that are opponents alive at the start of the step.
     """
 
@@ -179,7 +192,7 @@ class Touch:
         m = p.touch_valid.shape[0]
         other_alive = partners(xp, alive, p.touch, m)
         self.dist = norm(xp, pos[:, None] - partners(xp, pos, p.touch, m))
-        self.live = p.touch_valid & alive & other_alive
+        self.live = alive & other_alive
         self.opponent = p.touch_opponent & other_alive
 
 
@@ -202,7 +215,7 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
         contacts=lambda: contact_matrix(p, touching),
         collisions=lambda: xp.sum(touching, axis=0),
         crashed=crashed,
-        hit_target=alive & p.is_attacker & (target_dist < p.hit_radius),
+        hit_target=alive & (target_dist < p.hit_radius),  # (-inf for defenders: they never hit)
         intercepted=hit_any & p.is_attacker,
         defender_hit=hit_any & p.is_defender,
     )
@@ -251,7 +264,7 @@ def rewards(
     r = xp.concat([r_def, r_att], axis=0) - xp.where(touched, p.collision_penalty, 0.0)
     if c.shared_defender_reward:  # eq. (7): the mean over the defenders alive at the start
         live = alive[d]
-        n_live = xp.sum(xp.astype(live, p.backend.float_dtype), axis=0)  # an exact count
+        n_live = xp.sum(live, axis=0, dtype=p.backend.float_dtype)  # an exact count
         mean = ordered_sum(xp.where(live, r[d], 0.0), axis=0) / xp.maximum(n_live, 1.0)
         r = xp.where(p.is_defender, mean, r)  # (the frozen defenders' 0 comes next)
     return xp.where(alive, r, 0.0)
@@ -261,10 +274,9 @@ def outcome(p: Params, target_hit: Array, defeated: Array, steps: Array) -> Arra
     """``(B,)`` int8 outcome codes from ``(B,)`` flags: an attacker hit the target, no attacker is alive
     after the step's crashes; ``steps`` counts the step."""
     xp = p.backend.xp
-    code = xp.where(steps >= p.config.max_cycles, TIMEOUT, RUNNING)
+    code = xp.where(steps >= p.config.max_cycles, p.timeout_code, RUNNING)  # (an int8 array: all int8)
     code = xp.where(defeated, DEFENDERS_WIN, code)
-    code = xp.where(target_hit, ATTACKERS_WIN, code)
-    return xp.astype(code, xp.int8)
+    return xp.where(target_hit, ATTACKERS_WIN, code)
 
 
 def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
@@ -274,7 +286,8 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
         The new state and the step's results (world-major, like the state).
     """
     be, xp = p.backend, p.backend.xp
-    pos, vel, alive, target = (be.worlds_inner(world_last(xp, a)) for a in (s.pos, s.vel, s.alive, s.target))
+    pos, vel = be.worlds_inner(world_last(xp, s.pos)), be.worlds_inner(world_last(xp, s.vel))
+    alive, target = be.worlds_inner(world_last(xp, s.alive)), be.worlds_inner(world_last(xp, s.target))
     force = forces(p, pos, target, alive, world_last(xp, actions))
     pos1, vel1 = integrate(p, pos, vel, force, alive)
 
@@ -284,7 +297,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     ev = detect_events(p, touch, target_dist, alive)
     target_hit = xp.any(ev.hit_target, axis=0)
     rew = rewards(p, touch, target_dist, alive, ev, target_hit)
-    alive1 = alive & ~ev.crashed
+    alive1 = alive ^ ev.crashed  # (only agents alive at the start crash)
     vel1 = xp.where(ev.crashed, 0.0, vel1)
     steps1 = s.steps + 1
     defeated = ~xp.any(alive1[p.config.n_defenders :], axis=0)

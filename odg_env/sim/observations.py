@@ -31,14 +31,13 @@ def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows
 
     Built by one gather: each world's pieces (relative positions, velocities, and relative positions
     with the sentinel for frozen agents, ``3 N`` in all) are laid out world-major as ``(B, 3 N, 2)``
-    (x and y interleaved: two transposing copies of ``O(N)`` values a world), and ``Params.obs_columns``
-    picks every agent's observation out of each world's row of pairs.
+    float32 (x and y interleaved: two transposing, casting copies of ``O(N)`` values a world), and
+    ``Params.obs_columns`` picks every agent's observation out of each world's row of pairs.
     """
     xp = p.backend.xp
     n, b = alive.shape
-    rel = xp.astype(rel, xp.float32)
     seen = xp.where(alive, rel, p.sentinel)  # others see frozen agents so
-    planes = xp.concat([rel, xp.astype(vel, xp.float32), seen], axis=1)  # (2, 3 N, B)
+    planes = xp.concat([rel, vel, seen], axis=1)  # (2, 3 N, B), the state's float dtype
     pieces = xp.empty((b, 3 * n, 2), dtype=xp.float32, device=p.backend.device)
     pieces[:, :, 0] = planes[0].T  # (one transposing copy per plane: numpy is slow to interleave pairs)
     pieces[:, :, 1] = planes[1].T

@@ -205,7 +205,8 @@ class Params:
         inv_mass_dt: ``(N, 1)`` ``dt / mass``.
         max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
         max_speed: ``(N, 1)`` speed limit.
-        hit_radius: ``(N, 1)`` radius plus target radius (an attacker's hitting distance).
+        hit_radius: ``(N, 1)`` an attacker's hitting distance, its radius plus the target's; ``-inf``
+            for defenders (they never hit the target).
         collision_penalty: ``(N, 1)`` the penalty of touching an opponent (the interception penalty for
             attackers, the defender collision penalty for defenders).
         push: ``(K * N,)`` the soft-contact partners of each agent (other agents of a pair kind that
@@ -217,11 +218,11 @@ class Params:
         push_dist: ``(K, N, 1)`` touching distance of each partner (sum of radii).
         push_reach_sq: ``(K, N, 1)`` a bound on the squared distance within which a partner can push
             (``push_dist`` plus ``-SOFTPLUS_CUTOFF`` contact margins, with 0.1% to spare for rounding):
-            every pair farther apart exerts exactly no force.
+            every pair farther apart exerts exactly no force. ``-inf`` for the padding entries.
         touch: ``(M * N,)`` the agents each agent can touch in a contact that scores or crashes
             (opponents, and teammates of a crashing pair kind), laid out like ``push``.
         touch_valid: ``(M, N, 1)`` real entries of ``touch``.
-        touch_dist: ``(M, N, 1)`` touching distances.
+        touch_dist: ``(M, N, 1)`` touching distances; ``-inf`` for the padding entries (never touching).
         touch_opponent: ``(M, N, 1)`` entries that are opponents (their contacts score).
         touch_crash: ``(M, N, 1)`` entries whose contact crashes both agents (in ``"freeze"`` mode).
         touch_consequences: ``(2, M, N, 1)`` the entries whose contact crashes the agent (``touch_crash``
@@ -231,7 +232,9 @@ class Params:
         obs_columns: ``(N * (N + 1),)`` int64, for each agent the rows of ``rel | vel | seen`` (``3 N``
             rows of 2) its observation is made of: its own ``rel`` and ``vel``, then ``seen`` of the
             others in :func:`observation_order`.
-        sentinel: ``(2, 1, 1)`` float32 observation of a frozen agent's relative position.
+        sentinel: ``(2, 1, 1)`` the observed relative position of a frozen agent, in the float dtype
+            (observations are float32; ``config.sentinel`` is exact in both).
+        timeout_code: ``()`` int8 :data:`TIMEOUT` (the outcome kernel computes in int8 throughout).
     """
 
     config: ODGConfig
@@ -260,6 +263,7 @@ class Params:
     obs_order: Array
     obs_columns: Array
     sentinel: Array
+    timeout_code: Array
 
     @classmethod
     def build(cls, config: ODGConfig, backend: Backend) -> Params:
@@ -318,7 +322,7 @@ class Params:
             inv_mass_dt=b.asarray((c.dt / per_agent(c.mass))[:, None]),
             max_force=b.asarray(per_agent(c.max_force)[:, None]),
             max_speed=b.asarray(per_agent(c.max_speed)[:, None]),
-            hit_radius=b.asarray((radius + c.target_radius)[:, None]),
+            hit_radius=b.asarray(np.where(is_att, radius + c.target_radius, -np.inf)[:, None]),
             collision_penalty=b.asarray(
                 np.where(is_att, float(c.intercept_penalty), float(c.defender_collision_penalty))[:, None]
             ),
@@ -328,10 +332,16 @@ class Params:
             ),
             push_valid=b.asarray(table(push_valid), dtype=xp.bool),
             push_dist=b.asarray(table(push_dist)),
-            push_reach_sq=b.asarray(table(((push_dist - SOFTPLUS_CUTOFF * c.contact_margin) * 1.001) ** 2)),
+            push_reach_sq=b.asarray(
+                table(
+                    np.where(
+                        push_valid, ((push_dist - SOFTPLUS_CUTOFF * c.contact_margin) * 1.001) ** 2, -np.inf
+                    )
+                )
+            ),
             touch=b.asarray(touch.T.reshape(-1), dtype=xp.int64),
             touch_valid=b.asarray(table(touch_valid), dtype=xp.bool),
-            touch_dist=b.asarray(table(radius[:, None] + radius[touch])),
+            touch_dist=b.asarray(table(np.where(touch_valid, radius[:, None] + radius[touch], -np.inf))),
             touch_opponent=b.asarray(table(touch_opp), dtype=xp.bool),
             touch_crash=b.asarray(table(touch_crash), dtype=xp.bool),
             touch_consequences=b.asarray(
@@ -340,5 +350,6 @@ class Params:
             touch_row=b.asarray(np.tile(np.arange(n), touch.shape[1]), dtype=xp.int64),
             obs_order=b.asarray(order.reshape(-1), dtype=xp.int64),
             obs_columns=b.asarray(columns.reshape(-1), dtype=xp.int64),
-            sentinel=b.asarray(np.asarray(c.sentinel).reshape(2, 1, 1), dtype=xp.float32),
+            sentinel=b.asarray(np.asarray(c.sentinel).reshape(2, 1, 1)),
+            timeout_code=b.asarray(TIMEOUT, dtype=xp.int8),
         )
