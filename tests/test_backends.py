@@ -220,3 +220,38 @@ def test_tune_allocator_reuses_freed_pages() -> None:
     tuned = faults({})
     assert untuned >= 16, f"the control run re-faulted only {untuned} pages"
     assert tuned * 8 < untuned, f"{tuned} page faults tuned, {untuned} untuned"
+
+
+@pytest.mark.parametrize("shape", [(5,), (3, 4), (2, 5, 6, 7), (0, 3), (3, 0)])
+def test_torch_namespace_any_and_all_are_the_standard_ones(shape: tuple[int, ...]) -> None:
+    """The backend's faster ``any``/``all`` (max/min of the bytes) answer as ``array_api_compat.torch``'s,
+    for every axis form, keepdims, empty and strided tensors."""
+    from array_api_compat import torch as standard
+
+    xp = make_backend("torch").xp
+    g = torch.Generator().manual_seed(sum(shape))
+    x = torch.rand(*shape, generator=g) > 0.7
+    axes: list = [None, 0, -1, (0,)] + ([1, (0, 1), (-1, 0)] if len(shape) > 1 else [])
+    for a in (x, x.mT if x.ndim > 1 else x.flip(0)):
+        for axis in axes:
+            for keepdims in (False, True):
+                for ours, theirs in ((xp.any, standard.any), (xp.all, standard.all)):
+                    got, want = ours(a, axis=axis, keepdims=keepdims), theirs(a, axis=axis, keepdims=keepdims)
+                    assert got.dtype == want.dtype == torch.bool
+                    assert got.shape == want.shape and torch.equal(got, want), (axis, keepdims)
+    # All-true and all-false rows, where max and min of 0/1 bytes decide.
+    both = torch.tensor([[True, True], [False, False], [True, False]])
+    assert xp.any(both, axis=1).tolist() == [True, False, True]
+    assert xp.all(both, axis=1).tolist() == [True, False, False]
+
+
+def test_take_pairs_is_take_along_axis_one() -> None:
+    """The observations' gather gives numpy's ``take(a, indices, axis=1)`` on both backends."""
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(7, 18, 2)).astype(np.float32)
+    indices = rng.integers(0, 18, size=42)
+    want = a.take(indices, axis=1)
+    assert np.array_equal(make_backend("numpy").take_pairs(a, indices), want)
+    be = make_backend("torch", TORCH_DEVICE)
+    got = be.take_pairs(be.asarray(a, dtype=torch.float32), be.asarray(indices, dtype=torch.int64))
+    assert got.shape == (7, 42, 2) and np.array_equal(host(got), want)

@@ -77,6 +77,22 @@ class Backend:
         inner = a.strides[-1] == a.itemsize if self.is_numpy else a.stride(-1) == 1
         return a if inner else self.contiguous(a)
 
+    def take_pairs(self, a: Array, indices: Array) -> Array:
+        """``take(a, indices, axis=1)`` of a C-ordered ``(B, M, 2)`` float32 array: the pairs ``indices``
+        of every row (the observations' gather, :mod:`odg_env.sim.observations`).
+
+        On torch the pairs are gathered as complex64 numbers (a view, no copy): ``torch.gather`` of
+        one 8-byte item per pair is several times faster than ``index_select`` of ``(x, y)`` slices
+        along an inner axis (1.5 ms against 0.38 ms for 13,108 worlds of 3v3 on one CPU thread).
+        """
+        if self.is_numpy:
+            return a.take(indices, axis=1)
+        import torch
+
+        pairs = torch.view_as_complex(a)  # (B, M) complex64
+        taken = torch.gather(pairs, 1, indices[None].expand(a.shape[0], -1))
+        return torch.view_as_real(taken)
+
     def to_numpy(self, a: Array) -> np.ndarray:
         """A host numpy copy-or-view of ``a`` (a device-to-host copy for a CUDA tensor)."""
         if self.is_numpy:
@@ -128,6 +144,38 @@ def _numpy_namespace() -> SimpleNamespace:
 
 
 NUMPY = _numpy_namespace()
+_TORCH: SimpleNamespace | None = None
+
+
+def _torch_namespace() -> SimpleNamespace:
+    """``array_api_compat.torch`` with faster spellings of ``any`` and ``all`` (made once, on first use).
+
+    torch's CPU ``any`` and ``all`` of a bool tensor over an axis are tens of times slower than the max
+    and min of the same bytes seen as ``uint8`` (0.19 ms against 0.006 ms for ``(6, 13108)`` over its
+    first axis, one thread), and they were a tenth of a batched step. The overrides compute exactly
+    the standard functions; every other name is ``array_api_compat.torch``'s own.
+    """
+    global _TORCH
+    if _TORCH is not None:
+        return _TORCH
+    import torch
+    from array_api_compat import torch as xp_torch
+
+    ns = SimpleNamespace(**{k: v for k, v in vars(xp_torch).items() if not k.startswith("_")})
+
+    def reducer(standard: Any, extreme: Any) -> Any:
+        def reduce(x: Any, /, *, axis: int | tuple[int, ...] | None = None, keepdims: bool = False) -> Any:
+            if x.dtype != torch.bool or x.numel() == 0:  # (no max of nothing: the standard's answer)
+                return standard(x, axis=axis, keepdims=keepdims)
+            dims = tuple(range(x.ndim)) if axis is None else axis
+            return extreme(x.view(torch.uint8), dim=dims, keepdim=keepdims).view(torch.bool)
+
+        return reduce
+
+    ns.any = reducer(xp_torch.any, torch.amax)
+    ns.all = reducer(xp_torch.all, torch.amin)
+    _TORCH = ns
+    return ns
 
 
 #: ``mallopt`` parameters of glibc (``malloc.h``).
@@ -205,7 +253,8 @@ def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None =
         return Backend("numpy", NUMPY, "cpu", np.float64)
     try:
         import torch
-        from array_api_compat import torch as xp_torch
+
+        xp_torch = _torch_namespace()
     except ModuleNotFoundError as err:  # pragma: no cover - depends on the install
         raise ModuleNotFoundError(
             'backend="torch" needs torch and array-api-compat: pip install "odg-env[train]"'

@@ -667,7 +667,8 @@ class BatchedODG(WorldsRoster):
         keep = self.num_worlds > 1 and self._obs_out is None
         obs = self.backend.xp.asarray(result.obs, copy=True) if keep else None
         self._last_obs = None if obs is None else (state, obs)
-        self._needs_reset = self._needs_reset | (self.backend.to_numpy(result.outcome) != RUNNING)
+        ended = self.backend.to_numpy(result.outcome) != RUNNING
+        np.logical_or(self._needs_reset, ended, out=self._needs_reset)  # (the simulator's own array)
         return result
 
     def _step_masked(self, a: Array, m: NDArray[np.bool_]) -> tuple[State, StepResult]:

@@ -41,7 +41,7 @@ def observation_rows(p: Params, rel: Array, vel: Array, alive: Array, alive_rows
     pieces = xp.empty((b, 3 * n, 2), dtype=xp.float32, device=p.backend.device)
     pieces[:, :, 0] = planes[0].T  # (one transposing copy per plane: numpy is slow to interleave pairs)
     pieces[:, :, 1] = planes[1].T
-    obs = xp.take(pieces, p.obs_columns, axis=1)  # (B, N (N + 1), 2)
+    obs = p.backend.take_pairs(pieces, p.obs_columns)  # (B, N (N + 1), 2)
     obs = xp.reshape(obs, (b, n, 2 * n + 2))
     if not p.config.alive_flags:
         return obs
