@@ -5,9 +5,10 @@ The benchmark's goal "torch float32 1 thread / numpy at B = 65536 > 1" in a few 
 
     python benchmarks/torch_vs_numpy.py --worlds 65536 --pairs 5
 
-Each pair times numpy, torch float32 and torch float64 in turn, each in a fresh process (``bench_env``'s
-``core_loop`` with masked resets, three repeats of ``--seconds``, the median kept), and prints their
-env-steps/s and the float32/numpy ratio; the last line is the median ratio of the pairs.
+Each pair times numpy, torch float32 and torch float64, each in a fresh process (``bench_env``'s
+``core_loop`` with masked resets, three repeats of ``--seconds``, the median kept), in that order and
+in the reverse order in the next pair, so that a drift of the machine's speed favours no contender; it
+prints their env-steps/s and the float32/numpy ratio, and the last line the median ratios of the pairs.
 """
 
 from __future__ import annotations
@@ -28,11 +29,13 @@ CONTENDERS = {
 
 def child(backend: str, dtype: str, worlds: int, seconds: float) -> float:
     import bench_env
-    import torch
 
     from odg_env import ODGConfig
 
-    torch.set_num_threads(1)
+    if backend == "torch":
+        import torch
+
+        torch.set_num_threads(1)
     run = bench_env.core_loop(ODGConfig(), worlds, 0, backend, None if dtype == "none" else dtype, None)
     rates, _ = bench_env.measure(run, 3, seconds)
     return statistics.median(rates)
@@ -52,11 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     ratios64, ratios32 = [], []
     for k in range(args.pairs):
         rates = {}
-        for name, (backend, dtype) in CONTENDERS.items():
+        order = list(CONTENDERS.items())
+        for name, (backend, dtype) in order if k % 2 == 0 else order[::-1]:
             cmd = [sys.executable, __file__, "--child", backend, dtype, "--worlds", str(args.worlds),
                    "--seconds", str(args.seconds)]  # fmt: skip
             out = subprocess.run(cmd, capture_output=True, text=True, check=True)
             rates[name] = float(out.stdout.split()[-1])
+        rates = {name: rates[name] for name in CONTENDERS}
         ratios32.append(rates["torch float32"] / rates["numpy"])
         ratios64.append(rates["torch float64"] / rates["numpy"])
         shown = "  ".join(f"{name} {rate:,.0f}" for name, rate in rates.items())

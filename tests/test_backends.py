@@ -231,7 +231,7 @@ def test_torch_namespace_any_and_all_are_the_standard_ones(shape: tuple[int, ...
     xp = make_backend("torch").xp
     g = torch.Generator().manual_seed(sum(shape))
     x = torch.rand(*shape, generator=g) > 0.7
-    axes: list = [None, 0, -1, (0,)] + ([1, (0, 1), (-1, 0)] if len(shape) > 1 else [])
+    axes: list = [None, 0, -1, (0,), ()] + ([1, (0, 1), (-1, 0)] if len(shape) > 1 else [])
     for a in (x, x.mT if x.ndim > 1 else x.flip(0)):
         for axis in axes:
             for keepdims in (False, True):

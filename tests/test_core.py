@@ -619,7 +619,12 @@ def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(config
     assert not np.array_equal(dense, 0.0) and dense.shape == (2, n, 400)
     far = kernels.partner_forces(dense_p, delta, on & ~pushing)  # no pair pushes: exactly no force
     np.testing.assert_array_equal(far, 0.0)
-    np.testing.assert_array_equal(kernels.partner_forces(p, delta, on & ~pushing), 0.0)
+    # Pairs within reach but pushing with an exactly-zero force sum to exact zeros on the CPU too; with no
+    # pair in reach at all the CPU kernel says so with None (the caller then adds nothing).
+    near_but_zero = kernels.partner_forces(p, delta, on & ~pushing)
+    assert near_but_zero is not None
+    np.testing.assert_array_equal(near_but_zero, 0.0)
+    assert kernels.partner_forces(p, delta, np.zeros_like(on)) is None
     np.testing.assert_array_equal(sparse, dense)
 
 

@@ -87,6 +87,8 @@ class Backend:
         """
         if self.is_numpy:
             return a.take(indices, axis=1)
+        if self.device.type not in ("cpu", "cuda"):  # (other devices may lack complex gathers)
+            return self.xp.take(a, indices, axis=1)
         import torch
 
         pairs = torch.view_as_complex(a)  # (B, M) complex64
@@ -165,7 +167,8 @@ def _torch_namespace() -> SimpleNamespace:
 
     def reducer(standard: Any, extreme: Any) -> Any:
         def reduce(x: Any, /, *, axis: int | tuple[int, ...] | None = None, keepdims: bool = False) -> Any:
-            if x.dtype != torch.bool or x.numel() == 0:  # (no max of nothing: the standard's answer)
+            # (No max of nothing, and axis=() reduces no axis where torch's dim=() reduces every one.)
+            if x.dtype != torch.bool or x.numel() == 0 or axis == ():
                 return standard(x, axis=axis, keepdims=keepdims)
             dims = tuple(range(x.ndim)) if axis is None else axis
             return extreme(x.view(torch.uint8), dim=dims, keepdim=keepdims).view(torch.bool)

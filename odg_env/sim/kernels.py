@@ -262,12 +262,12 @@ def rewards(
     # (``Params.collision_penalty``: the interception penalty of attackers, the defenders' own).
     touched = events.intercepted | events.defender_hit
     r = xp.concat([r_def, r_att], axis=0) - xp.where(touched, p.collision_penalty, 0.0)
+    r = xp.where(alive, r, 0.0)  # 0 for the agents frozen before the step
     if c.shared_defender_reward:  # eq. (7): the mean over the defenders alive at the start
-        live = alive[d]
-        n_live = xp.sum(live, axis=0, dtype=p.backend.float_dtype)  # an exact count
-        mean = ordered_sum(xp.where(live, r[d], 0.0), axis=0) / xp.maximum(n_live, 1.0)
-        r = xp.where(p.is_defender, mean, r)  # (the frozen defenders' 0 comes next)
-    return xp.where(alive, r, 0.0)
+        n_live = xp.sum(alive[d], axis=0, dtype=p.backend.float_dtype)  # an exact count
+        mean = ordered_sum(r[d], axis=0) / xp.maximum(n_live, 1.0)  # (the frozen ones' 0s add nothing)
+        r = xp.where(p.is_defender & alive, mean, r)
+    return r
 
 
 def outcome(p: Params, target_hit: Array, defeated: Array, steps: Array) -> Array:

@@ -233,7 +233,7 @@ class Params:
             rows of 2) its observation is made of: its own ``rel`` and ``vel``, then ``seen`` of the
             others in :func:`observation_order`.
         sentinel: ``(2, 1, 1)`` the observed relative position of a frozen agent, in the float dtype
-            (observations are float32; ``config.sentinel`` is exact in both).
+            (the observations round it to float32 once, like every other value).
         timeout_code: ``()`` int8 :data:`TIMEOUT` (the outcome kernel computes in int8 throughout).
     """
 
