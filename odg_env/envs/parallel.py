@@ -284,9 +284,8 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         self.observation_spaces = {a: _copy_box(obs_space) for a in self.possible_agents}
         self.action_spaces = {a: _copy_box(act_space) for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (c.state_dim,), np.float32)
-        self._actions = np.zeros(
-            (2, c.n_agents, 1)
-        ).T  # (1, N, 2), laid out world-last as the kernels read it
+        # (1, N, 2) actions, laid out world-last in memory as the kernels read them.
+        self._actions = np.zeros((2, c.n_agents, 1)).T
         self._renderer = LazyRenderer(
             self.config, render_mode, self.metadata["render_fps"], "when making the env"
         )

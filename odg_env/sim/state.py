@@ -300,6 +300,7 @@ class Params:
         push, push_valid = partner_table(push_rel)
         ext_radius = np.concatenate([radius, [c.target_radius]])
         push_dist = radius[:, None] + ext_radius[push]
+        reach_sq = ((push_dist - SOFTPLUS_CUTOFF * c.contact_margin) * 1.001) ** 2
         touch, touch_valid = partner_table(opponents | crash)
         touch_opp = touch_valid & np.take_along_axis(opponents, touch, 1)
         touch_crash = touch_valid & np.take_along_axis(crash, touch, 1)
@@ -332,13 +333,7 @@ class Params:
             ),
             push_valid=b.asarray(table(push_valid), dtype=xp.bool),
             push_dist=b.asarray(table(push_dist)),
-            push_reach_sq=b.asarray(
-                table(
-                    np.where(
-                        push_valid, ((push_dist - SOFTPLUS_CUTOFF * c.contact_margin) * 1.001) ** 2, -np.inf
-                    )
-                )
-            ),
+            push_reach_sq=b.asarray(table(np.where(push_valid, reach_sq, -np.inf))),
             touch=b.asarray(touch.T.reshape(-1), dtype=xp.int64),
             touch_valid=b.asarray(table(touch_valid), dtype=xp.bool),
             touch_dist=b.asarray(table(np.where(touch_valid, radius[:, None] + radius[touch], -np.inf))),
