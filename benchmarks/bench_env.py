@@ -366,6 +366,23 @@ def core_row(
     finally:
         if previous is not None:
             _torch_threads(previous)
+    return batched_row(group, config, b, rates, cpu, backend, dtype, threads, device)
+
+
+def batched_row(
+    group: str,
+    config: ODGConfig,
+    b: int,
+    rates: list[float],
+    cpu: float,
+    backend: str = "numpy",
+    dtype: str | None = None,
+    threads: int | None = None,
+    device: str | None = None,
+    note: str = "",
+) -> Row:
+    """The row of a ``BatchedODG`` measured at ``rates`` (env-steps/s of each repeat), named by its game
+    and backend, with its cost per pair of agents and step."""
     n = config.n_agents
     where = device or "cpu"
     label = (
@@ -387,6 +404,7 @@ def core_row(
         threads=threads if backend == "torch" else 1,
         cpu_per_wall=cpu,
         ns_per_pair_step=1e9 / (rate * n * (n - 1)),
+        note=note,
     )
 
 
@@ -620,26 +638,11 @@ def scaling_rows(repeats: int, min_time: float) -> list[Row]:
     (the scaling goal is a ratio of two of these rows)."""
     configs = [ODGConfig(n_defenders=nd, n_attackers=na) for nd, na in SCALING_AGENTS]
     runs = [core_loop(config, SCALING_BATCH, 0) for config in configs]
-    rows = []
-    for config, (rates, cpu) in zip(configs, measure_alternating(runs, repeats, min_time), strict=True):
-        n, rate = config.n_agents, statistics.median(rates)
-        rows.append(
-            Row(
-                "agents",
-                f"odg_env BatchedODG {config.n_defenders}v{config.n_attackers}, numpy",
-                SCALING_BATCH,
-                n,
-                rate,
-                rates,
-                backend="numpy",
-                dtype="float64",
-                threads=1,
-                cpu_per_wall=cpu,
-                ns_per_pair_step=1e9 / (rate * n * (n - 1)),
-                note="repeats alternating with the other games' (one fresh process)",
-            )
-        )
-    return rows
+    note = "repeats alternating with the other games' (one fresh process)"
+    return [
+        batched_row("agents", config, SCALING_BATCH, rates, cpu, note=note)
+        for config, (rates, cpu) in zip(configs, measure_alternating(runs, repeats, min_time), strict=True)
+    ]
 
 
 def bench_scaling(repeats: int, min_time: float) -> list[Row]:

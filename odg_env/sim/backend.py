@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import os
 import sys
 from dataclasses import dataclass, field
@@ -146,9 +147,9 @@ def _numpy_namespace() -> SimpleNamespace:
 
 
 NUMPY = _numpy_namespace()
-_TORCH: SimpleNamespace | None = None
 
 
+@functools.cache
 def _torch_namespace() -> SimpleNamespace:
     """``array_api_compat.torch`` with faster spellings of ``any`` and ``all`` (made once, on first use).
 
@@ -157,9 +158,6 @@ def _torch_namespace() -> SimpleNamespace:
     first axis, one thread), and they were a tenth of a batched step. The overrides compute exactly
     the standard functions; every other name is ``array_api_compat.torch``'s own.
     """
-    global _TORCH
-    if _TORCH is not None:
-        return _TORCH
     import torch
     from array_api_compat import torch as xp_torch
 
@@ -177,7 +175,6 @@ def _torch_namespace() -> SimpleNamespace:
 
     ns.any = reducer(xp_torch.any, torch.amax)
     ns.all = reducer(xp_torch.all, torch.amin)
-    _TORCH = ns
     return ns
 
 

@@ -654,7 +654,7 @@ class BatchedODG(WorldsRoster):
         """One :func:`odg_env.sim.kernels.step` of the worlds of ``state``, padded on numpy with a copy of
         the last world when agents times worlds is a multiple of :data:`ALIASED_ENTRIES`."""
         w = state.steps.shape[0]
-        if not self.backend.is_numpy or (self.params.team.shape[0] * w) % ALIASED_ENTRIES:
+        if not self.backend.is_numpy or (self.n_agents * w) % ALIASED_ENTRIES:
             return kernels.step(self.params, state, actions)
         xp = self.backend.xp
         new, result = kernels.step(self.params, _pad_world(xp, state), _pad_world(xp, actions))
