@@ -12,8 +12,10 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import operator
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any, Literal
@@ -39,6 +41,7 @@ class Backend:
         float_dtype: The dtype of positions, velocities and rewards.
         on_gpu: Arrays on an accelerator (derived from ``device``): kernels there avoid data-dependent
             shapes, which cost a round trip to the host.
+        world_last: :func:`world_last` of this backend's arrays, one argument (numpy's ``.T`` itself).
     """
 
     name: str
@@ -46,9 +49,12 @@ class Backend:
     device: Any
     float_dtype: Any
     on_gpu: bool = field(init=False)
+    world_last: Callable[[Array], Array] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "on_gpu", self.name != "numpy" and self.device.type != "cpu")
+        flip = operator.attrgetter("T") if self.name == "numpy" else functools.partial(world_last, self.xp)
+        object.__setattr__(self, "world_last", flip)
 
     @property
     def is_numpy(self) -> bool:
@@ -134,10 +140,11 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.any = lambda x, axis=None: np.logical_or.reduce(x, axis=axis)
     ns.all = lambda x, axis=None: np.logical_and.reduce(x, axis=axis)
     ns.min = lambda x, axis=None: np.minimum.reduce(x, axis=axis)
-    ns.reshape = lambda x, shape: x.reshape(shape)
-    ns.permute_dims = lambda x, axes: x.transpose(axes)
-    ns.take = lambda x, indices, axis=None: x.take(indices, axis=axis)
-    ns.nonzero = lambda x: x.nonzero()
+    # The methods themselves where their signature is the standard function's (no Python frame a call).
+    ns.reshape = np.ndarray.reshape  # reshape(x, shape)
+    ns.permute_dims = np.ndarray.transpose  # permute_dims(x, axes)
+    ns.take = np.ndarray.take  # take(x, indices, axis=None)
+    ns.nonzero = np.ndarray.nonzero
     ns.astype = lambda x, dtype, copy=True: x.astype(dtype, copy=copy)
     concatenate = getattr(np.concatenate, "_implementation", np.concatenate)
     ns.concat = lambda arrays, axis=0: concatenate(arrays, axis=axis)

@@ -202,15 +202,16 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
     """
     xp = p.backend.xp
     touching = (touch.dist < p.touch_dist) & touch.live
-    # Both consequences in one reduction: touching a partner that crashes the agent, touching an opponent.
-    crashed, hit_any = xp.any(touching & p.touch_consequences, axis=1)
+    # The consequences in one reduction: touching a partner that crashes the agent, an attacker touching
+    # an opponent (intercepted), a defender touching one (Params.touch_consequences).
+    crashed, intercepted, defender_hit = xp.any(touching & p.touch_consequences, axis=1)
     return Events(
         contacts=lambda: contact_matrix(p, touching),
         collisions=lambda: xp.sum(touching, axis=0),
         crashed=crashed,
         hit_target=alive & (target_dist < p.hit_radius),  # (-inf for defenders: they never hit)
-        intercepted=hit_any & p.is_attacker,
-        defender_hit=hit_any & p.is_defender,
+        intercepted=intercepted,
+        defender_hit=defender_hit,
     )
 
 
@@ -279,9 +280,10 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
         The new state and the step's results (world-major, like the state).
     """
     be, xp = p.backend, p.backend.xp
-    pos, vel = be.worlds_inner(world_last(xp, s.pos)), be.worlds_inner(world_last(xp, s.vel))
-    alive, target = be.worlds_inner(world_last(xp, s.alive)), be.worlds_inner(world_last(xp, s.target))
-    force = forces(p, pos, target, alive, world_last(xp, actions))
+    wl = be.world_last  # (B, N, 2) <-> (2, N, B)
+    pos, vel = be.worlds_inner(wl(s.pos)), be.worlds_inner(wl(s.vel))
+    alive, target = be.worlds_inner(wl(s.alive)), be.worlds_inner(wl(s.target))
+    force = forces(p, pos, target, alive, wl(actions))
     pos1, vel1 = integrate(p, pos, vel, force, alive)
 
     touch = Touch(p, pos1, alive)
@@ -300,26 +302,26 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     terminated = alive & (ev.crashed | won)
     truncated = alive1 & (code == TIMEOUT)  # a timeout is no win: the live agents that did not crash
     new = State(
-        pos=world_last(xp, pos1),
-        vel=world_last(xp, vel1),
-        alive=world_last(xp, alive1),
+        pos=wl(pos1),
+        vel=wl(vel1),
+        alive=wl(alive1),
         target=s.target,
         steps=steps1,
         outcome=code,
     )
     events = Events(
         contacts=lambda: xp.permute_dims(ev.contacts, (2, 0, 1)),
-        collisions=lambda: world_last(xp, ev.collisions),
-        crashed=world_last(xp, ev.crashed),
-        hit_target=world_last(xp, ev.hit_target),
-        intercepted=world_last(xp, ev.intercepted),
-        defender_hit=world_last(xp, ev.defender_hit),
+        collisions=lambda: wl(ev.collisions),
+        crashed=wl(ev.crashed),
+        hit_target=wl(ev.hit_target),
+        intercepted=wl(ev.intercepted),
+        defender_hit=wl(ev.defender_hit),
     )
     result = StepResult(
         obs=observation_rows(p, rel, vel1, alive1, new.alive),
-        rewards=world_last(xp, rew),
-        terminated=world_last(xp, terminated),
-        truncated=world_last(xp, truncated),
+        rewards=wl(rew),
+        terminated=wl(terminated),
+        truncated=wl(truncated),
         acted=s.alive,
         events=events,
         outcome=code,

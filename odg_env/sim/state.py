@@ -225,8 +225,9 @@ class Params:
         touch_dist: ``(M, N, 1)`` touching distances; ``-inf`` for the padding entries (never touching).
         touch_opponent: ``(M, N, 1)`` entries that are opponents (their contacts score).
         touch_crash: ``(M, N, 1)`` entries whose contact crashes both agents (in ``"freeze"`` mode).
-        touch_consequences: ``(2, M, N, 1)`` the entries whose contact crashes the agent (``touch_crash``
-            in ``"freeze"`` mode, none in ``"continue"`` mode), then the opponents (``touch_opponent``).
+        touch_consequences: ``(3, M, N, 1)`` the entries whose contact crashes the agent (``touch_crash``
+            in ``"freeze"`` mode, none in ``"continue"`` mode), the opponents of an attacker (its
+            interceptions), the opponents of a defender (its hits): ``touch_opponent`` split by team.
         touch_row: ``(M * N,)`` the agent of each entry of ``touch`` (to lay contacts out as ``N x N``).
         obs_order: ``(N * (N - 1),)`` int64, the rows of :func:`observation_order` laid end to end.
         obs_columns: ``(N * (N + 1),)`` int64, for each agent the rows of ``rel | vel | seen`` (``3 N``
@@ -340,7 +341,9 @@ class Params:
             touch_opponent=b.asarray(table(touch_opp), dtype=xp.bool),
             touch_crash=b.asarray(table(touch_crash), dtype=xp.bool),
             touch_consequences=b.asarray(
-                np.stack([table(touch_crash & c.freeze), table(touch_opp)]), dtype=xp.bool
+                np.stack([table(touch_crash & c.freeze), table(touch_opp & is_att[:, None]),
+                          table(touch_opp & ~is_att[:, None])]),
+                dtype=xp.bool,
             ),
             touch_row=b.asarray(np.tile(np.arange(n), touch.shape[1]), dtype=xp.int64),
             obs_order=b.asarray(order.reshape(-1), dtype=xp.int64),
