@@ -3,10 +3,13 @@ results bit for bit: run it with each checkout on ``PYTHONPATH`` and compare the
 
     PYTHONPATH=/tmp/old python benchmarks/rollout_hash.py > old.txt
     PYTHONPATH=. python benchmarks/rollout_hash.py > new.txt && diff old.txt new.txt
+
+``--backend torch --dtype float32`` (or ``float64``) digests the torch backend's rollouts on the CPU.
 """
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 
 import numpy as np
@@ -25,16 +28,20 @@ CASES = [
 ]
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backend", choices=("numpy", "torch"), default="numpy")
+    parser.add_argument("--dtype", choices=("float32", "float64"), default=None)
+    args = parser.parse_args(argv)
     arrays = 0
     for cfg, b in CASES:
-        sim = BatchedODG(cfg, b)
+        sim = BatchedODG(cfg, b, backend=args.backend, dtype=args.dtype)
         h = hashlib.sha256()
         rng = np.random.default_rng(7)
 
         def add(x: object, h: hashlib._Hash = h) -> None:
             nonlocal arrays
-            h.update(np.ascontiguousarray(np.asarray(x)).tobytes())
+            h.update(np.ascontiguousarray(sim.backend.to_numpy(x)).tobytes())
             arrays += 1
 
         add(sim.reset(seed=11))

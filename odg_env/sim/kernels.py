@@ -35,10 +35,7 @@ from typing import Any
 from odg_env.sim.backend import Array, world_last
 from odg_env.sim.observations import observation_rows
 from odg_env.sim.state import (
-    ATTACKERS_WIN,
-    DEFENDERS_WIN,
     RUNNING,
-    SOFTPLUS_CUTOFF,
     TIMEOUT,
     Events,
     Params,
@@ -81,9 +78,10 @@ def partners(xp: Any, x: Array, table: Array, width: int) -> Array:
     return xp.reshape(taken, (*x.shape[:axis], width, -1, x.shape[-1]))
 
 
-def softplus_where(xp: Any, x: Array, on: Array) -> Array:
+def softplus_where(p: Params, x: Array, on: Array) -> Array:
     """``log(1 + exp(x))`` where ``on`` and ``x > SOFTPLUS_CUTOFF``, ``0`` elsewhere."""
-    return xp.where(on & (x > SOFTPLUS_CUTOFF), xp.logaddexp(0.0, x), 0.0)
+    xp, k = p.backend.xp, p.lit
+    return xp.where(on & (x > k.softplus_cutoff), xp.logaddexp(k.zero, x), k.zero)
 
 
 def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Array) -> Array:
@@ -97,10 +95,9 @@ def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Arr
     Returns:
         ``(2, ...)`` forces.
     """
-    xp = p.backend.xp
-    c = p.config
-    penetration = softplus_where(xp, (dist_min - dist) / c.contact_margin, on) * c.contact_margin
-    scale = c.contact_force * penetration / xp.where(dist > 0.0, dist, xp.inf)
+    xp, k = p.backend.xp, p.lit
+    penetration = softplus_where(p, (dist_min - dist) / k.contact_margin, on) * k.contact_margin
+    scale = k.contact_force * penetration / xp.where(dist > k.zero, dist, k.inf)
     return delta * scale
 
 
@@ -120,7 +117,7 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
     # Both agents in play (the target always is: Params.push_alive names the agent itself in its place).
     on = alive & partners(xp, alive, p.push_alive, k)
-    force = xp.clip(actions, -1.0, 1.0) * p.max_force
+    force = xp.clip(actions, p.lit.minus_one, p.lit.one) * p.max_force
     push = partner_forces(p, delta, on)
     return force if push is None else force + push
 
@@ -162,12 +159,11 @@ def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> 
     Returns:
         The new ``(2, N, B)`` positions and velocities.
     """
-    xp = p.backend.xp
-    c = p.config
-    new_vel = vel * (1.0 - c.damping) + force * p.inv_mass_dt
+    xp, k = p.backend.xp, p.lit
+    new_vel = vel * k.keep + force * p.inv_mass_dt  # (keep: 1 - damping)
     # |v| clipped to max_speed: v * max_speed / |v| above the limit, v * 1.0 (exactly v) within it.
     new_vel = new_vel * (p.max_speed / xp.maximum(norm(xp, new_vel), p.max_speed))
-    return xp.where(alive, pos + new_vel * c.dt, pos), xp.where(alive, new_vel, vel)
+    return xp.where(alive, pos + new_vel * k.dt, pos), xp.where(alive, new_vel, vel)
 
 
 class Touch:
@@ -235,31 +231,30 @@ def rewards(
     ``[:n_defenders]``, attackers the rest; ``target_hit`` ``(B,)`` says whether an attacker hit the
     target (``any`` of ``events.hit_target``).
     """
-    xp = p.backend.xp
-    c = p.config
+    xp, c, k = p.backend.xp, p.config, p.lit
     d, a = slice(0, c.n_defenders), slice(c.n_defenders, None)
     # Attackers: -d(i, target) + min_j d(i, defender_j) + hit bonus - interception penalty (below).
-    to_def = xp.min(xp.where(touch.opponent[:, a], touch.dist[:, a], xp.inf), axis=0)
+    to_def = xp.min(xp.where(touch.opponent[:, a], touch.dist[:, a], k.inf), axis=0)
     r_att = (
-        xp.where(to_def < xp.inf, to_def, 0.0)
+        xp.where(to_def < k.inf, to_def, k.zero)
         - target_dist[a]
-        + xp.where(events.hit_target[a], c.target_hit_reward, 0.0)
+        + xp.where(events.hit_target[a], k.target_hit_reward, k.zero)
     )
     # Defenders: min_j d(target, attacker_j) - target penalty - sum_j d(i, attacker_j) - collision (below).
-    nearest = xp.min(xp.where(alive[a], target_dist[a], xp.inf), axis=0)
+    nearest = xp.min(xp.where(alive[a], target_dist[a], k.inf), axis=0)
     r_def = (
-        xp.where(nearest < xp.inf, nearest, 0.0)
-        - xp.where(target_hit, c.defender_target_penalty, 0.0)
-        - ordered_sum(xp.where(touch.opponent[:, d], touch.dist[:, d], 0.0), axis=0)
+        xp.where(nearest < k.inf, nearest, k.zero)
+        - xp.where(target_hit, k.defender_target_penalty, k.zero)
+        - ordered_sum(xp.where(touch.opponent[:, d], touch.dist[:, d], k.zero), axis=0)
     )
     # The collision term of both teams at once: an agent touching an opponent pays its team's penalty
     # (``Params.collision_penalty``: the interception penalty of attackers, the defenders' own).
     touched = events.intercepted | events.defender_hit
-    r = xp.concat([r_def, r_att], axis=0) - xp.where(touched, p.collision_penalty, 0.0)
-    r = xp.where(alive, r, 0.0)  # 0 for the agents frozen before the step
+    r = xp.concat([r_def, r_att], axis=0) - xp.where(touched, p.collision_penalty, k.zero)
+    r = xp.where(alive, r, k.zero)  # 0 for the agents frozen before the step
     if c.shared_defender_reward:  # eq. (7): the mean over the defenders alive at the start
         n_live = xp.sum(alive[d], axis=0, dtype=p.backend.float_dtype)  # an exact count
-        mean = ordered_sum(r[d], axis=0) / xp.maximum(n_live, 1.0)  # (the frozen ones' 0s add nothing)
+        mean = ordered_sum(r[d], axis=0) / xp.maximum(n_live, k.one)  # (the frozen ones' 0s add nothing)
         r = xp.where(p.is_defender & alive, mean, r)
     return r
 
@@ -267,10 +262,10 @@ def rewards(
 def outcome(p: Params, target_hit: Array, defeated: Array, steps: Array) -> Array:
     """``(B,)`` int8 outcome codes from ``(B,)`` flags: an attacker hit the target, no attacker is alive
     after the step's crashes; ``steps`` counts the step."""
-    xp = p.backend.xp
-    code = xp.where(steps >= p.config.max_cycles, p.timeout_code, RUNNING)  # (an int8 array: all int8)
-    code = xp.where(defeated, DEFENDERS_WIN, code)
-    return xp.where(target_hit, ATTACKERS_WIN, code)
+    xp, k = p.backend.xp, p.lit
+    code = xp.where(steps >= k.max_cycles, k.timeout, k.running)  # (int8 codes, Params.lit)
+    code = xp.where(defeated, k.defenders_win, code)
+    return xp.where(target_hit, k.attackers_win, code)
 
 
 def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
@@ -293,8 +288,8 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     target_hit = xp.any(ev.hit_target, axis=0)
     rew = rewards(p, touch, target_dist, alive, ev, target_hit)
     alive1 = alive ^ ev.crashed  # (only agents alive at the start crash)
-    vel1 = xp.where(ev.crashed, 0.0, vel1)
-    steps1 = s.steps + 1
+    vel1 = xp.where(ev.crashed, p.lit.zero, vel1)
+    steps1 = s.steps + p.lit.one_step
     defeated = ~xp.any(alive1[p.config.n_defenders :], axis=0)
     code = outcome(p, target_hit, defeated, steps1)
 

@@ -182,12 +182,59 @@ def partner_table(allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return index.reshape(n, width), valid.reshape(n, width)
 
 
+class Literals(NamedTuple):
+    """The numbers the kernels write literally, as 0-d arrays of the backend (:attr:`Params.lit`).
+
+    numpy converts a Python number into an array for every operation it takes part in, about a quarter
+    of the cost of an operation on the few values of one world; a 0-d array of the operation's dtype
+    it takes as it is, with the same result (and so does torch). Floats are in the state's float dtype,
+    ``max_cycles`` and ``one_step`` int64 like the step counters, the outcome codes int8.
+
+    Attributes:
+        zero, one, minus_one, inf: ``0``, ``1``, ``-1`` and infinity.
+        keep: ``1 - damping``, the fraction of the velocity kept from one step to the next.
+        dt, contact_margin, contact_force, target_hit_reward, defender_target_penalty: the config's.
+        softplus_cutoff: :data:`SOFTPLUS_CUTOFF`.
+        max_cycles: the config's; one_step: ``1``.
+        running, attackers_win, defenders_win, timeout: the outcome codes (:data:`OUTCOMES`).
+    """
+
+    zero: Array
+    one: Array
+    minus_one: Array
+    inf: Array
+    keep: Array
+    dt: Array
+    contact_margin: Array
+    contact_force: Array
+    softplus_cutoff: Array
+    target_hit_reward: Array
+    defender_target_penalty: Array
+    max_cycles: Array
+    one_step: Array
+    running: Array
+    attackers_win: Array
+    defenders_win: Array
+    timeout: Array
+
+    @classmethod
+    def build(cls, c: ODGConfig, backend: Backend) -> Literals:
+        xp = backend.xp
+        floats = [0.0, 1.0, -1.0, np.inf, 1.0 - c.damping, c.dt, c.contact_margin, c.contact_force,
+                  SOFTPLUS_CUTOFF, c.target_hit_reward, c.defender_target_penalty]  # fmt: skip
+        return cls(
+            *(backend.asarray(float(v)) for v in floats),
+            *(backend.asarray(v, dtype=xp.int64) for v in (c.max_cycles, 1)),
+            *(backend.asarray(v, dtype=xp.int8) for v in (RUNNING, ATTACKERS_WIN, DEFENDERS_WIN, TIMEOUT)),
+        )
+
+
 @dataclass(frozen=True)
 class Params:
     """The config's derived constants, as arrays of one backend, built once by :meth:`build`.
 
-    Scalars (``dt``, ``damping``, the reward magnitudes, ``crash_mode``, ...) are read from
-    :attr:`config` itself, so every field of the game is stored in one place.
+    Every field of the game is stored once, in :attr:`config`; the arrays here are derived from it
+    (:attr:`lit` holds the scalars the kernels compute with, as 0-d arrays).
 
     Pairwise rules run over *partner tables* rather than all ``N x N`` pairs: row ``i`` of a table
     lists the bodies agent ``i`` can interact with in one way (padded, with a validity mask), so the
@@ -235,7 +282,7 @@ class Params:
             others in :func:`observation_order`.
         sentinel: ``(2, 1, 1)`` the observed relative position of a frozen agent, in the float dtype
             (the observations round it to float32 once, like every other value).
-        timeout_code: ``()`` int8 :data:`TIMEOUT` (the outcome kernel computes in int8 throughout).
+        lit: The numbers the kernels use, as 0-d arrays (:class:`Literals`).
     """
 
     config: ODGConfig
@@ -264,7 +311,7 @@ class Params:
     obs_order: Array
     obs_columns: Array
     sentinel: Array
-    timeout_code: Array
+    lit: Literals
 
     @classmethod
     def build(cls, config: ODGConfig, backend: Backend) -> Params:
@@ -341,13 +388,18 @@ class Params:
             touch_opponent=b.asarray(table(touch_opp), dtype=xp.bool),
             touch_crash=b.asarray(table(touch_crash), dtype=xp.bool),
             touch_consequences=b.asarray(
-                np.stack([table(touch_crash & c.freeze), table(touch_opp & is_att[:, None]),
-                          table(touch_opp & ~is_att[:, None])]),
+                np.stack(
+                    [
+                        table(touch_crash & c.freeze),
+                        table(touch_opp & is_att[:, None]),
+                        table(touch_opp & ~is_att[:, None]),
+                    ]
+                ),
                 dtype=xp.bool,
             ),
             touch_row=b.asarray(np.tile(np.arange(n), touch.shape[1]), dtype=xp.int64),
             obs_order=b.asarray(order.reshape(-1), dtype=xp.int64),
             obs_columns=b.asarray(columns.reshape(-1), dtype=xp.int64),
             sentinel=b.asarray(np.asarray(c.sentinel).reshape(2, 1, 1)),
-            timeout_code=b.asarray(TIMEOUT, dtype=xp.int8),
+            lit=Literals.build(c, b),
         )
