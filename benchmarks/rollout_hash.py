@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
         h = hashlib.sha256()
         rng = np.random.default_rng(7)
 
-        def add(x: object, h: hashlib._Hash = h) -> None:
+        def add(x: object, h: hashlib._Hash = h, sim: BatchedODG = sim) -> None:
             nonlocal arrays
             h.update(np.ascontiguousarray(sim.backend.to_numpy(x)).tobytes())
             arrays += 1
