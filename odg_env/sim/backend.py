@@ -145,9 +145,8 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.permute_dims = np.ndarray.transpose  # permute_dims(x, axes)
     ns.take = np.ndarray.take  # take(x, indices, axis=None)
     ns.nonzero = np.ndarray.nonzero
-    ns.astype = lambda x, dtype, copy=True: x.astype(dtype, copy=copy)
-    concatenate = getattr(np.concatenate, "_implementation", np.concatenate)
-    ns.concat = lambda arrays, axis=0: concatenate(arrays, axis=axis)
+    ns.astype = np.ndarray.astype  # astype(x, dtype, copy=True)
+    ns.concat = getattr(np.concatenate, "_implementation", np.concatenate)  # concat(arrays, axis=0)
     ns.sum = lambda x, axis=None, dtype=None: np.add.reduce(x, axis=axis, dtype=dtype)
     ns.clip = lambda x, min, max: np.minimum(np.maximum(x, min), max)
     return ns

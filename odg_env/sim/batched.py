@@ -37,7 +37,7 @@ from odg_env.sim import kernels
 from odg_env.sim.backend import Array, Backend, make_backend, tune_allocator, world_last
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
-from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
+from odg_env.sim.state import OUTCOMES, Events, Params, State, StepResult
 
 #: Partner entries per agent (the pairwise arrays' partner axis ``K`` times the worlds) a step computes
 #: at once on numpy: larger batches are stepped in chunks of worlds, so that a step's arrays stay in a
@@ -667,8 +667,8 @@ class BatchedODG(WorldsRoster):
         keep = self.num_worlds > 1 and self._obs_out is None
         obs = self.backend.xp.asarray(result.obs, copy=True) if keep else None
         self._last_obs = None if obs is None else (state, obs)
-        ended = self.backend.to_numpy(result.outcome) != RUNNING
-        np.logical_or(self._needs_reset, ended, out=self._needs_reset)  # (the simulator's own array)
+        # Ended: an outcome code other than RUNNING (0); into the simulator's own array.
+        np.logical_or(self._needs_reset, self.backend.to_numpy(result.outcome), out=self._needs_reset)
         return result
 
     def _step_masked(self, a: Array, m: NDArray[np.bool_]) -> tuple[State, StepResult]:

@@ -36,7 +36,6 @@ from odg_env.sim.backend import Array, world_last
 from odg_env.sim.observations import observation_rows
 from odg_env.sim.state import (
     RUNNING,
-    TIMEOUT,
     Events,
     Params,
     State,
@@ -295,7 +294,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
 
     won = target_hit | defeated  # the codes ATTACKERS_WIN and DEFENDERS_WIN
     terminated = alive & (ev.crashed | won)
-    truncated = alive1 & (code == TIMEOUT)  # a timeout is no win: the live agents that did not crash
+    truncated = alive1 & (code == p.lit.timeout)  # a timeout is no win: the live agents that did not crash
     new = State(
         pos=wl(pos1),
         vel=wl(vel1),
