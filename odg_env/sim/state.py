@@ -354,7 +354,7 @@ class Params:
         touch_crash = touch_valid & np.take_along_axis(crash, touch, 1)
 
         def table(t: np.ndarray) -> np.ndarray:  # (N, K) -> (K, N, 1), partner axis first
-            return t.T[:, :, None]
+            return np.ascontiguousarray(t.T[:, :, None])  # (C order, like the kernels' (K, N, B) arrays)
 
         order = observation_order(nd, na)
         own = np.arange(n)[:, None]
