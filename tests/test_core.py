@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from odg_env import BatchedODG, ODGConfig
 from odg_env.sim import StepResult
-from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING, TIMEOUT
+from odg_env.sim.state import ATTACKERS_WIN, DEFENDERS_WIN, RUNNING, SOFTPLUS_CUTOFF, TIMEOUT
 
 
 def placed(config, positions, target=(0.0, 0.0), velocities=None):
@@ -608,24 +608,31 @@ def test_contact_forces_of_the_near_pairs_alone_equal_those_of_every_pair(config
     bodies = np.concatenate([pos, target[:, None, :]], axis=1)
     delta = pos[:, None] - kernels.partners(xp, bodies, p.push, k)
     on = p.push_valid & alive & kernels.partners(xp, alive, p.push_alive, k)
-    sparse = kernels.partner_forces(p, delta, on)
+    sparse = kernels.partner_forces(p, delta, alive)
     per_pair = kernels.contact_force(p, delta, kernels.norm(xp, delta), p.push_dist, on)
     pushing = np.abs(per_pair).sum(axis=0) > 0
     assert 50 < pushing.sum() < on.sum() / 2  # many pairs push, and most in play are out of reach
     gpu_like = copy.copy(p.backend)
     object.__setattr__(gpu_like, "on_gpu", True)  # the GPU's form of the kernel, run on numpy
     dense_p = dataclasses.replace(p, backend=gpu_like)
-    dense = kernels.partner_forces(dense_p, delta, on)
+    dense = kernels.partner_forces(dense_p, delta, alive)
     assert not np.array_equal(dense, 0.0) and dense.shape == (2, n, 400)
-    far = kernels.partner_forces(dense_p, delta, on & ~pushing)  # no pair pushes: exactly no force
-    np.testing.assert_array_equal(far, 0.0)
-    # Pairs within reach but pushing with an exactly-zero force sum to exact zeros on the CPU too; with no
-    # pair in reach at all the CPU kernel says so with None (the caller then adds nothing).
-    near_but_zero = kernels.partner_forces(p, delta, on & ~pushing)
+    np.testing.assert_array_equal(sparse, dense)
+    # Nobody in play: no force at all (the CPU kernel says so with None: the caller then adds nothing).
+    nobody = np.zeros_like(alive)
+    np.testing.assert_array_equal(kernels.partner_forces(dense_p, delta, nobody), 0.0)
+    assert kernels.partner_forces(p, delta, nobody) is None
+    # Every pair just beyond the softplus cutoff: within reach (Params.push_reach_sq keeps 0.1% to spare)
+    # and in play, but pushing with an exactly-zero force, which sums to exact zeros on the CPU too.
+    beyond = p.push_dist - SOFTPLUS_CUTOFF * config.contact_margin * 1.0002  # (K, N, 1) distances
+    unit = delta / np.maximum(kernels.norm(xp, delta), 1e-12)
+    grazing = unit * beyond
+    assert (kernels.norm(xp, grazing) ** 2 < p.push_reach_sq)[p.push_valid[..., 0]].all()
+    everyone = np.ones_like(alive)
+    near_but_zero = kernels.partner_forces(p, grazing, everyone)
     assert near_but_zero is not None
     np.testing.assert_array_equal(near_but_zero, 0.0)
-    assert kernels.partner_forces(p, delta, np.zeros_like(on)) is None
-    np.testing.assert_array_equal(sparse, dense)
+    np.testing.assert_array_equal(kernels.partner_forces(dense_p, grazing, everyone), 0.0)
 
 
 def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> None:

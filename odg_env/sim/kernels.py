@@ -114,36 +114,40 @@ def forces(p: Params, pos: Array, target: Array, alive: Array, actions: Array) -
     k = p.push_valid.shape[0]
     bodies = xp.concat([pos, target[:, None, :]], axis=1)  # (2, N + 1, B)
     delta = pos[:, None] - partners(xp, bodies, p.push, k)  # (2, K, N, B)
-    # Both agents in play (the target always is: Params.push_alive names the agent itself in its place).
-    on = alive & partners(xp, alive, p.push_alive, k)
     force = xp.clip(actions, p.lit.minus_one, p.lit.one) * p.max_force
-    push = partner_forces(p, delta, on)
+    push = partner_forces(p, delta, alive)
     return force if push is None else force + push
 
 
-def partner_forces(p: Params, delta: Array, on: Array) -> Array | None:
+def partner_forces(p: Params, delta: Array, alive: Array) -> Array | None:
     """``(2, N, B)`` each agent's sum of :func:`contact_force` over its partners of ``Params.push``, or
     ``None`` where no pair is close enough to push (every force is then exactly 0).
 
     Args:
-        delta: ``(2, K, N, B)`` offsets from each partner; on: ``(K, N, B)`` pairs of agents in play
-            (``Params.push_valid`` says which entries are real partners).
+        delta: ``(2, K, N, B)`` offsets from each partner; alive: ``(N, B)`` agents in play (a pair
+            pushes when both are; ``Params.push_valid`` says which entries are real partners).
 
-    On the CPU the force is evaluated only for the pairs closer than ``Params.push_reach_sq`` (most
-    pairs of agents are far apart, and their force is exactly 0), with the same values and the same
-    sums; on a GPU every pair is evaluated, which needs no round trip to the host.
+    On the CPU the force is evaluated only for the pairs in play closer than ``Params.push_reach_sq``
+    (most pairs of agents are far apart, and their force is exactly 0), with the same values and the
+    same sums, and which pairs are in play is looked up for the close ones alone; on a GPU every pair
+    is evaluated, which needs no round trip to the host.
     """
     xp = p.backend.xp
+    k = p.push_valid.shape[0]
+    # Both agents in play (the target always is: Params.push_alive names the agent itself in its place).
     if p.backend.on_gpu:
-        return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on & p.push_valid), axis=1)
+        on = alive & partners(xp, alive, p.push_alive, k) & p.push_valid
+        return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on), axis=1)
     square = delta * delta
     # (push_reach_sq is -inf for the padding entries of the table: they are never near.)
-    near = xp.reshape(on & (square[0] + square[1] < p.push_reach_sq), (-1,))
+    near = xp.reshape(square[0] + square[1] < p.push_reach_sq, (-1,))
     (j,) = xp.nonzero(near)  # flat (K, N, B) indices, in order
+    if j.shape[0]:  # of those, the pairs in play (most steps of few worlds have no pair near)
+        j = j[xp.take(xp.reshape(alive & partners(xp, alive, p.push_alive, k), (-1,)), j)]
     if not j.shape[0]:
         return None
     d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
-    dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // on.shape[-1])
+    dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // alive.shape[-1])
     push = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
     push[:, j] = contact_force(p, d, norm(xp, d), dist_min, True)
     return ordered_sum(xp.reshape(push, delta.shape), axis=1)
