@@ -342,15 +342,17 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         out = self.sim._step_checked(batch)
         ev = out.events
         obs = out.obs[0]
-        rew = out.rewards[0].tolist()
-        term = out.terminated[0].tolist()
-        trunc = out.truncated[0].tolist()
-        crashed = ev.crashed[0].tolist()
-        hit = ev.hit_target[0].tolist()
-        collisions = ev.collisions[0].tolist()
+        # (The one world's values as Python lists and numbers: tolist()[0] and item() of the (1, ...)
+        # arrays, which is cheaper than taking a view of the world first.)
+        rew = out.rewards.tolist()[0]
+        term = out.terminated.tolist()[0]
+        trunc = out.truncated.tolist()[0]
+        crashed = ev.crashed.tolist()[0]
+        hit = ev.hit_target.tolist()[0]
+        collisions = ev.collisions.tolist()[0]
         self._last_agents, self._events = live, ev  # (collided_with builds the contacts when asked)
-        code = int(out.outcome[0])
-        step = int(self.sim.steps[0])
+        code = out.outcome.item()
+        step = self.sim.steps.item()
         if len(live) == len(index):  # everyone alive: the rows are the agents
             rows = list(obs)  # one row view per agent
         else:

@@ -142,7 +142,7 @@ def spawn(
         np.logical_and.reduce(np.sqrt(gap[0] + gap[1]) >= clearance[k, : k + 1], axis=0, out=ok[:CANDIDATES])
         pick = ok.argmax(axis=0)  # the first candidate that fits, CANDIDATES if none does
         placed[:, k + 1] = c[:, pick, columns]
-        if pick.max() < CANDIDATES:
+        if np.maximum.reduce(pick) < CANDIDATES:  # (pick.max() costs a Python wrapper)
             continue
         for world in np.flatnonzero(pick == CANDIDATES).tolist():  # (rare: every candidate overlaps)
             placed[:, k + 1, world] = _place_one(
