@@ -463,6 +463,13 @@ def test_set_state_refuses_bad_states():
         sim.set_state({**good, "vel": np.full((2, 6, 2), np.nan)})
     with pytest.raises(ValueError, match="generator"):
         sim.set_state({**good, "rngs": [{"bit_generator": "Nope"}] * 2})
+    # A frozen agent stands still (the documented state): one that moves is no state of the game.
+    alive, vel = np.array(good["alive"]), np.array(good["vel"])
+    alive[1, 4] = False
+    sim.set_state({**good, "alive": alive})  # frozen where it stands: accepted
+    vel[1, 4] = (0.0, 0.3)
+    with pytest.raises(ValueError, match="frozen agents"):
+        sim.set_state({**good, "alive": alive, "vel": vel})
 
 
 @pytest.mark.parametrize(

@@ -383,7 +383,8 @@ class BatchedODG(WorldsRoster):
 
         Raises:
             ValueError: a missing key, an array of the wrong shape or type, non-finite values, alive
-                flags or outcome codes that cannot be, or a generator state that is not PCG64's.
+                flags or outcome codes that cannot be, a frozen agent with a velocity, or a generator
+                state that is not PCG64's.
         """
         if not isinstance(state, dict):
             raise TypeError(f"simulator state must be a dict, got {type(state).__name__}")
@@ -411,6 +412,8 @@ class BatchedODG(WorldsRoster):
             if kind == "f" and not np.isfinite(a).all():
                 raise ValueError(f"simulator state {key!r} is not finite")
             arrays[key] = a
+        if np.any(arrays["vel"][~arrays["alive"]]):
+            raise ValueError("simulator state gives frozen agents (alive False) a velocity; theirs is 0")
         if (arrays["steps"] < 0).any():
             raise ValueError("simulator state 'steps' has negative step counts")
         if not np.isin(arrays["outcome"], np.arange(len(OUTCOMES))).all():

@@ -160,13 +160,14 @@ def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> 
         pos, vel, force: ``(2, N, B)``; alive: ``(N, B)``.
 
     Returns:
-        The new ``(2, N, B)`` positions and velocities.
+        The new ``(2, N, B)`` positions, and the new velocities of the live agents (the frozen agents'
+        entries are meaningless: :func:`step` gives every frozen agent zero velocity).
     """
     xp, k = p.backend.xp, p.lit
     new_vel = vel * k.keep + force * p.inv_mass_dt  # (keep: 1 - damping)
     # |v| clipped to max_speed: v * max_speed / |v| above the limit, v * 1.0 (exactly v) within it.
     new_vel = new_vel * (p.max_speed / xp.maximum(norm(xp, new_vel), p.max_speed))
-    return xp.where(alive, pos + new_vel * k.dt, pos), xp.where(alive, new_vel, vel)
+    return xp.where(alive, pos + new_vel * k.dt, pos), new_vel
 
 
 class Touch:
@@ -291,7 +292,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
     target_hit = xp.any(ev.hit_target, axis=0)
     rew = rewards(p, touch, target_dist, alive, ev, target_hit)
     alive1 = alive ^ ev.crashed  # (only agents alive at the start crash)
-    vel1 = xp.where(ev.crashed, p.lit.zero, vel1)
+    vel1 = xp.where(alive1, vel1, p.lit.zero)  # frozen agents, those that crash now too, stand still
     steps1 = s.steps + p.lit.one_step
     defeated = ~xp.any(alive1[p.config.n_defenders :], axis=0)
     code = outcome(p, target_hit, defeated, steps1)
