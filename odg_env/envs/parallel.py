@@ -354,21 +354,23 @@ class ODGParallelEnv(OneWorldShell, ParallelEnv[AgentID, NDArray[np.float32], ND
         code = out.outcome.item()
         step = self.sim.steps.item()
         if len(live) == len(index):  # everyone alive: the rows are the agents
-            rows = list(obs)  # one row view per agent
+            rows = obs  # (zip below stops at the last agent: it asks for no row past it)
         else:
             pick = [index[a] for a in live]
             rows = [obs[i] for i in pick]
             rew, term, trunc, crashed, hit, collisions = (
                 [x[i] for i in pick] for x in (rew, term, trunc, crashed, hit, collisions)
             )
-        observations = dict(zip(live, rows, strict=False))
-        rewards = dict(zip(live, rew, strict=False))
-        terminations = dict(zip(live, term, strict=False))
+        # (zip without strict=: every sequence has an entry per live agent, and the keyword would cost
+        # more than the dict built.)
+        observations = dict(zip(live, rows))  # noqa: B905
+        rewards = dict(zip(live, rew))  # noqa: B905
+        terminations = dict(zip(live, term))  # noqa: B905
         # A timeout truncates every agent present (and one that crashed on it is terminated too).
-        truncations = dict.fromkeys(live, True) if code == TIMEOUT else dict(zip(live, trunc, strict=False))
+        truncations = dict.fromkeys(live, True) if code == TIMEOUT else dict(zip(live, trunc))  # noqa: B905
         infos = {
             a: {"step": step, "crashed": c, "hit_target": h, "collisions": k, "outcome": code}
-            for a, c, h, k in zip(live, crashed, hit, collisions, strict=False)
+            for a, c, h, k in zip(live, crashed, hit, collisions)  # noqa: B905
         }
         if True in term or True in trunc:
             self.agents = [a for a, t, u in zip(live, term, trunc, strict=False) if not (t or u)]
