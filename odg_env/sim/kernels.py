@@ -57,12 +57,13 @@ def ordered_sum(x: Array, axis: int) -> Array:
     from the same world alone; a fixed order keeps every world's result independent of the batch size
     and the backend.
     """
-    lead = (slice(None),) * axis
-    if x.shape[axis] == 1:
-        return x[(*lead, 0)]
-    total = x[(*lead, 0)] + x[(*lead, 1)]
-    for k in range(2, x.shape[axis]):
-        total += x[(*lead, k)]  # in place: one temporary for the whole sum
+    if axis:  # the terms along a later axis are x[:, ..., k]
+        x = [x[(*(slice(None),) * axis, k)] for k in range(x.shape[axis])]
+    if len(x) == 1:
+        return x[0]
+    total = x[0] + x[1]
+    for k in range(2, len(x)):
+        total += x[k]  # in place: one temporary for the whole sum
     return total
 
 
