@@ -57,7 +57,9 @@ class State:
     steps: Array
     outcome: Array
 
-    def __init__(self, pos: Array, vel: Array, alive: Array, target: Array, steps: Array, outcome: Array) -> None:
+    def __init__(
+        self, pos: Array, vel: Array, alive: Array, target: Array, steps: Array, outcome: Array
+    ) -> None:
         # (The generated __init__ of a frozen dataclass sets each field through object.__setattr__, a
         # large part of a one-world step's bookkeeping; the fields go into the instance dict at once.)
         self.__dict__.update(pos=pos, vel=vel, alive=alive, target=target, steps=steps, outcome=outcome)
