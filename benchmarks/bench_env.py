@@ -69,6 +69,8 @@ SCALING_BATCH = 1024
 MEMORY_AGENTS = ((3, 3), (10, 10))
 MEMORY_BATCH = 65536
 JAXMARL_SIZES = (4096,)
+#: Alternating pairs of fresh processes (numpy core, JaxMARL) at the JaxMARL batch, 3 repeats each.
+JAXMARL_PAIRS = 5
 ACTION_POOL = 64
 POOL_BYTES = 64 << 20
 MPE2_VERSIONS = ("simple_tag_v3", "simple_tag_v4")
@@ -630,7 +632,42 @@ def bench_jaxmarl(
         rows.append(row)
     if python is not None:
         rows += failed
-    return rows, {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
+    info: dict[str, Any] = {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
+    if python is not None and rows and not failed:
+        info["jaxmarl_pairs"] = jaxmarl_pairs(python, sizes[-1], JAXMARL_PAIRS, min(repeats, 3), min_time)
+    return rows, info
+
+
+def jaxmarl_pairs(python: str, b: int, pairs: int, repeats: int, min_time: float) -> list[dict[str, Any]]:
+    """numpy's ``BatchedODG`` and JaxMARL (XLA on every core) at ``b`` worlds in ``pairs`` pairs of fresh
+    processes, in alternating order (numpy first, then JaxMARL first, ...), each pair's ratio of medians.
+
+    The two contenders run in different environments, so their rows in the table are minutes apart; on
+    a machine whose speed drifts by 1.5x within an hour the ratio of those rows is partly the drift's.
+    The median of these ratios, each of two runs seconds apart, is the goal's value.
+    """
+    args = ["--sizes", str(b), "--repeats", str(repeats), "--min-time", str(min_time), "--json"]
+
+    def numpy_rate() -> float:
+        row = fresh(core_row, "JaxMARL pairs", ODGConfig(), b, repeats, min_time)
+        return float(row.env_steps_per_s)
+
+    def jax_rate() -> float:
+        proc = subprocess.run(
+            [python, str(HERE / "bench_jaxmarl.py"), *args], capture_output=True, text=True, check=True
+        )
+        return float(json.loads(proc.stdout.strip().splitlines()[-1])["rows"][0]["env_steps_per_s"])
+
+    out = []
+    for i in range(pairs):
+        if i % 2:
+            jax, ours = jax_rate(), numpy_rate()
+        else:
+            ours, jax = numpy_rate(), jax_rate()
+        out.append({"num_worlds": b, "numpy": ours, "jaxmarl": jax, "ratio": ours / jax})
+        print(f"  JaxMARL pair  numpy {ours:12,.0f} / JaxMARL {jax:12,.0f} env-steps/s = {ours / jax:.3g}",
+              flush=True)  # fmt: skip
+    return out
 
 
 def scaling_rows(repeats: int, min_time: float) -> list[Row]:
@@ -754,8 +791,9 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def goals(rows: list[Row]) -> list[dict[str, Any]]:
-    """The issue's speed goals, each with the measured value and whether it is met."""
+def goals(rows: list[Row], pairs: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """The issue's speed goals, each with the measured value and whether it is met (``pairs``: those of
+    :func:`jaxmarl_pairs`, whose median ratio is a goal line of its own)."""
 
     def rate(group: str, b: int, starts: str) -> float | None:
         for r in rows:
@@ -789,6 +827,9 @@ def goals(rows: list[Row]) -> list[dict[str, Any]]:
     )  # fmt: skip
     goal("numpy B=4096 / MPE2 single env >= 500", numpy_4096 / mpe if numpy_4096 and mpe else None, 500)
     goal("numpy B=4096 / JaxMARL B=4096 >= 2", numpy_4096 / jax_4096 if numpy_4096 and jax_4096 else None, 2)
+    ratios = [q["ratio"] for q in pairs or () if q["num_worlds"] == 4096]
+    goal(f"numpy B=4096 / JaxMARL B=4096, median of {len(ratios)} alternating pairs of processes >= 2",
+         statistics.median(ratios) if ratios else None, 2)  # fmt: skip
     goal("numpy B=4096 / JaxMARL B=4096 pinned to one core (both on one core) >= 2",
          numpy_4096 / jax_4096_1 if numpy_4096 and jax_4096_1 else None, 2)  # fmt: skip
     sharded_4096 = next(
@@ -910,7 +951,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     info = machine()
     load = {"start": load_start, "end": os.getloadavg()}
-    met = goals(rows)
+    met = goals(rows, extra.get("jaxmarl_pairs"))
     print()
     print(f"{started:%Y-%m-%d %H:%M} UTC, {info['cpu']} x{info['cpu_count']}, numpy {info['numpy']}, "
           f"torch {info['torch']}, odg_env at {info['odg_env_commit']} ({info['odg_env_path']})")  # fmt: skip
