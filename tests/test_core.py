@@ -468,7 +468,7 @@ def test_set_state_refuses_bad_states():
     alive[1, 4] = False
     sim.set_state({**good, "alive": alive})  # frozen where it stands: accepted
     vel[1, 4] = (0.0, 0.3)
-    with pytest.raises(ValueError, match="frozen agents"):
+    with pytest.raises(ValueError, match=r"frozen agents .*attacker_1 of world 1 has \[0\.0, 0\.3\]"):
         sim.set_state({**good, "alive": alive, "vel": vel})
 
 

@@ -412,8 +412,7 @@ class BatchedODG(WorldsRoster):
             if kind == "f" and not np.isfinite(a).all():
                 raise ValueError(f"simulator state {key!r} is not finite")
             arrays[key] = a
-        if np.any(arrays["vel"][~arrays["alive"]]):
-            raise ValueError("simulator state gives frozen agents (alive False) a velocity; theirs is 0")
+        check_frozen_still(self.config, arrays["vel"], arrays["alive"])
         if (arrays["steps"] < 0).any():
             raise ValueError("simulator state 'steps' has negative step counts")
         if not np.isin(arrays["outcome"], np.arange(len(OUTCOMES))).all():
@@ -715,6 +714,21 @@ class BatchedODG(WorldsRoster):
     def state(self) -> Array:
         """``(B, state_dim)`` float32 global states (see :func:`odg_env.sim.observations.global_state`)."""
         return global_state(self.params, self._state)
+
+
+def check_frozen_still(config: ODGConfig, vel: NDArray[Any], alive: NDArray[Any]) -> None:
+    """Refuse a state whose frozen agents move: ``(B, N, 2)`` velocities, ``(B, N)`` alive flags.
+
+    Raises:
+        ValueError: naming the first frozen agent with a nonzero velocity, its world and its velocity.
+    """
+    moving = np.any(vel != 0, axis=-1) & ~alive
+    if moving.any():
+        world, agent = (int(i) for i in np.argwhere(moving)[0])
+        raise ValueError(
+            f"simulator state gives frozen agents (alive False) a velocity, theirs is 0: agent "
+            f"{config.agent_names[agent]} of world {world} has {vel[world, agent].tolist()}"
+        )
 
 
 def _require_running(ended: NDArray[np.bool_]) -> None:

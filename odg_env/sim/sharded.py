@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.sim.backend import make_backend
-from odg_env.sim.batched import BatchedODG, WorldsRoster, _require_running, _seeds
+from odg_env.sim.batched import BatchedODG, WorldsRoster, _require_running, _seeds, check_frozen_still
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.state import OUTCOMES, RUNNING, Events, Params, State, StepResult
 
@@ -516,6 +516,9 @@ class ShardedODG(WorldsRoster):
         for key, a in arrays.items():
             if a.ndim == 0 or a.shape[0] != b:
                 raise ValueError(f"simulator state {key!r} has shape {a.shape}, expected {b} worlds first")
+        vel, alive = arrays["vel"], arrays["alive"]
+        if vel.shape == (b, self.n_agents, 2) and alive.shape == (b, self.n_agents) and alive.dtype == bool:
+            check_frozen_still(self.config, vel, alive)  # here, to name the world by its index in the batch
         rngs = state["rngs"]
         if not isinstance(rngs, list | tuple) or len(rngs) != b:
             count = len(rngs) if isinstance(rngs, list | tuple) else type(rngs).__name__
