@@ -69,8 +69,9 @@ SCALING_BATCH = 1024
 MEMORY_AGENTS = ((3, 3), (10, 10))
 MEMORY_BATCH = 65536
 JAXMARL_SIZES = (4096,)
-#: Alternating pairs of fresh processes (numpy core, JaxMARL) at the JaxMARL batch, 3 repeats each.
+#: Alternating pairs of fresh processes (numpy core, JaxMARL) at B = JAXMARL_PAIRS_B, 3 repeats each.
 JAXMARL_PAIRS = 5
+JAXMARL_PAIRS_B = 4096
 ACTION_POOL = 64
 POOL_BYTES = 64 << 20
 MPE2_VERSIONS = ("simple_tag_v3", "simple_tag_v4")
@@ -633,8 +634,10 @@ def bench_jaxmarl(
     if python is not None:
         rows += failed
     info: dict[str, Any] = {"jaxmarl": payload.get("versions", {}), "jaxmarl_python": python}
-    if python is not None and rows and not failed:
-        info["jaxmarl_pairs"] = jaxmarl_pairs(python, sizes[-1], JAXMARL_PAIRS, min(repeats, 3), min_time)
+    if python is not None and rows and not failed and JAXMARL_PAIRS_B in sizes:
+        info["jaxmarl_pairs"] = jaxmarl_pairs(
+            python, JAXMARL_PAIRS_B, JAXMARL_PAIRS, min(repeats, 3), min_time
+        )
     return rows, info
 
 
@@ -643,27 +646,39 @@ def jaxmarl_pairs(python: str, b: int, pairs: int, repeats: int, min_time: float
     processes, in alternating order (numpy first, then JaxMARL first, ...), each pair's ratio of medians.
 
     The two contenders run in different environments, so their rows in the table are minutes apart; on
-    a machine whose speed drifts by 1.5x within an hour the ratio of those rows is partly the drift's.
-    The median of these ratios, each of two runs seconds apart, is the goal's value.
+    a machine whose speed drifts by 1.5x within minutes the ratio of those rows is partly the drift's.
+    The median of these ratios, each of two runs seconds apart, is the goal's value. A pair that fails
+    is recorded as ``{"num_worlds": b, "error": ...}`` and ends the pairs (the run's other rows stay).
     """
     args = ["--sizes", str(b), "--repeats", str(repeats), "--min-time", str(min_time), "--json"]
 
     def numpy_rate() -> float:
         row = fresh(core_row, "JaxMARL pairs", ODGConfig(), b, repeats, min_time)
+        if not row.env_steps_per_s:
+            raise RuntimeError(f"numpy's row gave no rate: {row.note}")
         return float(row.env_steps_per_s)
 
     def jax_rate() -> float:
         proc = subprocess.run(
-            [python, str(HERE / "bench_jaxmarl.py"), *args], capture_output=True, text=True, check=True
+            [python, str(HERE / "bench_jaxmarl.py"), *args], capture_output=True, text=True, check=False
         )
-        return float(json.loads(proc.stdout.strip().splitlines()[-1])["rows"][0]["env_steps_per_s"])
+        lines = proc.stdout.strip().splitlines()
+        if proc.returncode != 0 or not lines:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(f"bench_jaxmarl.py exited with {proc.returncode}: {tail[0]}")
+        return float(json.loads(lines[-1])["rows"][0]["env_steps_per_s"])
 
-    out = []
+    out: list[dict[str, Any]] = []
     for i in range(pairs):
-        if i % 2:
-            jax, ours = jax_rate(), numpy_rate()
-        else:
-            ours, jax = numpy_rate(), jax_rate()
+        try:
+            if i % 2:
+                jax, ours = jax_rate(), numpy_rate()
+            else:
+                ours, jax = numpy_rate(), jax_rate()
+        except Exception as err:  # (a failed pair ends the pairs, not the run)
+            out.append({"num_worlds": b, "error": f"{type(err).__name__}: {err}"})
+            print(f"  JaxMARL pair  failed: {out[-1]['error']}", flush=True)
+            break
         out.append({"num_worlds": b, "numpy": ours, "jaxmarl": jax, "ratio": ours / jax})
         print(f"  JaxMARL pair  numpy {ours:12,.0f} / JaxMARL {jax:12,.0f} env-steps/s = {ours / jax:.3g}",
               flush=True)  # fmt: skip
@@ -745,6 +760,16 @@ def kernels_commit() -> str | None:
     return f"{head}+dirty" if dirty else head
 
 
+def _numpy_cpu_dispatch() -> str:
+    """The instruction sets numpy dispatches its kernels to on this CPU, e.g. ``X86_V3 X86_V4``."""
+    try:
+        from numpy._core import _multiarray_umath as umath
+
+        return " ".join(t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t))
+    except (ImportError, AttributeError):  # (another numpy layout)
+        return "unknown"
+
+
 def machine() -> dict[str, Any]:
     cpu = platform.processor()
     try:
@@ -759,6 +784,7 @@ def machine() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "numpy_cpu_dispatch": _numpy_cpu_dispatch(),
         "torch": _version("torch"),
         "odg_env": _version("odg-env"),
         "odg_env_path": str(Path(odg_env.__file__).resolve().parent),
@@ -809,9 +835,13 @@ def goals(rows: list[Row], pairs: list[dict[str, Any]] | None = None) -> list[di
 
     out: list[dict[str, Any]] = []
 
-    def goal(name: str, value: float | None, target: float, higher: bool = True) -> None:
+    def goal(
+        name: str, value: float | None, target: float, higher: bool = True, count: int | None = None
+    ) -> None:
         met = None if value is None else (value >= target if higher else value <= target)
         out.append({"goal": name, "value": value, "target": target, "met": met})
+        if count is not None:  # the number of measurements behind a median
+            out[-1]["count"] = count
 
     numpy_4096 = rate("batched core", 4096, "odg_env BatchedODG 3v3, numpy")
     mpe = next(
@@ -827,9 +857,9 @@ def goals(rows: list[Row], pairs: list[dict[str, Any]] | None = None) -> list[di
     )  # fmt: skip
     goal("numpy B=4096 / MPE2 single env >= 500", numpy_4096 / mpe if numpy_4096 and mpe else None, 500)
     goal("numpy B=4096 / JaxMARL B=4096 >= 2", numpy_4096 / jax_4096 if numpy_4096 and jax_4096 else None, 2)
-    ratios = [q["ratio"] for q in pairs or () if q["num_worlds"] == 4096]
-    goal(f"numpy B=4096 / JaxMARL B=4096, median of {len(ratios)} alternating pairs of processes >= 2",
-         statistics.median(ratios) if ratios else None, 2)  # fmt: skip
+    ratios = [q["ratio"] for q in pairs or () if q["num_worlds"] == 4096 and "ratio" in q]
+    goal("numpy B=4096 / JaxMARL B=4096, median of the alternating pairs of processes >= 2",
+         statistics.median(ratios) if ratios else None, 2, count=len(ratios))  # fmt: skip
     goal("numpy B=4096 / JaxMARL B=4096 pinned to one core (both on one core) >= 2",
          numpy_4096 / jax_4096_1 if numpy_4096 and jax_4096_1 else None, 2)  # fmt: skip
     sharded_4096 = next(

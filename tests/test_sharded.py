@@ -178,6 +178,9 @@ def test_errors_name_the_global_world(sharded: ShardedODG) -> None:
     with pytest.raises(ValueError, match=r"frozen agents .*attacker_0 of world 8 has \[0\.25, 0\.0\]"):
         sharded.set_state(bad)
     assert np.array_equal(sharded.alive, before["alive"])
+    bad["vel"][8, 3] = (np.nan, 0.0)  # not finite first, as a BatchedODG says
+    with pytest.raises(ValueError, match=r"'vel' is not finite \(in shard 1, worlds 5..9\)"):
+        sharded.set_state(bad)
     bad = sharded.get_state()
     bad["alive"] = bad["alive"].astype(np.float64)  # a wrong dtype in both shards
     with pytest.raises(ValueError, match="'alive' has dtype float64"):

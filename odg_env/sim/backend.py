@@ -140,7 +140,8 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.any = lambda x, axis=None: np.logical_or.reduce(x, axis=axis)
     ns.all = lambda x, axis=None: np.logical_and.reduce(x, axis=axis)
     ns.min = lambda x, axis=None: np.minimum.reduce(x, axis=axis)
-    # The methods themselves where their signature is the standard function's (no Python frame a call).
+    # The methods themselves where their signature is the standard function's (no Python frame a call),
+    # for ndarray arguments given positionally, as the kernels give them.
     ns.reshape = np.ndarray.reshape  # reshape(x, shape)
     ns.permute_dims = np.ndarray.transpose  # permute_dims(x, axes)
     ns.take = np.ndarray.take  # take(x, indices, axis=None)

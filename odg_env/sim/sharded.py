@@ -517,8 +517,17 @@ class ShardedODG(WorldsRoster):
             if a.ndim == 0 or a.shape[0] != b:
                 raise ValueError(f"simulator state {key!r} has shape {a.shape}, expected {b} worlds first")
         vel, alive = arrays["vel"], arrays["alive"]
-        if vel.shape == (b, self.n_agents, 2) and alive.shape == (b, self.n_agents) and alive.dtype == bool:
-            check_frozen_still(self.config, vel, alive)  # here, to name the world by its index in the batch
+        # Here, to name the world by its index in the batch, where the shards' own checks (shapes, dtypes,
+        # finite values) will pass; any other bad input is left to them and their messages.
+        n = self.n_agents
+        if (
+            vel.shape == (b, n, 2)
+            and vel.dtype.kind in "fiu"
+            and alive.shape == (b, n)
+            and alive.dtype == bool
+            and np.isfinite(vel).all()
+        ):
+            check_frozen_still(self.config, vel, alive)
         rngs = state["rngs"]
         if not isinstance(rngs, list | tuple) or len(rngs) != b:
             count = len(rngs) if isinstance(rngs, list | tuple) else type(rngs).__name__

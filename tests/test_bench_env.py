@@ -1,0 +1,49 @@
+"""``benchmarks/bench_env.py``: the JaxMARL pairs and the goal line read from them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture
+def bench_env(monkeypatch: pytest.MonkeyPatch) -> Any:
+    monkeypatch.syspath_prepend(str(BENCH))
+    import bench_env
+
+    return bench_env
+
+
+def _goal(goals: list[dict[str, Any]], starts: str) -> dict[str, Any]:
+    (found,) = [g for g in goals if g["goal"].startswith(starts)]
+    return found
+
+
+def test_the_pairs_goal_is_the_median_of_the_measured_pairs(bench_env: Any) -> None:
+    pairs = [
+        {"num_worlds": 4096, "numpy": 3.0, "jaxmarl": 1.0, "ratio": 3.0},
+        {"num_worlds": 4096, "numpy": 1.0, "jaxmarl": 1.0, "ratio": 1.0},
+        {"num_worlds": 4096, "numpy": 2.5, "jaxmarl": 1.0, "ratio": 2.5},
+        {"num_worlds": 4096, "error": "RuntimeError: bench_jaxmarl.py exited with 1: boom"},
+    ]
+    name = "numpy B=4096 / JaxMARL B=4096, median of the alternating pairs"
+    line = _goal(bench_env.goals([], pairs), name)
+    assert (line["value"], line["count"], line["met"]) == (2.5, 3, True)
+    line = _goal(bench_env.goals([], pairs[1:2]), name)
+    assert (line["value"], line["met"]) == (1.0, False)
+    line = _goal(bench_env.goals([], None), name)
+    assert (line["value"], line["count"], line["met"]) == (None, 0, None)
+
+
+def test_a_failing_jaxmarl_ends_the_pairs_with_its_error(bench_env: Any, tmp_path: Path) -> None:
+    # An interpreter that fails at once, with a message on stderr, stands for a broken JaxMARL
+    # environment; the first pair runs numpy first (a real, short core row), then JaxMARL fails.
+    broken = tmp_path / "python"
+    broken.write_text("#!/bin/sh\necho 'jax is broken' >&2\nexit 3\n")
+    broken.chmod(0o755)
+    out = bench_env.jaxmarl_pairs(str(broken), 32, 3, 1, 0.05)
+    assert out == [{"num_worlds": 32, "error": "RuntimeError: bench_jaxmarl.py exited with 3: jax is broken"}]
