@@ -679,6 +679,42 @@ def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> No
             BatchedODG(ODGConfig(), 4, chunk_worlds=bad)  # type: ignore[arg-type]
 
 
+def test_chunk_tuner_candidates_and_choice() -> None:
+    from odg_env.sim.batched import TUNE_ROUNDS, ChunkTuner
+
+    # The default size, and the sizes of a half and a quarter as many (equal) chunks.
+    assert ChunkTuner.for_batch(4096, 1366).candidates == [1366, 2048, 4096]
+    assert ChunkTuner.for_batch(65536, 1366).candidates == [1366, 2731, 5462]
+    assert ChunkTuner.for_batch(3000, 1666).candidates == [1500, 3000]
+    assert ChunkTuner.for_batch(1000, 1000) is None  # one call already: nothing to choose
+    # The steps cycle through the candidates; the first round is a warm-up whose times do not count
+    # (counted, its 99 would make 2048 lose and its 0.1 make 4096 win), then the least median wins.
+    tuner = ChunkTuner([1366, 2048, 4096])
+    times = {1366: [1.0, 3.0, 3.0, 3.0], 2048: [99.0, 2.0, 2.5, 9.0], 4096: [0.1, 2.8, 2.8, 2.8]}
+    chosen = []
+    for r in range(TUNE_ROUNDS):
+        for size in (1366, 2048, 4096):
+            assert tuner.next() == size
+            chosen.append(tuner.record(times[size][r]))
+    assert chosen[:-1] == [None] * (len(chosen) - 1) and chosen[-1] == 2048
+
+
+def test_an_automatic_chunk_size_is_chosen_at_the_first_steps_and_changes_no_bit() -> None:
+    from odg_env.sim.batched import TUNE_ROUNDS
+
+    config = ODGConfig()
+    auto = BatchedODG(config, 2000)  # 3v3: at most 1,666 worlds a chunk, so 2 of 1,000, or one call
+    assert auto.chunk_worlds == 1000 and auto._tuner is not None
+    assert auto._tuner.candidates == [1000, 2000]
+    trace = _play(auto, 2 * TUNE_ROUNDS + 4, seed=6)
+    assert auto._tuner is None and auto.chunk_worlds in (1000, 2000)
+    fixed = _play(BatchedODG(config, 2000, chunk_worlds=2000), 2 * TUNE_ROUNDS + 4, seed=6)
+    for t, (a, b) in enumerate(zip(fixed, trace, strict=True)):
+        for x, y in zip(a, b, strict=True):
+            assert x.dtype == y.dtype and np.array_equal(x, y), t
+    assert BatchedODG(config, 2000, chunk_worlds=1000)._tuner is None  # a size given: no trial
+
+
 def test_torch_in_chunks_of_worlds_equals_numpy_in_one() -> None:
     pytest.importorskip("torch")
     config = ODGConfig(n_defenders=4, n_attackers=3)

@@ -26,6 +26,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import statistics
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,6 +71,57 @@ MIN_CHUNK = 32
 ALIASED_ENTRIES = 512
 
 
+#: Rounds of the trial of chunk sizes (:class:`ChunkTuner`): the first warms up, the others are timed.
+TUNE_ROUNDS = 4
+
+
+class ChunkTuner:
+    """Chooses the chunk size of a :class:`BatchedODG` with an automatic ``chunk_worlds`` on the machine
+    it runs on, from the wall time of its first steps.
+
+    Which size is fastest depends on the CPU (its caches, its cost per array call) more than a constant
+    can say: for 3v3 at ``B = 4096`` three chunks of 1,366 worlds beat one call by 10-20% on an Intel Xeon
+    with a 2 MiB L2 (:data:`CHUNK_BUDGET`), while on an AMD EPYC (Zen 5, 1 MiB L2) one call was 1.25x
+    faster and two chunks of 2,048 1.09x (medians of alternating runs in fresh processes). The candidates
+    are :func:`auto_chunk_worlds`'s size and the sizes that make a half and a quarter as many chunks; the
+    steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first round's times are dropped, and the
+    candidate with the least median time of the others is kept. Each world is computed on its own, so
+    the results are bitwise the same whichever size is chosen, and during the trial.
+    """
+
+    def __init__(self, candidates: Sequence[int]) -> None:
+        self.candidates = list(candidates)
+        self._times: list[list[float]] = [[] for _ in self.candidates]
+        self._turn = 0
+
+    @classmethod
+    def for_batch(cls, num_worlds: int, chunk: int) -> ChunkTuner | None:
+        """The trial for ``num_worlds`` worlds stepped ``chunk`` at a time by default, or ``None`` when
+        the default is a single call (there is nothing to choose)."""
+        sizes: list[int] = []
+        for fewer in (1, 2, 4):
+            chunks = -(-num_worlds // (fewer * chunk))
+            size = -(-num_worlds // chunks)  # (equal chunks, as auto_chunk_worlds makes them)
+            if size not in sizes:
+                sizes.append(size)
+        return cls(sizes) if len(sizes) > 1 else None
+
+    def next(self) -> int:
+        """The chunk size of the next step."""
+        return self.candidates[self._turn % len(self.candidates)]
+
+    def record(self, seconds: float) -> int | None:
+        """Record the wall time of the step of :meth:`next`'s size; the chosen size once the trial ends."""
+        k = self._turn % len(self.candidates)
+        if self._turn >= len(self.candidates):  # (the first round warms up)
+            self._times[k].append(seconds)
+        self._turn += 1
+        if self._turn < TUNE_ROUNDS * len(self.candidates):
+            return None
+        medians = [statistics.median(t) for t in self._times]
+        return self.candidates[medians.index(min(medians))]
+
+
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     """The worlds per chunk a :class:`BatchedODG` steps at once by default (``num_worlds``: no chunks).
 
@@ -76,7 +129,9 @@ def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     ``K`` is the longest partner table of the game, and on numpy at most as many as keep the pairwise
     vectors within :data:`PAIR_BYTES`; at least ``MIN_CHUNK``; in chunks of equal size. On numpy a 3v3
     game is stepped at most 1,666 worlds at a time (4,096 worlds as 3 chunks of 1,366), a 10v10 game 500,
-    a 20v20 game 250 and a 50v50 game 52. On a GPU a step computes every world at once.
+    a 20v20 game 250 and a 50v50 game 52. On a GPU a step computes every world at once. Where this makes
+    chunks, a :class:`BatchedODG` also times two larger sizes at its first steps and keeps the fastest
+    (:class:`ChunkTuner`).
     """
     backend = params.backend
     if backend.on_gpu:
@@ -254,7 +309,9 @@ class BatchedODG(WorldsRoster):
         dtype: ``"float64"`` or ``"float32"`` (torch only); default float64 on the CPU, float32 on a GPU.
         chunk_worlds: Worlds a step computes at most at once (:attr:`chunk_worlds`); ``None`` (the
             default): :func:`auto_chunk_worlds` (on the CPU a large batch is stepped in chunks that fit a
-            core's cache; on a GPU all worlds at once). The results are the same for every value.
+            core's cache; on a GPU all worlds at once), and where that makes chunks, the fastest of it and
+            two larger sizes on this machine, timed over the first steps (:class:`ChunkTuner`). The
+            results are the same for every value.
 
     Raises:
         ValueError: a bad ``num_worlds``, ``chunk_worlds``, backend, device or dtype, or a batch whose memory estimate
@@ -291,8 +348,11 @@ class BatchedODG(WorldsRoster):
         self.config = config
         self.num_worlds = int(num_worlds)
         self.params = Params.build(config, self.backend)
+        #: The trial of chunk sizes while it runs (an automatic ``chunk_worlds`` that makes chunks).
+        self._tuner: ChunkTuner | None = None
         if chunk_worlds is None:
             chunk = auto_chunk_worlds(self.params, self.num_worlds)
+            self._tuner = ChunkTuner.for_batch(self.num_worlds, chunk)
         elif (
             isinstance(chunk_worlds, bool)
             or not isinstance(chunk_worlds, int | np.integer)
@@ -303,7 +363,7 @@ class BatchedODG(WorldsRoster):
             chunk = min(int(chunk_worlds), self.num_worlds)
         #: Worlds one kernel call computes: a step of more worlds runs the kernels on consecutive chunks of
         #: this many and joins the results (each world is computed on its own, so nothing changes but the
-        #: speed).
+        #: speed). An automatic size may change once, when :class:`ChunkTuner`'s trial ends.
         self.chunk_worlds = chunk
         self.streams = WorldStreams(self.num_worlds)
         b, n = self.num_worlds, config.n_agents
@@ -629,8 +689,22 @@ class BatchedODG(WorldsRoster):
         return self._advance(*self._kernel_step(self._state, a))
 
     def _kernel_step(self, state: State, actions: Array) -> tuple[State, StepResult]:
-        """:func:`odg_env.sim.kernels.step` of every world, ``chunk_worlds`` worlds per kernel call."""
-        b, c = self.num_worlds, self.chunk_worlds
+        """:func:`odg_env.sim.kernels.step` of every world, ``chunk_worlds`` worlds per kernel call (or
+        the size :class:`ChunkTuner` tries, while it runs)."""
+        tuner = self._tuner
+        if tuner is None:
+            return self._chunked_step(state, actions, self.chunk_worlds)
+        c = tuner.next()
+        start = time.perf_counter()
+        out = self._chunked_step(state, actions, c)
+        chosen = tuner.record(time.perf_counter() - start)
+        if chosen is not None:
+            self.chunk_worlds, self._tuner = chosen, None
+        return out
+
+    def _chunked_step(self, state: State, actions: Array, c: int) -> tuple[State, StepResult]:
+        """:func:`odg_env.sim.kernels.step` of every world, ``c`` worlds per kernel call."""
+        b = self.num_worlds
         if c >= b:
             new, result = self._kernel_call(state, actions)
             if self._obs_out is None:
