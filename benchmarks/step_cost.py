@@ -71,7 +71,8 @@ def _loop(target: str, config: Any, num_worlds: int, backend: str, dtype: str | 
     from odg_env import BatchedODG
 
     rng = np.random.default_rng(0)
-    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
+    # (tune_chunks=False: the automatic chunk size itself, not one chosen by the wall time of a trial.)
+    sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype, tune_chunks=False)
     size = max(2, min(16, 2**26 // (num_worlds * config.n_agents * 16)))
     pool_b = [sim.backend.asarray(a) for a in rng.uniform(-1.0, 1.0, (size, num_worlds, config.n_agents, 2))]
     sim.reset(seed=0)

@@ -682,37 +682,92 @@ def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> No
 def test_chunk_tuner_candidates_and_choice() -> None:
     from odg_env.sim.batched import TUNE_ROUNDS, ChunkTuner
 
-    # The default size, and the sizes of a half and a quarter as many (equal) chunks.
-    assert ChunkTuner.for_batch(4096, 1366).candidates == [1366, 2048, 4096]
-    assert ChunkTuner.for_batch(65536, 1366).candidates == [1366, 2731, 5462]
-    assert ChunkTuner.for_batch(3000, 1666).candidates == [1500, 3000]
-    assert ChunkTuner.for_batch(1000, 1000) is None  # one call already: nothing to choose
-    # The steps cycle through the candidates; the first round is a warm-up whose times do not count
-    # (counted, its 99 would make 2048 lose and its 0.1 make 4096 win), then the least median wins.
-    tuner = ChunkTuner([1366, 2048, 4096])
-    times = {1366: [1.0, 3.0, 3.0, 3.0], 2048: [99.0, 2.0, 2.5, 9.0], 4096: [0.1, 2.8, 2.8, 2.8]}
-    chosen = []
-    for r in range(TUNE_ROUNDS):
-        for size in (1366, 2048, 4096):
-            assert tuner.next() == size
-            chosen.append(tuner.record(times[size][r]))
-    assert chosen[:-1] == [None] * (len(chosen) - 1) and chosen[-1] == 2048
+    # The default size, and the sizes of half and a quarter as many (equal) chunks, within ``most``.
+    assert ChunkTuner.for_batch(4096, 1366, 10**6).candidates == [1366, 2048, 4096]
+    assert ChunkTuner.for_batch(65536, 1366, 10**6).candidates == [1366, 2731, 5462]
+    assert ChunkTuner.for_batch(3000, 1666, 10**6).candidates == [1500, 3000]
+    assert ChunkTuner.for_batch(4096, 1366, 3000).candidates == [1366, 2048]
+    assert ChunkTuner.for_batch(4096, 1366, 1366) is None  # nothing larger allowed
+    assert ChunkTuner.for_batch(1000, 1000, 10**6) is None  # one call already: nothing to choose
+
+    def trial(candidates: list[int], times: dict[int, list[float]]) -> int:
+        tuner, chosen = ChunkTuner(candidates), []
+        for r in range(TUNE_ROUNDS):
+            for size in candidates:
+                assert tuner.next() == size  # the steps cycle through the candidates
+                chosen.append(tuner.record(times[size][r]))
+        assert chosen[:-1] == [None] * (len(chosen) - 1)
+        return chosen[-1]
+
+    # The least median of the timed rounds wins; the first round's times do not count (counted, 2048's
+    # 0.1 would make its median 2.3, less than 4096's 2.4), nor does a fast outlier (by the least time,
+    # 2048 would win).
+    times = {1366: [1.0, 3.0, 3.0, 3.0], 2048: [0.1, 2.0, 2.6, 9.0], 4096: [99.0, 2.4, 2.4, 2.4]}
+    assert trial([1366, 2048, 4096], times) == 4096
+    # Another size replaces the default only if at least TUNE_MARGIN faster.
+    assert trial([1000, 2000], {1000: [1.0] * 4, 2000: [0.97] * 4}) == 1000
+    assert trial([1000, 2000], {1000: [1.0] * 4, 2000: [0.9] * 4}) == 2000
 
 
-def test_an_automatic_chunk_size_is_chosen_at_the_first_steps_and_changes_no_bit() -> None:
+def test_an_automatic_chunk_size_is_chosen_at_the_first_steps_and_changes_no_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from odg_env.sim import batched
     from odg_env.sim.batched import TUNE_ROUNDS
 
     config = ODGConfig()
     auto = BatchedODG(config, 2000)  # 3v3: at most 1,666 worlds a chunk, so 2 of 1,000, or one call
-    assert auto.chunk_worlds == 1000 and auto._tuner is not None
-    assert auto._tuner.candidates == [1000, 2000]
+    assert auto.chunk_worlds == 1000 and auto.tuning
+    # A clock that makes one call of 2,000 worlds twice as fast as two chunks of 1,000.
+    clock, sizes = [0.0], []
+    step = auto._chunked_step
+
+    def timed(state: Any, actions: Any, c: int) -> Any:
+        sizes.append(c)
+        clock[0] += {1000: 2.0, 2000: 1.0}[c]
+        return step(state, actions, c)
+
+    monkeypatch.setattr(auto, "_chunked_step", timed)
+    monkeypatch.setattr(batched.time, "perf_counter", lambda: clock[0])
     trace = _play(auto, 2 * TUNE_ROUNDS + 4, seed=6)
-    assert auto._tuner is None and auto.chunk_worlds in (1000, 2000)
+    assert sizes == [1000, 2000] * TUNE_ROUNDS + [2000] * 4
+    assert not auto.tuning and auto.chunk_worlds == 2000
     fixed = _play(BatchedODG(config, 2000, chunk_worlds=2000), 2 * TUNE_ROUNDS + 4, seed=6)
     for t, (a, b) in enumerate(zip(fixed, trace, strict=True)):
         for x, y in zip(a, b, strict=True):
             assert x.dtype == y.dtype and np.array_equal(x, y), t
-    assert BatchedODG(config, 2000, chunk_worlds=1000)._tuner is None  # a size given: no trial
+    # No trial: a size given, tune_chunks=False, or a size set during the trial (which ends it).
+    assert not BatchedODG(config, 2000, chunk_worlds=1000).tuning
+    kept = BatchedODG(config, 2000, tune_chunks=False)
+    assert not kept.tuning and kept.chunk_worlds == 1000
+    chosen = BatchedODG(config, 2000)
+    chosen.chunk_worlds = 500
+    assert not chosen.tuning and chosen.chunk_worlds == 500
+    with pytest.raises(ValueError, match="chunk_worlds"):
+        chosen.chunk_worlds = 0
+    with pytest.raises(TypeError, match="tune_chunks"):
+        BatchedODG(config, 2000, tune_chunks="yes")  # type: ignore[arg-type]
+
+
+def test_a_chunk_size_that_fails_ends_the_trial() -> None:
+    sim = BatchedODG(ODGConfig(), 2000)
+    sim.reset(seed=0)
+    step = sim._chunked_step
+
+    def failing(state: Any, actions: Any, c: int) -> Any:
+        if c == 2000:
+            raise MemoryError("no room for 2,000 worlds at once")
+        return step(state, actions, c)
+
+    sim._chunked_step = failing  # type: ignore[method-assign]
+    actions = np.zeros((2000, 6, 2))
+    sim.step(actions)  # the default size, 1,000
+    with pytest.raises(MemoryError):
+        sim.step(actions)  # the candidate 2,000 fails: the trial ends, nothing was advanced
+    assert not sim.tuning and sim.chunk_worlds == 1000
+    assert int(sim.steps.max()) == 1
+    sim.step(actions)
+    assert int(sim.steps.max()) == 2
 
 
 def test_torch_in_chunks_of_worlds_equals_numpy_in_one() -> None:

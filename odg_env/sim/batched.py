@@ -73,6 +73,8 @@ ALIASED_ENTRIES = 512
 
 #: Rounds of the trial of chunk sizes (:class:`ChunkTuner`): the first warms up, the others are timed.
 TUNE_ROUNDS = 4
+#: How much faster than the default size another must be (in median wall time) to replace it.
+TUNE_MARGIN = 0.05
 
 
 class ChunkTuner:
@@ -81,28 +83,29 @@ class ChunkTuner:
 
     Which size is fastest depends on the CPU (its caches, its cost per array call) more than a constant
     can say: for 3v3 at ``B = 4096`` three chunks of 1,366 worlds beat one call by 10-20% on an Intel Xeon
-    with a 2 MiB L2 (:data:`CHUNK_BUDGET`), while on an AMD EPYC (Zen 5, 1 MiB L2) one call was 1.25x
-    faster and two chunks of 2,048 1.09x (medians of alternating runs in fresh processes). The candidates
-    are :func:`auto_chunk_worlds`'s size and the sizes that make a half and a quarter as many chunks; the
-    steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first round's times are dropped, and the
-    candidate with the least median time of the others is kept. Each world is computed on its own, so
-    the results are bitwise the same whichever size is chosen, and during the trial.
+    with a 2 MiB L2 (:data:`CHUNK_BUDGET`), while on an AMD EPYC (Zen 5, 1 MiB L2) one call was faster
+    (``benchmarks/results/2026-12-24-chunks.md``). The candidates are :func:`auto_chunk_worlds`'s size and
+    the sizes of half and a quarter as many chunks (rounded up), those whose pairwise vectors stay
+    within :data:`PAIR_BYTES`; the steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first
+    round's times are dropped, and a candidate replaces the default only if its median time of the others
+    is at least :data:`TUNE_MARGIN` less. Each world is computed on its own, so the results are bitwise
+    the same whichever size is chosen, and during the trial.
     """
 
     def __init__(self, candidates: Sequence[int]) -> None:
-        self.candidates = list(candidates)
+        self.candidates = list(candidates)  # the default first
         self._times: list[list[float]] = [[] for _ in self.candidates]
         self._turn = 0
 
     @classmethod
-    def for_batch(cls, num_worlds: int, chunk: int) -> ChunkTuner | None:
-        """The trial for ``num_worlds`` worlds stepped ``chunk`` at a time by default, or ``None`` when
-        the default is a single call (there is nothing to choose)."""
+    def for_batch(cls, num_worlds: int, chunk: int, most: int) -> ChunkTuner | None:
+        """The trial for ``num_worlds`` worlds stepped ``chunk`` at a time by default with candidates of
+        at most ``most`` worlds, or ``None`` when there is no other candidate."""
         sizes: list[int] = []
         for fewer in (1, 2, 4):
             chunks = -(-num_worlds // (fewer * chunk))
             size = -(-num_worlds // chunks)  # (equal chunks, as auto_chunk_worlds makes them)
-            if size not in sizes:
+            if size not in sizes and (size <= most or not sizes):
                 sizes.append(size)
         return cls(sizes) if len(sizes) > 1 else None
 
@@ -116,10 +119,11 @@ class ChunkTuner:
         if self._turn >= len(self.candidates):  # (the first round warms up)
             self._times[k].append(seconds)
         self._turn += 1
-        if self._turn < TUNE_ROUNDS * len(self.candidates):
+        if self._turn < max(TUNE_ROUNDS, 2) * len(self.candidates):
             return None
         medians = [statistics.median(t) for t in self._times]
-        return self.candidates[medians.index(min(medians))]
+        best = medians.index(min(medians))
+        return self.candidates[best if medians[best] <= (1 - TUNE_MARGIN) * medians[0] else 0]
 
 
 def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
@@ -130,20 +134,29 @@ def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     vectors within :data:`PAIR_BYTES`; at least ``MIN_CHUNK``; in chunks of equal size. On numpy a 3v3
     game is stepped at most 1,666 worlds at a time (4,096 worlds as 3 chunks of 1,366), a 10v10 game 500,
     a 20v20 game 250 and a 50v50 game 52. On a GPU a step computes every world at once. Where this makes
-    chunks, a :class:`BatchedODG` also times two larger sizes at its first steps and keeps the fastest
-    (:class:`ChunkTuner`).
+    chunks, a :class:`BatchedODG` also times up to two larger sizes at its first steps and keeps the
+    fastest (:class:`ChunkTuner`).
     """
     backend = params.backend
     if backend.on_gpu:
         return int(num_worlds)
-    partners = max(params.push_valid.shape[0], params.touch_valid.shape[0], 1)
+    partners = _partners(params)
     if backend.is_numpy:
-        pair_bytes = 2 * partners * params.config.n_agents * 8
-        most = max(MIN_CHUNK, min(CHUNK_BUDGET // partners, PAIR_BYTES // pair_bytes))
+        most = max(MIN_CHUNK, min(CHUNK_BUDGET // partners, PAIR_BYTES // _pair_bytes(params)))
     else:
         most = max(MIN_CHUNK, TORCH_CPU_CHUNK_BUDGET // partners)
     chunks = -(-int(num_worlds) // most)
     return -(-int(num_worlds) // chunks)
+
+
+def _partners(params: Params) -> int:
+    """The longest partner table of the game (``K``)."""
+    return max(params.push_valid.shape[0], params.touch_valid.shape[0], 1)
+
+
+def _pair_bytes(params: Params) -> int:
+    """Bytes of one world's pairwise vectors, ``(2, K, N)`` float64."""
+    return 2 * _partners(params) * params.config.n_agents * 8
 
 
 def _join_worlds(
@@ -309,9 +322,11 @@ class BatchedODG(WorldsRoster):
         dtype: ``"float64"`` or ``"float32"`` (torch only); default float64 on the CPU, float32 on a GPU.
         chunk_worlds: Worlds a step computes at most at once (:attr:`chunk_worlds`); ``None`` (the
             default): :func:`auto_chunk_worlds` (on the CPU a large batch is stepped in chunks that fit a
-            core's cache; on a GPU all worlds at once), and where that makes chunks, the fastest of it and
-            two larger sizes on this machine, timed over the first steps (:class:`ChunkTuner`). The
-            results are the same for every value.
+            core's cache; on a GPU all worlds at once), and where that makes chunks, with ``tune_chunks``,
+            the fastest of it and up to two larger sizes on this machine, timed over the first steps
+            (:class:`ChunkTuner`). The results are the same for every value.
+        tune_chunks: Whether an automatic ``chunk_worlds`` is tuned so (default ``True``); ``False``
+            keeps :func:`auto_chunk_worlds`'s size, for measures that must not depend on wall time.
 
     Raises:
         ValueError: a bad ``num_worlds``, ``chunk_worlds``, backend, device or dtype, or a batch whose memory estimate
@@ -327,6 +342,7 @@ class BatchedODG(WorldsRoster):
         device: Any = None,
         dtype: str | None = None,
         chunk_worlds: int | None = None,
+        tune_chunks: bool = True,
     ) -> None:
         if not isinstance(config, ODGConfig):
             raise TypeError(f"config must be an ODGConfig, got {type(config).__name__}")
@@ -348,11 +364,15 @@ class BatchedODG(WorldsRoster):
         self.config = config
         self.num_worlds = int(num_worlds)
         self.params = Params.build(config, self.backend)
+        if not isinstance(tune_chunks, bool):
+            raise TypeError(f"tune_chunks must be a bool, got {tune_chunks!r}")
         #: The trial of chunk sizes while it runs (an automatic ``chunk_worlds`` that makes chunks).
         self._tuner: ChunkTuner | None = None
         if chunk_worlds is None:
             chunk = auto_chunk_worlds(self.params, self.num_worlds)
-            self._tuner = ChunkTuner.for_batch(self.num_worlds, chunk)
+            if tune_chunks and not self.backend.on_gpu:
+                most = max(chunk, PAIR_BYTES // _pair_bytes(self.params))
+                self._tuner = ChunkTuner.for_batch(self.num_worlds, chunk, most)
         elif (
             isinstance(chunk_worlds, bool)
             or not isinstance(chunk_worlds, int | np.integer)
@@ -361,10 +381,7 @@ class BatchedODG(WorldsRoster):
             raise ValueError(f"chunk_worlds must be a positive int or None, got {chunk_worlds!r}")
         else:
             chunk = min(int(chunk_worlds), self.num_worlds)
-        #: Worlds one kernel call computes: a step of more worlds runs the kernels on consecutive chunks of
-        #: this many and joins the results (each world is computed on its own, so nothing changes but the
-        #: speed). An automatic size may change once, when :class:`ChunkTuner`'s trial ends.
-        self.chunk_worlds = chunk
+        self._chunk_worlds = chunk
         self.streams = WorldStreams(self.num_worlds)
         b, n = self.num_worlds, config.n_agents
         self._state = self._fresh(np.zeros((b, n, 2)), np.tile(np.asarray(config.target_position), (b, 1)))
@@ -379,6 +396,25 @@ class BatchedODG(WorldsRoster):
         self._obs_out: Array | None = None
 
     # ------------------------------------------------------------------ properties
+    @property
+    def chunk_worlds(self) -> int:
+        """Worlds one kernel call computes: a step of more worlds runs the kernels on consecutive chunks of
+        this many and joins the results (each world is computed on its own, so nothing changes but the
+        speed). An automatic size may change once, when :class:`ChunkTuner`'s trial ends (while it runs,
+        this is the default size); setting it ends the trial."""
+        return self._chunk_worlds
+
+    @chunk_worlds.setter
+    def chunk_worlds(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"chunk_worlds must be a positive int, got {value!r}")
+        self._chunk_worlds, self._tuner = min(int(value), self.num_worlds), None
+
+    @property
+    def tuning(self) -> bool:
+        """Whether the trial of chunk sizes (:class:`ChunkTuner`) still runs at the next step."""
+        return self._tuner is not None
+
     @property
     def current_state(self) -> State:
         """The state of every world, as one immutable :class:`~odg_env.sim.state.State`."""
@@ -693,13 +729,16 @@ class BatchedODG(WorldsRoster):
         the size :class:`ChunkTuner` tries, while it runs)."""
         tuner = self._tuner
         if tuner is None:
-            return self._chunked_step(state, actions, self.chunk_worlds)
-        c = tuner.next()
+            return self._chunked_step(state, actions, self._chunk_worlds)
         start = time.perf_counter()
-        out = self._chunked_step(state, actions, c)
+        try:
+            out = self._chunked_step(state, actions, tuner.next())
+        except BaseException:  # (a size that fails, e.g. out of memory, ends the trial: the default stays)
+            self._tuner = None
+            raise
         chosen = tuner.record(time.perf_counter() - start)
         if chosen is not None:
-            self.chunk_worlds, self._tuner = chosen, None
+            self._chunk_worlds, self._tuner = chosen, None
         return out
 
     def _chunked_step(self, state: State, actions: Array, c: int) -> tuple[State, StepResult]:
