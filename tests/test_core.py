@@ -747,6 +747,12 @@ def test_an_automatic_chunk_size_is_chosen_at_the_first_steps_and_changes_no_bit
         chosen.chunk_worlds = 0
     with pytest.raises(TypeError, match="tune_chunks"):
         BatchedODG(config, 2000, tune_chunks="yes")  # type: ignore[arg-type]
+    # The candidates keep the pairwise vectors within PAIR_BYTES on numpy: a 50v50 game, whose default
+    # chunk that budget sets, has none; torch's CPU tries larger sizes of small games.
+    assert not BatchedODG(ODGConfig(n_defenders=50, n_attackers=50), 1024).tuning
+    if importlib.util.find_spec("torch") is not None:
+        on_torch = BatchedODG(config, 30000, backend="torch")
+        assert on_torch._tuner is not None and on_torch._tuner.candidates == [10000, 15000, 30000]
 
 
 def test_a_chunk_size_that_fails_ends_the_trial() -> None:

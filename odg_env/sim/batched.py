@@ -58,6 +58,12 @@ TORCH_CPU_CHUNK_BUDGET = 40000
 #: (7.5 MB) in six alternating runs, 47 (3.8 MB) 8%; 20v20 (at most 250 worlds, 3.2 MB) and smaller games
 #: are not limited by it.
 PAIR_BYTES = 4 * 2**20
+#: The most bytes of the pairwise vectors of a chunk size that torch on the CPU tries beside its default
+#: (:class:`ChunkTuner`; numpy tries sizes within :data:`PAIR_BYTES`). torch's default chunks are larger
+#: (:data:`TORCH_CPU_CHUNK_BUDGET`), and on a Zen 5 AMD EPYC larger ones still were faster at 3v3 with
+#: ``B = 65536`` in float32 (21,846 and 32,768 worlds against 13,108: 1.06x to 1.28x); large games, whose
+#: default chunk already exceeds this, try none.
+TORCH_TUNE_PAIR_BYTES = 16 * 2**20
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 32
 #: numpy steps a batch (or chunk) of ``W`` worlds of ``N`` agents as ``W + 1``, with a copy of its last
@@ -86,7 +92,7 @@ class ChunkTuner:
     with a 2 MiB L2 (:data:`CHUNK_BUDGET`), while on an AMD EPYC (Zen 5, 1 MiB L2) one call was faster
     (``benchmarks/results/2026-12-24-chunks.md``). The candidates are :func:`auto_chunk_worlds`'s size and
     the sizes of half and a quarter as many chunks (rounded up), those whose pairwise vectors stay
-    within :data:`PAIR_BYTES`; the steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first
+    within :data:`PAIR_BYTES` (:data:`TORCH_TUNE_PAIR_BYTES` on torch); the steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first
     round's times are dropped, and a candidate replaces the default only if its median time of the others
     is at least :data:`TUNE_MARGIN` less. Each world is computed on its own, so the results are bitwise
     the same whichever size is chosen, and during the trial.
@@ -371,7 +377,8 @@ class BatchedODG(WorldsRoster):
         if chunk_worlds is None:
             chunk = auto_chunk_worlds(self.params, self.num_worlds)
             if tune_chunks and not self.backend.on_gpu:
-                most = max(chunk, PAIR_BYTES // _pair_bytes(self.params))
+                cap = PAIR_BYTES if self.backend.is_numpy else TORCH_TUNE_PAIR_BYTES
+                most = max(chunk, cap // _pair_bytes(self.params))
                 self._tuner = ChunkTuner.for_batch(self.num_worlds, chunk, most)
         elif (
             isinstance(chunk_worlds, bool)
