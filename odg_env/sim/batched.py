@@ -91,11 +91,11 @@ class ChunkTuner:
     can say: for 3v3 at ``B = 4096`` three chunks of 1,366 worlds beat one call by 10-20% on an Intel Xeon
     with a 2 MiB L2 (:data:`CHUNK_BUDGET`), while on an AMD EPYC (Zen 5, 1 MiB L2) one call was faster
     (``benchmarks/results/2026-12-24-chunks.md``). The candidates are :func:`auto_chunk_worlds`'s size and
-    the sizes of half and a quarter as many chunks (rounded up), those whose pairwise vectors stay
-    within :data:`PAIR_BYTES` (:data:`TORCH_TUNE_PAIR_BYTES` on torch); the steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first
-    round's times are dropped, and a candidate replaces the default only if its median time of the others
-    is at least :data:`TUNE_MARGIN` less. Each world is computed on its own, so the results are bitwise
-    the same whichever size is chosen, and during the trial.
+    the sizes of half and a quarter as many chunks (rounded up), those whose pairwise vectors stay within
+    :data:`PAIR_BYTES` (:data:`TORCH_TUNE_PAIR_BYTES` on torch). The steps cycle through them for
+    :data:`TUNE_ROUNDS` rounds, the first round's times are dropped, and a candidate replaces the default
+    only if its median time of the others is at least :data:`TUNE_MARGIN` less. Each world is computed
+    on its own, so the results are bitwise the same whichever size is chosen, and during the trial.
     """
 
     def __init__(self, candidates: Sequence[int]) -> None:
