@@ -195,12 +195,6 @@ def masked_reset_loop(
     pool = [convert(a) for a in host]  # on the simulator's backend, in its dtype
     sim.reset(seed=seed)
     t = 0
-    while getattr(sim, "tuning", False):  # the trial of chunk sizes (BatchedODG), before any timing
-        sim.step(pool[t % pool_size])
-        t += 1
-        done = sim.done
-        if done.any():
-            sim.reset(mask=done)
 
     def run(k: int) -> int:
         nonlocal t
@@ -212,6 +206,8 @@ def masked_reset_loop(
                 sim.reset(mask=done)
         return k * num_worlds
 
+    while getattr(sim, "tuning", False):  # the trial of chunk sizes (BatchedODG), before any timing
+        run(1)
     return run
 
 

@@ -254,8 +254,7 @@ class Params:
         backend: Namespace, device and float dtype of every array here and of the state.
         team: ``(N,)`` 0 for defenders, 1 for attackers (host numpy, for the adapters).
         radius: ``(N,)`` agent radii (host numpy, for spawning and rendering).
-        is_attacker: ``(N, 1)`` bool.
-        is_defender: ``(N, 1)`` bool, ``~is_attacker``.
+        is_defender: ``(N, 1)`` bool, the agents ``[:n_defenders]``.
         inv_mass_dt: ``(N, 1)`` ``dt / mass``.
         max_force: ``(N, 1)`` force of an action of magnitude 1 on one axis.
         max_speed: ``(N, 1)`` speed limit.
@@ -296,7 +295,6 @@ class Params:
     backend: Backend
     team: np.ndarray
     radius: np.ndarray
-    is_attacker: Array
     is_defender: Array
     inv_mass_dt: Array
     max_force: Array
@@ -373,7 +371,6 @@ class Params:
             backend=b,
             team=team,
             radius=radius,
-            is_attacker=b.asarray(is_att[:, None], dtype=xp.bool),
             is_defender=b.asarray(~is_att[:, None], dtype=xp.bool),
             inv_mass_dt=b.asarray((c.dt / per_agent(c.mass))[:, None]),
             max_force=b.asarray(per_agent(c.max_force)[:, None]),
