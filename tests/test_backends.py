@@ -245,6 +245,49 @@ def test_torch_namespace_any_and_all_are_the_standard_ones(shape: tuple[int, ...
     assert xp.all(both, axis=1).tolist() == [True, False, False]
 
 
+@pytest.mark.parametrize("name", ["numpy", "torch"])
+def test_logical_and_is_the_standard_one(name: str) -> None:
+    """The backends' ``logical_and`` (``&`` of the bytes) answers as ``numpy.logical_and``, for the
+    broadcasts the kernels make (a constant ``(..., 1)`` mask against worlds), strided views, 0-d
+    operands and empty arrays; non-bool operands get the standard function's answer."""
+    be = make_backend(name)
+    rng = np.random.default_rng(7)
+    cases = [
+        ((3, 6, 50), (3, 3, 6, 1)),
+        ((3, 6, 1), (3, 6, 50)),
+        ((6, 1), (6, 50)),
+        ((4, 5), ()),
+        ((0, 3), (1, 3)),
+    ]
+    for s1, s2 in cases:
+        x1, x2 = rng.random(s1) > 0.4, rng.random(s2) > 0.4
+        want = np.logical_and(x1, x2)
+        got = be.xp.logical_and(be.asarray(x1, dtype=be.xp.bool), be.asarray(x2, dtype=be.xp.bool))
+        assert got.dtype == be.xp.bool and tuple(got.shape) == want.shape
+        assert np.array_equal(be.to_numpy(got), want), (s1, s2)
+    x = rng.random((5, 8)) > 0.5
+    strided = be.asarray(x, dtype=be.xp.bool)[:, ::3]
+    assert np.array_equal(be.to_numpy(be.xp.logical_and(strided, strided.T.T)), x[:, ::3])
+    ints = be.asarray(np.array([0, 1, 2]), dtype=be.xp.int64)
+    assert be.to_numpy(be.xp.logical_and(ints, ints)).tolist() == [False, True, True]
+
+
+def test_torch_nonzero_is_the_standard_one() -> None:
+    """The torch CPU backend's ``nonzero`` (numpy's, over the same bytes) gives the standard indices."""
+    from array_api_compat import torch as standard
+
+    xp = make_backend("torch").xp
+    g = torch.Generator().manual_seed(3)
+    for x in (torch.rand(1000, generator=g) > 0.97, torch.zeros(7, dtype=torch.bool),
+              torch.rand(3, 4, generator=g) > 0.5, (torch.rand(40, generator=g) > 0.5)[::3]):  # fmt: skip
+        got, want = xp.nonzero(x), standard.nonzero(x)
+        assert len(got) == len(want) == x.ndim
+        for a, b in zip(got, want, strict=True):
+            assert a.dtype == b.dtype == torch.int64 and torch.equal(a, b)
+        if x.any():  # the indices select exactly the set entries
+            assert bool(x[got].all()) and int(x.sum()) == got[0].shape[0]
+
+
 def test_take_pairs_is_take_along_axis_one() -> None:
     """The observations' gather gives numpy's ``take(a, indices, axis=1)`` on both backends."""
     rng = np.random.default_rng(0)

@@ -47,3 +47,21 @@ def test_a_failing_jaxmarl_ends_the_pairs_with_its_error(bench_env: Any, tmp_pat
     broken.chmod(0o755)
     out = bench_env.jaxmarl_pairs(str(broken), 32, 3, 1, 0.05)
     assert out == [{"num_worlds": 32, "error": "RuntimeError: bench_jaxmarl.py exited with 3: jax is broken"}]
+
+
+def test_the_torch_goals_read_the_one_thread_and_every_core_rows(bench_env: Any) -> None:
+    row = bench_env.Row
+    rows = [
+        row("batched core", "odg_env BatchedODG 3v3, numpy", 65536, 6, 100.0),
+        row("torch backend", "odg_env BatchedODG 3v3, torch cpu float32, 1 thread", 65536, 6, 90.0),
+        row("both cores", "odg_env BatchedODG 3v3, torch cpu float32, 2 threads", 65536, 6, 150.0),
+        row("both cores", "odg_env BatchedODG 3v3, torch cpu float32, 2 threads", 8192, 6, 999.0),
+    ]
+    goals = bench_env.goals(rows)
+    one = _goal(goals, "torch float32 1 thread / numpy at B=65536")
+    assert (one["value"], one["met"]) == (0.9, False)
+    every = _goal(goals, "torch float32 on every core's threads / numpy at B=65536")
+    assert (every["value"], every["met"]) == (1.5, True)
+    # No float64 rows: both of its lines say so rather than guess.
+    assert _goal(goals, "torch float64 1 thread")["value"] is None
+    assert _goal(goals, "torch float64 on every core's threads")["met"] is None

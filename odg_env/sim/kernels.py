@@ -137,7 +137,7 @@ def partner_forces(p: Params, delta: Array, alive: Array) -> Array | None:
     k = p.push_valid.shape[0]
     # Both agents in play (the target always is: Params.push_alive names the agent itself in its place).
     if p.backend.on_gpu:
-        on = alive & partners(xp, alive, p.push_alive, k) & p.push_valid
+        on = xp.logical_and(alive & partners(xp, alive, p.push_alive, k), p.push_valid)
         return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on), axis=1)
     square = delta * delta
     # (push_reach_sq is -inf for the padding entries of the table: they are never near.)
@@ -187,7 +187,7 @@ class Touch:
         other_alive = partners(xp, alive, p.touch, m)
         self.dist = norm(xp, pos[:, None] - partners(xp, pos, p.touch, m))
         self.live = alive & other_alive
-        self.opponent = p.touch_opponent & other_alive
+        self.opponent = xp.logical_and(p.touch_opponent, other_alive)
 
 
 def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> Events:
@@ -205,7 +205,7 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
     touching = (touch.dist < p.touch_dist) & touch.live
     # The consequences in one reduction: touching a partner that crashes the agent, an attacker touching
     # an opponent (intercepted), a defender touching one (Params.touch_consequences).
-    crashed, intercepted, defender_hit = xp.any(touching & p.touch_consequences, axis=1)
+    crashed, intercepted, defender_hit = xp.any(xp.logical_and(touching, p.touch_consequences), axis=1)
     return Events(
         contacts=lambda: contact_matrix(p, touching),
         collisions=lambda: xp.sum(touching, axis=0),
@@ -260,7 +260,7 @@ def rewards(
     if c.shared_defender_reward:  # eq. (7): the mean over the defenders alive at the start
         n_live = xp.sum(alive[d], axis=0, dtype=p.backend.float_dtype)  # an exact count
         mean = ordered_sum(r[d], axis=0) / xp.maximum(n_live, k.one)  # (the frozen ones' 0s add nothing)
-        r = xp.where(p.is_defender & alive, mean, r)
+        r = xp.where(xp.logical_and(p.is_defender, alive), mean, r)
     return r
 
 
