@@ -236,6 +236,30 @@ def test_world_k_equals_single_world_seeded_s_plus_k():
         batch.reset(mask=batch.done)
 
 
+def test_unseeded_worlds_get_one_fresh_stream_each_and_keep_it():
+    """A world reset without a seed draws from fresh entropy once, then keeps that stream; a seeded
+    world's stream is not replaced by a later unseeded reset of other worlds."""
+    from odg_env.sim.spawn import WorldStreams
+
+    streams = WorldStreams(4)
+    streams.seed([2], [7])
+    seeded = streams.world(2)
+    first = streams.generators([3, 0, 2])
+    assert first[2] is seeded and all(isinstance(g, np.random.Generator) for g in first)
+    assert first[0] is not first[1] and first[0].bit_generator.state != first[1].bit_generator.state
+    again = streams.generators([0, 3, 2, 1])
+    assert again[0] is first[1] and again[1] is first[0] and again[2] is seeded
+    assert streams.world(1) is again[3]
+    # In a batch: the unseeded first reset of worlds 1 and 3 leaves world 0's seeded stream alone.
+    sim = BatchedODG(ODGConfig(), 4)
+    sim.reset(seed=[5, None, 6, None])
+    single = BatchedODG(ODGConfig(), 1)
+    single.reset(seed=5)
+    assert sim.streams.state(0) == single.streams.state(0)
+    assert np.array_equal(sim.pos[0], single.pos[0])
+    assert sim.streams.state(1) != sim.streams.state(3)
+
+
 def test_reset_by_mask_leaves_other_worlds_untouched():
     sim = BatchedODG(ODGConfig(), 4)
     sim.reset(seed=0)

@@ -606,8 +606,7 @@ class BatchedODG(WorldsRoster):
                 raise ValueError(f"got {len(generators)} generators for {len(worlds)} worlds to reset")
             sources = generators
         else:
-            self.streams.ensure_seeded(worlds)
-            sources = [self.streams.world(k) for k in worlds]
+            sources = self.streams.generators(worlds)
         if not worlds:
             return None
         c = self.config

@@ -51,11 +51,16 @@ class WorldStreams:
         for k, s in zip(worlds, seeds, strict=True):
             self._generators[k] = np.random.default_rng(s)
 
-    def ensure_seeded(self, worlds: Sequence[int]) -> None:
-        """Seed from fresh entropy the worlds of ``worlds`` that were never seeded."""
-        for k in worlds:
-            if self._generators[k] is None:
-                self._generators[k] = np.random.default_rng()
+    def generators(self, worlds: Sequence[int]) -> list[np.random.Generator]:
+        """The generators of ``worlds``, in order; a world never seeded is seeded from fresh entropy."""
+        gens = self._generators
+        out = [gens[k] for k in worlds]
+        if None in out:  # (one scan in C; a world's first reset)
+            for i, k in enumerate(worlds):
+                if gens[k] is None:
+                    gens[k] = np.random.default_rng()
+                out[i] = gens[k]
+        return out  # type: ignore[return-value]
 
     def world(self, k: int) -> np.random.Generator:
         """World ``k``'s generator (seeded from fresh entropy if it never was)."""
