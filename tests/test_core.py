@@ -509,11 +509,15 @@ def test_one_world_spawn_equals_the_batched_spawn(cfg):
 
     radii = BatchedODG(cfg, 1).radius
     args = (radii, cfg.target_radius, cfg.target_position, cfg.random_target, cfg.canvas)
+    # Every world of a batch, and of a pair, is placed as alone: in a crowded game the worlds whose
+    # first candidate overlaps differ from one batch to another.
+    batch = spawn([np.random.default_rng(seed) for seed in range(40)], *args)
     for seed in range(40):
         one = spawn([np.random.default_rng(seed)], *args)
         two = spawn([np.random.default_rng(seed), np.random.default_rng(seed + 1)], *args)
-        np.testing.assert_array_equal(one[0][0], two[0][0])
-        np.testing.assert_array_equal(one[1][0], two[1][0])
+        for pos, target in ((two[0][0], two[1][0]), (batch[0][seed], batch[1][seed])):
+            np.testing.assert_array_equal(one[0][0], pos)
+            np.testing.assert_array_equal(one[1][0], target)
     none = spawn([], *args)  # no world to place
     assert none[0].shape == (0, cfg.n_agents, 2) and none[1].shape == (0, 2)
 

@@ -128,9 +128,9 @@ def spawn(
     np.multiply(np.transpose(draws, (3, 1, 2, 0)), canvas - (-canvas), out=cand[:, :, :CANDIDATES])
     cand[:, :, :CANDIDATES] += -canvas
     cand[:, :, CANDIDATES] = np.nan
-    # Each agent's clearance from the entities placed before it (the target first): (N, N + 1, 1, 1).
+    # Each agent's clearance from the entities placed before it (the target first): (N, N + 1, 1).
     all_radii = np.concatenate([[target_radius], radii])
-    clearance = (all_radii[None, :] + radii[:, None])[:, :, None, None]
+    clearance = (all_radii[None, :] + radii[:, None])[:, :, None]
     placed = np.empty((2, n + 1, w))  # the target is entity 0
     first = 0
     if random_target:
@@ -138,23 +138,40 @@ def spawn(
         first = 1
     else:
         placed[:, 0] = np.asarray(target_position, dtype=np.float64)[:, None]
-    columns = np.arange(w)
-    ok = np.ones((CANDIDATES + 1, w), dtype=bool)  # which candidates fit; the NaN one always "fits"
     for k in range(n):
         c = cand[:, first + k]  # (2, C + 1, W)
-        gap = c[:, None, :CANDIDATES] - placed[:, : k + 1, None]  # (2, k + 1, C, W)
-        gap *= gap
-        np.logical_and.reduce(np.sqrt(gap[0] + gap[1]) >= clearance[k, : k + 1], axis=0, out=ok[:CANDIDATES])
-        pick = ok.argmax(axis=0)  # the first candidate that fits, CANDIDATES if none does
-        placed[:, k + 1] = c[:, pick, columns]
-        if np.maximum.reduce(pick) < CANDIDATES:  # (pick.max() costs a Python wrapper)
+        prev = placed[:, : k + 1]  # (2, k + 1, W)
+        # The first candidate of every world, then the others only in the worlds where it overlaps
+        # (most first candidates fit): the same distances, computed for fewer candidates.
+        placed[:, k + 1] = c[:, 0]
+        (again,) = np.logical_not(_clear(c[:, 0], prev, clearance[k, : k + 1])).nonzero()
+        if not again.shape[0]:
             continue
-        for world in np.flatnonzero(pick == CANDIDATES).tolist():  # (rare: every candidate overlaps)
+        v = again.shape[0]
+        rest = c[:, 1:, again]  # (2, C, V): candidates 1 to C - 1, then the NaN one
+        # Candidate-major rows of (C - 1) V points against each entity repeated as many times: one
+        # long row per entity (numpy is slow over a short inner axis, and V is small).
+        others = np.tile(prev.take(again, axis=2), CANDIDATES - 1)  # (2, k + 1, (C - 1) V)
+        ok = np.ones((CANDIDATES, v), dtype=bool)  # (the NaN one always "fits")
+        ok[:-1] = _clear(rest[:, :-1].reshape(2, -1), others, clearance[k, : k + 1]).reshape(-1, v)
+        pick = ok.argmax(axis=0)  # the first that fits, C - 1 (the NaN one) if none does
+        placed[:, k + 1, again] = rest[:, pick, np.arange(v)]
+        if np.maximum.reduce(pick) < CANDIDATES - 1:  # (pick.max() costs a Python wrapper)
+            continue
+        for world in again[pick == CANDIDATES - 1].tolist():  # (rare: every candidate overlaps)
             placed[:, k + 1, world] = _place_one(
                 rngs[world], placed[:, : k + 1, world].T, all_radii[: k + 1], radii[k], canvas
             )
     out = np.transpose(placed, (2, 1, 0)).copy()  # (W, N + 1, 2)
     return out[:, 1:], out[:, 0]
+
+
+def _clear(points: NDArray[np.float64], prev: NDArray[np.float64], clearance: NDArray[np.float64]) -> Any:
+    """Whether each of ``points`` (``(2, ...)``) clears every entity of ``prev`` (``(2, E, ...)``, its
+    ``E`` entities broadcast against the points) by ``clearance`` (``(E, ...)``): ``(...)`` bool."""
+    gap = points[:, None] - prev
+    gap *= gap
+    return np.logical_and.reduce(np.sqrt(gap[0] + gap[1]) >= clearance, axis=0)
 
 
 def _place_one(
