@@ -1,7 +1,7 @@
 """torch on one CPU thread against numpy, ``BatchedODG`` 3v3: alternating fresh processes, one ratio each.
 
 The benchmark's goal "torch float32 1 thread / numpy at B = 65536 > 1" in a few minutes instead of a full
-``bench_env.py`` run::
+``bench_env.py`` run (``--torch-threads 2``: torch on two intra-op threads, numpy's step has one)::
 
     python benchmarks/torch_vs_numpy.py --worlds 65536 --pairs 5
 
@@ -27,7 +27,7 @@ CONTENDERS = {
 }
 
 
-def child(backend: str, dtype: str, worlds: int, seconds: float) -> float:
+def child(backend: str, dtype: str, worlds: int, seconds: float, threads: int = 1) -> float:
     import bench_env
 
     from odg_env import ODGConfig
@@ -35,7 +35,7 @@ def child(backend: str, dtype: str, worlds: int, seconds: float) -> float:
     if backend == "torch":
         import torch
 
-        torch.set_num_threads(1)
+        torch.set_num_threads(threads)
     run = bench_env.core_loop(ODGConfig(), worlds, 0, backend, None if dtype == "none" else dtype, None)
     rates, _ = bench_env.measure(run, 3, seconds)
     return statistics.median(rates)
@@ -46,11 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--worlds", type=int, default=65536)
     parser.add_argument("--pairs", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=1.5)
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch's intra-op threads (default 1)")
     parser.add_argument("--child", nargs=2, metavar=("BACKEND", "DTYPE"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         sys.path.insert(0, str(HERE))
-        print(child(*args.child, args.worlds, args.seconds))
+        print(child(*args.child, args.worlds, args.seconds, args.torch_threads))
         return 0
     ratios64, ratios32 = [], []
     for k in range(args.pairs):
@@ -58,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         order = list(CONTENDERS.items())
         for name, (backend, dtype) in order if k % 2 == 0 else order[::-1]:
             cmd = [sys.executable, __file__, "--child", backend, dtype, "--worlds", str(args.worlds),
-                   "--seconds", str(args.seconds)]  # fmt: skip
+                   "--seconds", str(args.seconds), "--torch-threads", str(args.torch_threads)]  # fmt: skip
             out = subprocess.run(cmd, capture_output=True, text=True, check=True)
             rates[name] = float(out.stdout.split()[-1])
         rates = {name: rates[name] for name in CONTENDERS}
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         ratios64.append(rates["torch float64"] / rates["numpy"])
         shown = "  ".join(f"{name} {rate:,.0f}" for name, rate in rates.items())
         print(f"pair {k + 1}: {shown}  float32/numpy {ratios32[-1]:.3f}", flush=True)
-    print(f"B={args.worlds}: median float32/numpy {statistics.median(ratios32):.3f} "
+    print(f"B={args.worlds}, torch on {args.torch_threads} thread(s): median float32/numpy {statistics.median(ratios32):.3f} "
           f"(min {min(ratios32):.3f}), float64/numpy {statistics.median(ratios64):.3f}")  # fmt: skip
     return 0
 
