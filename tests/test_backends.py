@@ -270,6 +270,10 @@ def test_logical_and_is_the_standard_one(name: str) -> None:
     assert np.array_equal(be.to_numpy(be.xp.logical_and(strided, strided.T.T)), x[:, ::3])
     ints = be.asarray(np.array([0, 1, 2]), dtype=be.xp.int64)
     assert be.to_numpy(be.xp.logical_and(ints, ints)).tolist() == [False, True, True]
+    flags = be.asarray(np.array([True, False]), dtype=be.xp.bool)
+    assert be.to_numpy(be.xp.logical_and(flags, True)).tolist() == [True, False]  # a Python bool
+    if name == "numpy":  # a numpy bool scalar (what a full reduction returns)
+        assert be.xp.logical_and(np.bool_(True), flags).tolist() == [True, False]
 
 
 def test_torch_nonzero_is_the_standard_one() -> None:

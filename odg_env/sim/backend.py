@@ -150,24 +150,25 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.concat = getattr(np.concatenate, "_implementation", np.concatenate)  # concat(arrays, axis=0)
     ns.sum = lambda x, axis=None, dtype=None: np.add.reduce(x, axis=axis, dtype=dtype)
     ns.clip = lambda x, min, max: np.minimum(np.maximum(x, min), max)
-    ns.logical_and = _bool_and(np.uint8, np.bool_, np.ndarray.view, np.logical_and)
+    ns.logical_and = _bool_and(np.ndarray, np.uint8, np.bool_, np.logical_and)
     return ns
 
 
-def _bool_and(uint8: Any, boolean: Any, view: Callable[[Array, Any], Array], standard: Any) -> Any:
+def _bool_and(array: Any, uint8: Any, boolean: Any, standard: Any) -> Any:
     """The standard's ``logical_and``, computed as ``&`` of the ``uint8`` bytes of two bool arrays.
 
     Where one operand is broadcast along the innermost (world) axis, as the game's constant masks of
     :class:`~odg_env.sim.state.Params` (``(..., 1)``) are against the pairs of ``B`` worlds, numpy's and
     torch's bool loops are tens of times slower than their ``uint8`` loops over the same bytes (about
     0.59 ms against 0.02 ms for ``(3, 6, 13108) & (3, 3, 6, 1)``, on one CPU thread, with both). The
-    bytes of a bool are 0 or 1, so their ``&`` is exactly the logical and.
+    bytes of a bool are 0 or 1, so their ``&`` is exactly the logical and. Operands other than two bool
+    arrays of the backend's own ``array`` type (scalars, other dtypes) get ``standard``'s answer.
     """
 
     def logical_and(x1: Array, x2: Array, /) -> Array:
-        if x1.dtype != boolean or x2.dtype != boolean:
+        if type(x1) is not array or type(x2) is not array or x1.dtype != boolean or x2.dtype != boolean:
             return standard(x1, x2)
-        return view(view(x1, uint8) & view(x2, uint8), boolean)
+        return (x1.view(uint8) & x2.view(uint8)).view(boolean)
 
     return logical_and
 
@@ -202,7 +203,7 @@ def _torch_namespace() -> SimpleNamespace:
 
     ns.any = reducer(xp_torch.any, torch.amax)
     ns.all = reducer(xp_torch.all, torch.amin)
-    ns.logical_and = _bool_and(torch.uint8, torch.bool, torch.Tensor.view, xp_torch.logical_and)
+    ns.logical_and = _bool_and(torch.Tensor, torch.uint8, torch.bool, xp_torch.logical_and)
 
     def nonzero(x: Any, /) -> tuple[Any, ...]:
         # torch's CPU nonzero is about 5x slower than numpy's over the same bytes (0.17 ms against 0.03
