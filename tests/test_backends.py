@@ -290,6 +290,12 @@ def test_torch_nonzero_is_the_standard_one() -> None:
             assert a.dtype == b.dtype == torch.int64 and torch.equal(a, b)
         if x.any():  # the indices select exactly the set entries
             assert bool(x[got].all()) and int(x.sum()) == got[0].shape[0]
+    # Other dtypes (numpy has no bfloat16) and tensors that need grad take torch's own.
+    for x in (
+        torch.tensor([0.0, 2.0, 0.0, 1.0], dtype=torch.bfloat16),
+        torch.tensor([0.0, 3.0], requires_grad=True),
+    ):
+        assert [i.tolist() for i in xp.nonzero(x)] == [i.tolist() for i in standard.nonzero(x)]
 
 
 def test_take_pairs_is_take_along_axis_one() -> None:

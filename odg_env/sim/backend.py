@@ -207,8 +207,8 @@ def _torch_namespace() -> SimpleNamespace:
 
     def nonzero(x: Any, /) -> tuple[Any, ...]:
         # torch's CPU nonzero is about 5x slower than numpy's over the same bytes (0.17 ms against 0.03
-        # ms for 236k bools with few set); a CPU tensor is a numpy array without a copy, both ways.
-        if x.device.type != "cpu" or x.requires_grad:
+        # ms for 236k bools with few set); a CPU bool tensor is a numpy array without a copy, both ways.
+        if x.device.type != "cpu" or x.requires_grad or x.dtype != torch.bool:
             return xp_torch.nonzero(x)  # type: ignore[no-any-return]
         return tuple(torch.from_numpy(i) for i in x.numpy().nonzero())
 
