@@ -876,11 +876,7 @@ def goals(rows: list[Row], pairs: list[dict[str, Any]] | None = None) -> list[di
         goal(f"torch {dtype} 1 thread / numpy at B=65536 > 1", t / numpy_big if t and numpy_big else None, 1)
     # The torch backend as it comes: torch's intra-op threads on every core (numpy's step has one thread).
     for dtype in TORCH_DTYPES:
-        t = next(
-            (r.env_steps_per_s for r in rows if r.group == "both cores" and r.num_envs == 65536
-             and r.contender.startswith(f"odg_env BatchedODG 3v3, torch cpu {dtype}") and r.env_steps_per_s),
-            None,
-        )  # fmt: skip
+        t = rate("both cores", 65536, f"odg_env BatchedODG 3v3, torch cpu {dtype}")
         goal(f"torch {dtype} on every core's threads / numpy at B=65536 > 1",
              t / numpy_big if t and numpy_big else None, 1)  # fmt: skip
     both = [

@@ -252,11 +252,17 @@ def test_logical_and_is_the_standard_one(name: str) -> None:
     operands and empty arrays; non-bool operands get the standard function's answer."""
     be = make_backend(name)
     rng = np.random.default_rng(7)
+    from odg_env.sim.backend import BYTES_AND_MIN
+
+    big = BYTES_AND_MIN // 6 + 1  # worlds enough for the bytes' path (small arrays take `&`)
     cases = [
         ((3, 6, 50), (3, 3, 6, 1)),
-        ((3, 6, 1), (3, 6, 50)),
+        ((3, 6, big), (3, 3, 6, 1)),
+        ((3, 6, 1), (3, 6, big)),
         ((6, 1), (6, 50)),
+        ((6, 1), (6, big)),
         ((4, 5), ()),
+        ((BYTES_AND_MIN, 2), ()),
         ((0, 3), (1, 3)),
     ]
     for s1, s2 in cases:
@@ -265,9 +271,11 @@ def test_logical_and_is_the_standard_one(name: str) -> None:
         got = be.xp.logical_and(be.asarray(x1, dtype=be.xp.bool), be.asarray(x2, dtype=be.xp.bool))
         assert got.dtype == be.xp.bool and tuple(got.shape) == want.shape
         assert np.array_equal(be.to_numpy(got), want), (s1, s2)
-    x = rng.random((5, 8)) > 0.5
-    strided = be.asarray(x, dtype=be.xp.bool)[:, ::3]
-    assert np.array_equal(be.to_numpy(be.xp.logical_and(strided, strided.T.T)), x[:, ::3])
+    for x in (rng.random((5, 8)) > 0.5, rng.random((5, 3 * BYTES_AND_MIN)) > 0.5):
+        strided = be.asarray(x, dtype=be.xp.bool)[:, ::3]
+        assert np.array_equal(be.to_numpy(be.xp.logical_and(strided, strided.T.T)), x[:, ::3])
+        other = be.asarray(x[::-1].copy(), dtype=be.xp.bool)[:, ::3]
+        assert np.array_equal(be.to_numpy(be.xp.logical_and(strided, other)), x[:, ::3] & x[::-1, ::3])
     ints = be.asarray(np.array([0, 1, 2]), dtype=be.xp.int64)
     assert be.to_numpy(be.xp.logical_and(ints, ints)).tolist() == [False, True, True]
     flags = be.asarray(np.array([True, False]), dtype=be.xp.bool)

@@ -54,8 +54,8 @@ def test_the_torch_goals_read_the_one_thread_and_every_core_rows(bench_env: Any)
     rows = [
         row("batched core", "odg_env BatchedODG 3v3, numpy", 65536, 6, 100.0),
         row("torch backend", "odg_env BatchedODG 3v3, torch cpu float32, 1 thread", 65536, 6, 90.0),
-        row("both cores", "odg_env BatchedODG 3v3, torch cpu float32, 2 threads", 65536, 6, 150.0),
         row("both cores", "odg_env BatchedODG 3v3, torch cpu float32, 2 threads", 8192, 6, 999.0),
+        row("both cores", "odg_env BatchedODG 3v3, torch cpu float32, 2 threads", 65536, 6, 150.0),
     ]
     goals = bench_env.goals(rows)
     one = _goal(goals, "torch float32 1 thread / numpy at B=65536")

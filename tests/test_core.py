@@ -258,6 +258,17 @@ def test_unseeded_worlds_get_one_fresh_stream_each_and_keep_it():
     assert sim.streams.state(0) == single.streams.state(0)
     assert np.array_equal(sim.pos[0], single.pos[0])
     assert sim.streams.state(1) != sim.streams.state(3)
+    # A first reset without any seed: every world gets a stream of its own from fresh entropy, which a
+    # later reset keeps drawing from.
+    fresh = BatchedODG(ODGConfig(), 3)
+    fresh.reset()
+    streams = [fresh.streams.world(k) for k in range(3)]
+    assert (
+        len({id(g) for g in streams}) == 3
+        and streams[0].bit_generator.state != streams[1].bit_generator.state
+    )
+    fresh.reset(mask=np.array([False, True, False]))
+    assert fresh.streams.world(1) is streams[1]
 
 
 def test_reset_by_mask_leaves_other_worlds_untouched():

@@ -150,24 +150,33 @@ def _numpy_namespace() -> SimpleNamespace:
     ns.concat = getattr(np.concatenate, "_implementation", np.concatenate)  # concat(arrays, axis=0)
     ns.sum = lambda x, axis=None, dtype=None: np.add.reduce(x, axis=axis, dtype=dtype)
     ns.clip = lambda x, min, max: np.minimum(np.maximum(x, min), max)
-    ns.logical_and = _bool_and(np.ndarray, np.uint8, np.bool_, np.logical_and)
+    ns.logical_and = _bool_and(np.ndarray, operator.attrgetter("size"), np.uint8, np.bool_, np.logical_and)
     return ns
 
 
-def _bool_and(array: Any, uint8: Any, boolean: Any, standard: Any) -> Any:
-    """The standard's ``logical_and``, computed as ``&`` of the ``uint8`` bytes of two bool arrays.
+#: Elements of the larger operand from which :func:`_bool_and` goes through the bytes (below, the
+#: bool loop is as fast and the views would only cost their calls).
+BYTES_AND_MIN = 4096
+
+
+def _bool_and(array: Any, size: Callable[[Array], int], uint8: Any, boolean: Any, standard: Any) -> Any:
+    """The standard's ``logical_and``, computed as ``&`` of the ``uint8`` bytes of two large bool arrays.
 
     Where one operand is broadcast along the innermost (world) axis, as the game's constant masks of
     :class:`~odg_env.sim.state.Params` (``(..., 1)``) are against the pairs of ``B`` worlds, numpy's and
     torch's bool loops are tens of times slower than their ``uint8`` loops over the same bytes (about
     0.59 ms against 0.02 ms for ``(3, 6, 13108) & (3, 3, 6, 1)``, on one CPU thread, with both). The
-    bytes of a bool are 0 or 1, so their ``&`` is exactly the logical and. Operands other than two bool
-    arrays of the backend's own ``array`` type (scalars, other dtypes) get ``standard``'s answer.
+    bytes of a bool array that numpy or torch computed are 0 or 1, so their ``&`` is exactly the logical
+    and (a bool array whose bytes were written as other integers, through a view, is outside this).
+    Two bool arrays of the backend's own ``array`` type with fewer than :data:`BYTES_AND_MIN` elements
+    each get ``&``; other operands (scalars, other dtypes) get ``standard``'s answer.
     """
 
     def logical_and(x1: Array, x2: Array, /) -> Array:
         if type(x1) is not array or type(x2) is not array or x1.dtype != boolean or x2.dtype != boolean:
             return standard(x1, x2)
+        if size(x1) < BYTES_AND_MIN and size(x2) < BYTES_AND_MIN:
+            return x1 & x2
         return (x1.view(uint8) & x2.view(uint8)).view(boolean)
 
     return logical_and
@@ -203,14 +212,17 @@ def _torch_namespace() -> SimpleNamespace:
 
     ns.any = reducer(xp_torch.any, torch.amax)
     ns.all = reducer(xp_torch.all, torch.amin)
-    ns.logical_and = _bool_and(torch.Tensor, torch.uint8, torch.bool, xp_torch.logical_and)
+    ns.logical_and = _bool_and(
+        torch.Tensor, torch.Tensor.numel, torch.uint8, torch.bool, xp_torch.logical_and
+    )
 
     def nonzero(x: Any, /) -> tuple[Any, ...]:
         # torch's CPU nonzero is about 5x slower than numpy's over the same bytes (0.17 ms against 0.03
         # ms for 236k bools with few set); a CPU bool tensor is a numpy array without a copy, both ways.
-        if x.device.type != "cpu" or x.requires_grad or x.dtype != torch.bool:
+        # (1-D only, as the kernels call it: numpy's indices of more axes are views of one buffer.)
+        if x.device.type != "cpu" or x.requires_grad or x.dtype != torch.bool or x.ndim != 1:
             return xp_torch.nonzero(x)  # type: ignore[no-any-return]
-        return tuple(torch.from_numpy(i) for i in x.numpy().nonzero())
+        return (torch.from_numpy(x.numpy().nonzero()[0]),)
 
     ns.nonzero = nonzero
     return ns
