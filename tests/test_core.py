@@ -721,9 +721,12 @@ def test_the_default_chunk_keeps_a_steps_pairwise_arrays_near_the_budget() -> No
 def test_chunk_tuner_candidates_and_choice() -> None:
     from odg_env.sim.batched import TUNE_ROUNDS, ChunkTuner
 
-    # The default size, and the sizes of half and a quarter as many (equal) chunks, within ``most``.
+    # The default size, the sizes of half and a quarter as many (equal) chunks and one call, within
+    # ``most``.
     assert ChunkTuner.for_batch(4096, 1366, 10**6).candidates == [1366, 2048, 4096]
-    assert ChunkTuner.for_batch(65536, 1366, 10**6).candidates == [1366, 2731, 5462]
+    assert ChunkTuner.for_batch(65536, 1366, 10**6).candidates == [1366, 2731, 5462, 65536]
+    assert ChunkTuner.for_batch(65536, 1366, 65535).candidates == [1366, 2731, 5462]
+    assert ChunkTuner.for_batch(65536, 13108, 65536).candidates == [13108, 21846, 32768, 65536]
     assert ChunkTuner.for_batch(3000, 1666, 10**6).candidates == [1500, 3000]
     assert ChunkTuner.for_batch(4096, 1366, 3000).candidates == [1366, 2048]
     assert ChunkTuner.for_batch(4096, 1366, 1366) is None  # nothing larger allowed

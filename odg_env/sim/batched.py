@@ -61,9 +61,11 @@ PAIR_BYTES = 4 * 2**20
 #: The most bytes of the pairwise vectors of a chunk size that torch on the CPU tries beside its default
 #: (:class:`ChunkTuner`; numpy tries sizes within :data:`PAIR_BYTES`). torch's default chunks are larger
 #: (:data:`TORCH_CPU_CHUNK_BUDGET`), and on a Zen 5 AMD EPYC larger ones still were faster at 3v3 with
-#: ``B = 65536`` in float32 (21,846 and 32,768 worlds against 13,108: 1.06x to 1.28x); large games, whose
-#: default chunk already exceeds this, try none.
-TORCH_TUNE_PAIR_BYTES = 16 * 2**20
+#: ``B = 65536`` in float32 (21,846 and 32,768 worlds against 13,108: 1.06x to 1.28x; one call of all
+#: 65,536, 18 MiB of pairwise vectors, against 32,768: 1.01x to 1.09x in four same-process runs, while
+#: float64 on two threads was faster in chunks); large games, whose default chunk already exceeds this,
+#: try none.
+TORCH_TUNE_PAIR_BYTES = 32 * 2**20
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 32
 #: numpy steps a batch (or chunk) of ``W`` worlds of ``N`` agents as ``W + 1``, with a copy of its last
@@ -90,9 +92,10 @@ class ChunkTuner:
     Which size is fastest depends on the CPU (its caches, its cost per array call) more than a constant
     can say: for 3v3 at ``B = 4096`` three chunks of 1,366 worlds beat one call by 10-20% on an Intel Xeon
     with a 2 MiB L2 (:data:`CHUNK_BUDGET`), while on an AMD EPYC (Zen 5, 1 MiB L2) one call was faster
-    (``benchmarks/results/2026-12-24-chunks.md``). The candidates are :func:`auto_chunk_worlds`'s size and
-    the sizes of half and a quarter as many chunks (rounded up), those whose pairwise vectors stay within
-    :data:`PAIR_BYTES` (:data:`TORCH_TUNE_PAIR_BYTES` on torch). The steps cycle through them for
+    (``benchmarks/results/2026-12-24-chunks.md``). The candidates are :func:`auto_chunk_worlds`'s size,
+    the sizes of half and a quarter as many chunks (rounded up) and one call of the whole batch, those
+    whose pairwise vectors stay within :data:`PAIR_BYTES` (:data:`TORCH_TUNE_PAIR_BYTES` on torch). The
+    steps cycle through them for
     :data:`TUNE_ROUNDS` rounds, the first round's times are dropped, and a candidate replaces the default
     only if its median time of the others is at least :data:`TUNE_MARGIN` less. Each world is computed
     on its own, so the results are bitwise the same whichever size is chosen, and during the trial.
@@ -108,7 +111,7 @@ class ChunkTuner:
         """The trial for ``num_worlds`` worlds stepped ``chunk`` at a time by default with candidates of
         at most ``most`` worlds, or ``None`` when there is no other candidate."""
         sizes: list[int] = []
-        for fewer in (1, 2, 4):
+        for fewer in (1, 2, 4, num_worlds):  # (the last: one call)
             chunks = -(-num_worlds // (fewer * chunk))
             size = -(-num_worlds // chunks)  # (equal chunks, as auto_chunk_worlds makes them)
             if size not in sizes and (size <= most or not sizes):
