@@ -306,6 +306,49 @@ def test_torch_nonzero_is_the_standard_one() -> None:
         assert [i.tolist() for i in xp.nonzero(x)] == [i.tolist() for i in standard.nonzero(x)]
 
 
+def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
+    """The torch namespace's direct ``where``, ``maximum``, ``minimum``, ``logaddexp`` and ``take`` give
+    ``array_api_compat.torch``'s results: dtypes, shapes and values, for operands of one dtype (broadcast,
+    0-d, strided) and for operands whose dtypes the standard promotes (which go to the adapter)."""
+    from array_api_compat import torch as standard
+
+    xp = make_backend("torch").xp
+    g = torch.Generator().manual_seed(11)
+    f32 = torch.randn(3, 6, 50, generator=g)
+    f64 = torch.randn(3, 6, 50, generator=g, dtype=torch.float64)
+    cond = torch.rand(3, 6, 50, generator=g) > 0.5
+    pairs = [
+        (f32, torch.randn(3, 6, 1, generator=g)),  # one dtype, broadcast
+        (f32[:, :, ::2], torch.tensor(-1.5)),  # strided, 0-d of the same dtype
+        (f32, torch.tensor(0.25, dtype=torch.float64)),  # a 0-d float64: the standard promotes to it
+        (f32[:, :, :1], f64[:, :, :1]),  # float32 against float64
+        (torch.arange(6, dtype=torch.int8), torch.tensor(3, dtype=torch.int64)),  # int8 against a 0-d int64
+    ]
+    for x1, x2 in pairs:
+        c = cond[..., : x1.shape[-1]] if x1.ndim == 3 else cond[0, 0, :6]
+        calls = [(xp.where, standard.where, (c, x1, x2)), (xp.where, standard.where, (c, x2, x1))]
+        calls += [(getattr(xp, n), getattr(standard, n), (x1, x2)) for n in ("maximum", "minimum")]
+        if x1.dtype.is_floating_point:
+            calls.append((xp.logaddexp, standard.logaddexp, (x1, x2)))
+        for ours, theirs, args in calls:
+            got, want = ours(*args), theirs(*args)
+            assert got.dtype == want.dtype and got.shape == want.shape, (ours, x1.dtype, x2.dtype)
+            assert torch.equal(got, want), (ours, x1.dtype, x2.dtype)
+    # (torch's own where keeps float32 there: a 0-d tensor does not promote a tensor of its kind.)
+    half = torch.tensor(0.5, dtype=torch.float64)
+    assert torch.where(cond, f32, half).dtype == torch.float32
+    assert xp.where(cond, f32, half).dtype == torch.float64
+    # take: the kernels' forms (a partner table along an axis, nonzero's indices of a 1-D array).
+    table = torch.tensor([2, 0, 0, 5, 1])
+    for x, axis in ((f32, 1), (f32, 2), (f32[:, :, ::3], 2), (f64[0, 0], None), (f64[0, 0], 0)):
+        got, want = xp.take(x, table, axis=axis), standard.take(x, table, axis=axis)
+        assert got.dtype == want.dtype and torch.equal(got, want), axis
+    with pytest.raises(ValueError, match="axis"):
+        xp.take(f32, table)
+    with pytest.raises(IndexError):  # a negative index is refused, never read as some other element
+        xp.take(f64[0, 0], torch.tensor([0, -1]))
+
+
 def test_take_pairs_is_take_along_axis_one() -> None:
     """The observations' gather gives numpy's ``take(a, indices, axis=1)`` on both backends."""
     rng = np.random.default_rng(0)

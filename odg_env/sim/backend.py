@@ -187,13 +187,17 @@ NUMPY = _numpy_namespace()
 
 @functools.cache
 def _torch_namespace() -> SimpleNamespace:
-    """``array_api_compat.torch`` with faster spellings of ``any``, ``all``, ``logical_and`` and, on the
-    CPU, ``nonzero`` (made once, on first use).
+    """``array_api_compat.torch`` with faster spellings of ``any``, ``all``, ``logical_and``, ``where``,
+    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero`` (made once, on first
+    use).
 
     torch's CPU ``any`` and ``all`` of a bool tensor over an axis are tens of times slower than the max
     and min of the same bytes seen as ``uint8`` (0.19 ms against 0.006 ms for ``(6, 13108)`` over its
-    first axis, one thread), and they were a tenth of a batched step. The overrides compute exactly
-    the standard functions; every other name is ``array_api_compat.torch``'s own.
+    first axis, one thread), and they were a tenth of a batched step. ``where`` and the functions of two
+    arrays skip the adapter's type promotion when there is none to make, ``take`` its wrapping of
+    negative indices (below). The overrides compute exactly the standard functions (``take``: for
+    non-negative indices; it refuses negative ones); every other name is ``array_api_compat.torch``'s
+    own.
     """
     import torch
     from array_api_compat import torch as xp_torch
@@ -225,7 +229,39 @@ def _torch_namespace() -> SimpleNamespace:
         return (torch.from_numpy(x.numpy().nonzero()[0]),)
 
     ns.nonzero = nonzero
+
+    # The standard's functions of two arrays of one dtype have nothing to promote: torch's own compute
+    # them exactly, without the adapter's result_type and casts of both operands (which cost about four
+    # times torch.where itself on a world's arrays: the wrappers were a fifth of a step at B = 1).
+    ns.where = _one_dtype(torch, torch.where, xp_torch.where, first=1)
+    for name in ("maximum", "minimum", "logaddexp"):
+        setattr(ns, name, _one_dtype(torch, getattr(torch, name), getattr(xp_torch, name)))
+
+    def take(x: Any, indices: Any, /, *, axis: int | None = None) -> Any:
+        # The adapter wraps negative indices by a comparison, an addition and a where over the indices at
+        # every call; the kernels' indices are never negative (partner tables, nonzero's), and torch's
+        # index_select refuses a negative index (IndexError) rather than reading a wrong element.
+        if axis is None:
+            if x.ndim != 1:
+                raise ValueError("axis must be specified when ndim > 1")
+            axis = 0
+        return torch.index_select(x, axis, indices)
+
+    ns.take = take
     return ns
+
+
+def _one_dtype(torch: Any, direct: Any, standard: Any, first: int = 0) -> Any:
+    """``standard``, computed by ``direct`` when its two array operands (from position ``first``) are
+    tensors of one dtype (so there is no type promotion to make; exactly the same result)."""
+
+    def f(*args: Any) -> Any:
+        x1, x2 = args[first], args[first + 1]
+        if type(x1) is torch.Tensor and type(x2) is torch.Tensor and x1.dtype == x2.dtype:
+            return direct(*args)
+        return standard(*args)
+
+    return f
 
 
 #: ``mallopt`` parameters of glibc (``malloc.h``).
