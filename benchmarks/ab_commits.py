@@ -11,7 +11,8 @@ env-steps/s and their ratio, then the median ratio::
 Loops (``bench_env.py``'s own, 3v3, random actions; one timed repeat of at least ``--seconds``
 seconds each, after ``bench_env.py``'s warm-up):
 
-* ``core``: ``BatchedODG`` of ``--worlds`` worlds (default 4096);
+* ``core``: ``BatchedODG`` of ``--worlds`` worlds (default 4096), on ``--backend`` (``numpy``, or
+  ``torch`` with ``--dtype`` and ``--torch-threads`` intra-op threads, default 1);
 * ``sharded``: ``ShardedODG`` of ``--worlds`` worlds (default 8192) in 2 shards, ``copy=False``;
 * ``parallel``: the PettingZoo ``parallel_env``, resetting when the episode ends.
 """
@@ -28,9 +29,16 @@ from pathlib import Path
 LOOPS = ("core", "sharded", "parallel")
 
 
-def child(loop: str, worlds: int, seconds: float) -> float:
+def child(
+    loop: str, worlds: int, seconds: float, backend: str = "numpy", dtype: str | None = None, threads: int = 1
+) -> float:
     """Env-steps/s of ``loop`` (``bench_env.py``'s loops) with the odg_env this process imports."""
     import bench_env  # (beside this file; it imports odg_env from PYTHONPATH)
+
+    if backend == "torch":
+        import torch
+
+        torch.set_num_threads(threads)
 
     from odg_env import ODGConfig, parallel_env
     from odg_env.sim import ShardedODG
@@ -39,7 +47,7 @@ def child(loop: str, worlds: int, seconds: float) -> float:
     if loop == "parallel":
         run = bench_env.parallel_env_loop(parallel_env(), seed=0)
     elif loop == "core":
-        run = bench_env.core_loop(config, worlds, seed=0)
+        run = bench_env.core_loop(config, worlds, 0, backend, dtype)
     else:
         with ShardedODG(config, worlds, workers=2, copy=False) as sim:
             rates, _ = bench_env.measure(bench_env.masked_reset_loop(sim, config, worlds, 0), 1, seconds)
@@ -59,6 +67,11 @@ def measure(checkout: Path, args: argparse.Namespace) -> float:
         str(args.worlds),
         "--seconds",
         str(args.seconds),
+        "--backend",
+        args.backend,
+        "--torch-threads",
+        str(args.torch_threads),
+        *(["--dtype", args.dtype] if args.dtype else []),
     ]
     out = subprocess.run(cmd, env=env, cwd="/", capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
@@ -74,12 +87,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--pairs", type=int, default=6)
     parser.add_argument("--seconds", type=float, default=2.0)
+    parser.add_argument("--backend", choices=("numpy", "torch"), default="numpy", help="core loop only")
+    parser.add_argument("--dtype", choices=("float32", "float64"), default=None, help="torch's float dtype")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch's intra-op threads (default 1)")
     parser.add_argument("--child", choices=LOOPS, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.torch_threads < 1:
+        parser.error(f"--torch-threads must be at least 1, got {args.torch_threads}")
+    if args.loop != "core" and (args.backend != "numpy" or args.dtype):
+        parser.error(f"--backend and --dtype apply to the core loop only, not {args.loop!r}")
+    if args.backend == "numpy" and args.dtype not in (None, "float64"):
+        parser.error(f"the numpy backend computes in float64, got --dtype {args.dtype}")
     if args.worlds is None:
         args.worlds = 8192 if (args.child or args.loop) == "sharded" else 4096
     if args.child:
-        print(child(args.child, args.worlds, args.seconds))
+        print(child(args.child, args.worlds, args.seconds, args.backend, args.dtype, args.torch_threads))
         return 0
     if args.old is None:
         parser.error("--old is required")
@@ -89,8 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.pairs < 1 or args.seconds <= 0:
         parser.error(f"--pairs must be >= 1 and --seconds > 0, got {args.pairs} and {args.seconds}")
     ratios = []
+    on = (
+        f" ({args.backend} {args.dtype or ''}, {args.torch_threads} thread(s))"
+        if args.backend == "torch"
+        else ""
+    )
     print(
-        f"loop {args.loop}, B={args.worlds if args.loop != 'parallel' else 1}: old {args.old}, new {args.new}"
+        f"loop {args.loop}{on}, B={args.worlds if args.loop != 'parallel' else 1}: old {args.old}, new {args.new}"
     )
     for i in range(args.pairs):
         old, new = measure(args.old, args), measure(args.new, args)

@@ -68,6 +68,17 @@ def test_ab_commits_compares_two_checkouts_in_fresh_processes(
     assert len(pairs) == 2 and lines[-1].startswith("median new/old")
     ratios = [float(line.rsplit(" ", 1)[1]) for line in pairs]
     assert all(r > 0 for r in ratios)
+    # The torch backend's core loop, in the dtype and with the threads asked for.
+    torch_argv = [*argv, "--backend", "torch", "--dtype", "float32", "--torch-threads", "1"]
+    assert ab_commits.main([*torch_argv, "--pairs", "1", "--seconds", "0.05"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("loop core (torch float32, 1 thread(s)), B=8")
+    assert float(lines[1].rsplit(" ", 1)[1]) > 0
+    assert ab_commits.child("core", 4, 0.05, "torch", "float64", 1) > 0
     with pytest.raises(SystemExit):
         ab_commits.main(["--old", str(tmp_path)])
     assert "is not an odg_env checkout" in capsys.readouterr().err
+    for bad in (["--torch-threads", "0"], ["--loop", "sharded", "--backend", "torch"], ["--dtype", "float32"]):
+        with pytest.raises(SystemExit):
+            ab_commits.main([*argv, *bad])
+        assert "error:" in capsys.readouterr().err, bad
