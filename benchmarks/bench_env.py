@@ -58,6 +58,7 @@ import numpy as np
 import odg_env
 from odg_env import BatchedODG, ODGConfig
 from odg_env.sim import ShardedODG
+from odg_env.sim.backend import numpy_cpu_dispatch
 
 BATCH_SIZES = (1, 32, 1024, 4096, 65536)
 MAKE_VEC_SIZES = (1, 32, 1024, 4096)
@@ -762,16 +763,6 @@ def kernels_commit() -> str | None:
     return f"{head}+dirty" if dirty else head
 
 
-def _numpy_cpu_dispatch() -> str:
-    """The instruction sets numpy dispatches its kernels to on this CPU, e.g. ``X86_V3 X86_V4``."""
-    try:
-        from numpy._core import _multiarray_umath as umath
-
-        return " ".join(t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t))
-    except (ImportError, AttributeError):  # (another numpy layout)
-        return "unknown"
-
-
 def machine() -> dict[str, Any]:
     cpu = platform.processor()
     try:
@@ -786,7 +777,7 @@ def machine() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "numpy_cpu_dispatch": _numpy_cpu_dispatch(),
+        "numpy_cpu_dispatch": numpy_cpu_dispatch(),
         "torch": _version("torch"),
         "odg_env": _version("odg-env"),
         "odg_env_path": str(Path(odg_env.__file__).resolve().parent),

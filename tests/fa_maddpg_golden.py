@@ -27,6 +27,7 @@ from fa_maddpg.common.checkpoint import load_checkpoint
 from fa_maddpg.config import TrainConfig
 from fa_maddpg.train import train
 from fa_maddpg.trainer import evaluate_run
+from odg_env.sim.backend import numpy_cpu_dispatch
 
 GOLDEN = Path(__file__).parent / "data" / "fa_maddpg_golden.json"
 #: An interrupted run (checkpoint format 1, replay buffer, log), written before the training machinery
@@ -47,18 +48,12 @@ def versions() -> dict[str, str]:
     """What the bits of a run depend on besides the code: the libraries, and the CPU (numpy and torch
     pick vectorised kernels by the CPU's instruction sets, and those round float32 ``tanh`` or a matrix
     product differently at times)."""
-    try:
-        from numpy._core import _multiarray_umath as umath
-
-        targets = [t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t)]
-    except (ImportError, AttributeError):  # (another numpy layout)
-        targets = ["unknown"]
     return {
         "torch": torch.__version__,
         "numpy": np.__version__,
         "machine": platform.machine(),
         "cpu_vendor": _cpu_vendor(),
-        "numpy_cpu_dispatch": " ".join(targets),  # the kernels numpy may dispatch to, e.g. X86_V3
+        "numpy_cpu_dispatch": numpy_cpu_dispatch(),  # the kernels numpy may dispatch to, e.g. X86_V3
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
     }
 

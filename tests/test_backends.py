@@ -9,6 +9,7 @@ is backend-independent.
 from __future__ import annotations
 
 import os
+import platform
 import sys
 
 import numpy as np
@@ -359,3 +360,17 @@ def test_take_pairs_is_take_along_axis_one() -> None:
     be = make_backend("torch", TORCH_DEVICE)
     got = be.take_pairs(be.asarray(a, dtype=torch.float32), be.asarray(indices, dtype=torch.int64))
     assert got.shape == (7, 42, 2) and np.array_equal(host(got), want)
+
+
+def test_numpy_cpu_dispatch_names_instruction_sets_this_cpu_has() -> None:
+    """``numpy_cpu_dispatch`` lists targets numpy dispatches to that the CPU supports (numpy's own tables
+    say both), in numpy's order; a numpy >= 2 on x86-64 always has some (its baseline is SSE and up)."""
+    from numpy._core import _multiarray_umath as umath
+
+    from odg_env.sim.backend import numpy_cpu_dispatch
+
+    names = numpy_cpu_dispatch().split()
+    assert names == [t for t in umath.__cpu_dispatch__ if t in names]
+    assert all(umath.__cpu_features__[t] for t in names)
+    if platform.machine() in ("x86_64", "AMD64"):
+        assert names and names != ["unknown"]

@@ -78,7 +78,11 @@ def test_ab_commits_compares_two_checkouts_in_fresh_processes(
     with pytest.raises(SystemExit):
         ab_commits.main(["--old", str(tmp_path)])
     assert "is not an odg_env checkout" in capsys.readouterr().err
-    for bad in (["--torch-threads", "0"], ["--loop", "sharded", "--backend", "torch"], ["--dtype", "float32"]):
+    for bad in (
+        ["--torch-threads", "0"],
+        ["--loop", "sharded", "--backend", "torch"],
+        ["--dtype", "float32"],
+    ):
         with pytest.raises(SystemExit):
             ab_commits.main([*argv, *bad])
         assert "error:" in capsys.readouterr().err, bad

@@ -307,6 +307,22 @@ def tune_allocator() -> bool:
     return _allocator_tuned
 
 
+def numpy_cpu_dispatch() -> str:
+    """The instruction sets numpy dispatches its kernels to on this CPU, e.g. ``"X86_V3 X86_V4"``
+    (``"unknown"`` for a numpy that does not say).
+
+    Worth recording beside results that are compared bit for bit: numpy picks its vectorised loops by
+    the CPU, and some of them (float32 ``tanh``, for one) round differently from one instruction set to
+    another.
+    """
+    try:
+        from numpy._core import _multiarray_umath as umath  # type: ignore[attr-defined]
+
+        return " ".join(t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t))
+    except (ImportError, AttributeError):  # (another numpy layout)
+        return "unknown"
+
+
 def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None = None) -> Backend:
     """Resolve a backend name, device and dtype, refusing bad values with a clear error.
 
