@@ -240,7 +240,8 @@ def _torch_namespace() -> SimpleNamespace:
     def take(x: Any, indices: Any, /, *, axis: int | None = None) -> Any:
         # The adapter wraps negative indices by a comparison, an addition and a where over the indices at
         # every call; the kernels' indices are never negative (partner tables, nonzero's), and torch's
-        # index_select refuses a negative index (IndexError) rather than reading a wrong element.
+        # index_select refuses a negative index (an IndexError on the CPU, a device-side assert on CUDA)
+        # rather than reading a wrong element.
         if axis is None:
             if x.ndim != 1:
                 raise ValueError("axis must be specified when ndim > 1")
