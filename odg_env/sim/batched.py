@@ -95,10 +95,10 @@ class ChunkTuner:
     (``benchmarks/results/2026-12-24-chunks.md``). The candidates are :func:`auto_chunk_worlds`'s size,
     the sizes of half and a quarter as many chunks (rounded up) and one call of the whole batch, those
     whose pairwise vectors stay within :data:`PAIR_BYTES` (:data:`TORCH_TUNE_PAIR_BYTES` on torch). The
-    steps cycle through them for
-    :data:`TUNE_ROUNDS` rounds, the first round's times are dropped, and a candidate replaces the default
-    only if its median time of the others is at least :data:`TUNE_MARGIN` less. Each world is computed
-    on its own, so the results are bitwise the same whichever size is chosen, and during the trial.
+    steps cycle through them for :data:`TUNE_ROUNDS` rounds, the first round's times are dropped, and a
+    candidate replaces the default only if its median time of the others is at least
+    :data:`TUNE_MARGIN` less. Each world is computed on its own, so the results are bitwise the same
+    whichever size is chosen, and during the trial.
     """
 
     def __init__(self, candidates: Sequence[int]) -> None:
