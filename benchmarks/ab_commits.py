@@ -73,7 +73,9 @@ def measure(checkout: Path, args: argparse.Namespace) -> float:
         str(args.torch_threads),
         *(["--dtype", args.dtype] if args.dtype else []),
     ]
-    out = subprocess.run(cmd, env=env, cwd="/", capture_output=True, text=True, check=True)
+    out = subprocess.run(cmd, env=env, cwd="/", capture_output=True, text=True, check=False)
+    if out.returncode != 0:  # (its error, e.g. an odg_env too old for an option, is the reader's to see)
+        raise RuntimeError(f"the child process for {checkout} failed (exit {out.returncode}):\n{out.stderr}")
     return float(out.stdout.strip().splitlines()[-1])
 
 
@@ -112,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--pairs must be >= 1 and --seconds > 0, got {args.pairs} and {args.seconds}")
     ratios = []
     on = (
-        f" ({args.backend} {args.dtype or ''}, {args.torch_threads} thread(s))"
+        f" ({args.backend} {args.dtype or 'default dtype'}, {args.torch_threads} thread(s))"
         if args.backend == "torch"
         else ""
     )

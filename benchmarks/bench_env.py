@@ -20,7 +20,8 @@ continuous_actions=True, max_cycles=25``) with uniformly random actions:
   threads with independent numpy processes started together (the ceiling);
 * peak memory is measured in a fresh process per row (not timed): the :mod:`tracemalloc` peak (the
   Python heap and numpy's array buffers; it does not see torch's allocator) and the growth of the
-  process's peak RSS, over building the simulator, one ``reset`` and 3 steps (with resets);
+  process's peak RSS, over building the simulator, one ``reset`` and its first steps (with resets):
+  those of its chunk-size trial, which tries every size it may keep, and at least 3;
 * JaxMARL runs in its own environment: ``--jaxmarl-python PATH`` runs ``bench_jaxmarl.py`` with that
   interpreter and adds its rows (or JaxMARL is measured in-process when ``jax`` imports here).
 
@@ -58,7 +59,6 @@ import numpy as np
 import odg_env
 from odg_env import BatchedODG, ODGConfig
 from odg_env.sim import ShardedODG
-from odg_env.sim.backend import numpy_cpu_dispatch
 
 BATCH_SIZES = (1, 32, 1024, 4096, 65536)
 MAKE_VEC_SIZES = (1, 32, 1024, 4096)
@@ -252,7 +252,9 @@ def _memory_worker(
     sim = BatchedODG(config, num_worlds=num_worlds, backend=backend, dtype=dtype)
     sim.reset(seed=0)
     acts = sim.backend.asarray(actions)
-    for _ in range(3):
+    steps = 0
+    while steps < 3 or sim.tuning:  # (the chunk-size trial's steps, each size it tries, then 3 more)
+        steps += 1
         sim.step(acts)
         done = sim.done
         if done.any():
@@ -280,7 +282,8 @@ def fresh(row: Callable[..., Any], *args: Any) -> Any:
 def peak_memory_mib(
     config: ODGConfig, num_worlds: int, backend: str = "numpy", dtype: str | None = None
 ) -> tuple[float | None, float]:
-    """(tracemalloc peak, peak-RSS growth) in MiB of building a simulator, one reset and 3 steps.
+    """(tracemalloc peak, peak-RSS growth) in MiB of building a simulator, one reset, the steps of its
+    chunk-size trial (:class:`~odg_env.sim.batched.ChunkTuner`: every size it tries) and at least 3 steps.
 
     Each in its own fresh process, so that the RSS high-water mark is this simulator's alone and does
     not include tracemalloc's own bookkeeping. tracemalloc does not see torch's allocator: ``None``
@@ -728,7 +731,7 @@ def bench_memory(num_worlds: int) -> list[Row]:
                     rss_mib=rss,
                     backend=backend,
                     dtype=dtype or "float64",
-                    note="peak over construction, reset and 3 steps; fresh process",
+                    note="peak over construction, reset and the chunk trial's steps (at least 3); fresh process",
                 )
             )
     return rows
@@ -763,6 +766,16 @@ def kernels_commit() -> str | None:
     return f"{head}+dirty" if dirty else head
 
 
+def _numpy_cpu_dispatch() -> str:
+    """:func:`odg_env.sim.backend.numpy_cpu_dispatch`, or ``"unknown"`` with an odg_env older than it
+    (``ab_commits.py`` runs this file's loops against the odg_env of an older checkout)."""
+    try:
+        from odg_env.sim.backend import numpy_cpu_dispatch
+    except ImportError:
+        return "unknown"
+    return numpy_cpu_dispatch()
+
+
 def machine() -> dict[str, Any]:
     cpu = platform.processor()
     try:
@@ -777,7 +790,7 @@ def machine() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "numpy_cpu_dispatch": numpy_cpu_dispatch(),
+        "numpy_cpu_dispatch": _numpy_cpu_dispatch(),
         "torch": _version("torch"),
         "odg_env": _version("odg-env"),
         "odg_env_path": str(Path(odg_env.__file__).resolve().parent),
@@ -1005,7 +1018,7 @@ def main(argv: list[str] | None = None) -> int:
                 "actions": f"uniform random, pre-generated outside the timed region (pool of {ACTION_POOL})",
                 "resets": "included (PettingZoo: reset at episode end; core: reset(mask=done); make_vec: autoreset)",
                 "peak_memory": "fresh process: tracemalloc peak and peak-RSS growth over construction, reset "
-                "and 3 steps",
+                "and the chunk-size trial's steps, at least 3 (3 before 2026-12-24 night)",
                 "processes": "every row of the core, torch and cores sections in a fresh process, the agents "
                 "section's rows in one, their repeats alternating (since 2026-12-22 afternoon); the "
                 "PettingZoo and MPE2 rows alternate in this one",

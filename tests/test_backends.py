@@ -9,7 +9,6 @@ is backend-independent.
 from __future__ import annotations
 
 import os
-import platform
 import sys
 
 import numpy as np
@@ -324,6 +323,8 @@ def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
         (f32, torch.tensor(0.25, dtype=torch.float64)),  # a 0-d float64: the standard promotes to it
         (f32[:, :, :1], f64[:, :, :1]),  # float32 against float64
         (torch.arange(6, dtype=torch.int8), torch.tensor(3, dtype=torch.int64)),  # int8 against a 0-d int64
+        (torch.tensor(2, dtype=torch.int8), torch.tensor(0, dtype=torch.int8)),  # the outcome codes, 0-d
+        (cond[0, 0, :6], ~cond[0, 0, :6]),  # bools
     ]
     for x1, x2 in pairs:
         c = cond[..., : x1.shape[-1]] if x1.ndim == 3 else cond[0, 0, :6]
@@ -362,15 +363,16 @@ def test_take_pairs_is_take_along_axis_one() -> None:
     assert got.shape == (7, 42, 2) and np.array_equal(host(got), want)
 
 
-def test_numpy_cpu_dispatch_names_instruction_sets_this_cpu_has() -> None:
-    """``numpy_cpu_dispatch`` lists targets numpy dispatches to that the CPU supports (numpy's own tables
-    say both), in numpy's order; a numpy >= 2 on x86-64 always has some (its baseline is SSE and up)."""
+def test_numpy_cpu_dispatch_names_the_targets_this_cpu_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``numpy_cpu_dispatch`` names every target numpy dispatches to that this CPU supports (numpy's own
+    tables), in numpy's order, and ``"unknown"`` for a numpy without those tables."""
     from numpy._core import _multiarray_umath as umath
 
     from odg_env.sim.backend import numpy_cpu_dispatch
 
     names = numpy_cpu_dispatch().split()
-    assert names == [t for t in umath.__cpu_dispatch__ if t in names]
-    assert all(umath.__cpu_features__[t] for t in names)
-    if platform.machine() in ("x86_64", "AMD64"):
-        assert names and names != ["unknown"]
+    supported = {t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t)}
+    assert set(names) == supported and len(names) == len(supported)
+    assert names == sorted(names, key=list(umath.__cpu_dispatch__).index)
+    monkeypatch.delattr(umath, "__cpu_dispatch__")
+    assert numpy_cpu_dispatch() == "unknown"

@@ -727,6 +727,13 @@ def test_chunk_tuner_candidates_and_choice() -> None:
     assert ChunkTuner.for_batch(65536, 1366, 10**6).candidates == [1366, 2731, 5462, 65536]
     assert ChunkTuner.for_batch(65536, 1366, 65535).candidates == [1366, 2731, 5462]
     assert ChunkTuner.for_batch(65536, 13108, 65536).candidates == [13108, 21846, 32768, 65536]
+    # torch on the CPU at 3v3 tries one call of B = 65536 too (its 18 MiB of pairwise vectors are within
+    # TORCH_TUNE_PAIR_BYTES); numpy keeps to chunks within PAIR_BYTES.
+    if importlib.util.find_spec("torch") is not None:
+        big = BatchedODG(ODGConfig(), 65536, backend="torch")
+        assert big._tuner is not None and big._tuner.candidates == [13108, 21846, 32768, 65536]
+    tuner = BatchedODG(ODGConfig(), 65536)._tuner
+    assert tuner is not None and tuner.candidates == [1639, 3277, 6554]  # (40 equal chunks of <= 1,666)
     assert ChunkTuner.for_batch(3000, 1666, 10**6).candidates == [1500, 3000]
     assert ChunkTuner.for_batch(4096, 1366, 3000).candidates == [1366, 2048]
     assert ChunkTuner.for_batch(4096, 1366, 1366) is None  # nothing larger allowed

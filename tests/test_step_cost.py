@@ -74,15 +74,26 @@ def test_ab_commits_compares_two_checkouts_in_fresh_processes(
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("loop core (torch float32, 1 thread(s)), B=8")
     assert float(lines[1].rsplit(" ", 1)[1]) > 0
-    assert ab_commits.child("core", 4, 0.05, "torch", "float64", 1) > 0
+    torch = pytest.importorskip("torch")
+    threads = torch.get_num_threads()
+    try:
+        assert ab_commits.child("core", 4, 0.05, "torch", "float64", 1) > 0
+    finally:
+        torch.set_num_threads(threads)  # (the child's setting, made in this process)
     with pytest.raises(SystemExit):
         ab_commits.main(["--old", str(tmp_path)])
     assert "is not an odg_env checkout" in capsys.readouterr().err
-    for bad in (
-        ["--torch-threads", "0"],
-        ["--loop", "sharded", "--backend", "torch"],
-        ["--dtype", "float32"],
+    for bad, message in (
+        (["--torch-threads", "0"], "--torch-threads must be at least 1, got 0"),
+        (["--loop", "sharded", "--backend", "torch"], "apply to the core loop only, not 'sharded'"),
+        (["--dtype", "float32"], "the numpy backend computes in float64, got --dtype float32"),
     ):
         with pytest.raises(SystemExit):
             ab_commits.main([*argv, *bad])
-        assert "error:" in capsys.readouterr().err, bad
+        assert message in capsys.readouterr().err, bad
+    # A checkout whose odg_env fails in the child: its error is shown, not just an exit status.
+    broken = tmp_path / "broken"
+    (broken / "odg_env").mkdir(parents=True)
+    (broken / "odg_env" / "__init__.py").write_text("raise ImportError('this odg_env is broken')\n")
+    with pytest.raises(RuntimeError, match="this odg_env is broken"):
+        ab_commits.main(["--old", str(broken), "--new", str(root), "--worlds", "8", "--pairs", "1"])

@@ -62,9 +62,9 @@ PAIR_BYTES = 4 * 2**20
 #: (:class:`ChunkTuner`; numpy tries sizes within :data:`PAIR_BYTES`). torch's default chunks are larger
 #: (:data:`TORCH_CPU_CHUNK_BUDGET`), and on a Zen 5 AMD EPYC larger ones still were faster at 3v3 with
 #: ``B = 65536`` in float32 (21,846 and 32,768 worlds against 13,108: 1.06x to 1.28x; one call of all
-#: 65,536, 18 MiB of pairwise vectors, against 32,768: 1.01x to 1.09x in four same-process runs, while
-#: float64 on two threads was faster in chunks); large games, whose default chunk already exceeds this,
-#: try none.
+#: 65,536, 18 MiB of pairwise vectors as :func:`_pair_bytes` counts them, against 32,768: 1.01x to 1.20x
+#: in five same-process runs, while float64 on two threads was faster in chunks); large games, whose
+#: default chunk already exceeds this, try none.
 TORCH_TUNE_PAIR_BYTES = 32 * 2**20
 #: The smallest automatic chunk: below it the per-call overhead outweighs what the cache saves.
 MIN_CHUNK = 32
@@ -143,8 +143,8 @@ def auto_chunk_worlds(params: Params, num_worlds: int) -> int:
     vectors within :data:`PAIR_BYTES`; at least ``MIN_CHUNK``; in chunks of equal size. On numpy a 3v3
     game is stepped at most 1,666 worlds at a time (4,096 worlds as 3 chunks of 1,366), a 10v10 game 500,
     a 20v20 game 250 and a 50v50 game 52. On a GPU a step computes every world at once. Where this makes
-    chunks, a :class:`BatchedODG` also times up to two larger sizes at its first steps and keeps the
-    fastest (:class:`ChunkTuner`).
+    chunks, a :class:`BatchedODG` also times up to three larger sizes (the last: one call) at its first
+    steps and keeps the fastest (:class:`ChunkTuner`).
     """
     backend = params.backend
     if backend.on_gpu:
@@ -332,7 +332,7 @@ class BatchedODG(WorldsRoster):
         chunk_worlds: Worlds a step computes at most at once (:attr:`chunk_worlds`); ``None`` (the
             default): :func:`auto_chunk_worlds` (on the CPU a large batch is stepped in chunks that fit a
             core's cache; on a GPU all worlds at once), and where that makes chunks, with ``tune_chunks``,
-            the fastest of it and up to two larger sizes on this machine, timed over the first steps
+            the fastest of it and up to three larger sizes on this machine, timed over the first steps
             (:class:`ChunkTuner`). The results are the same for every value.
         tune_chunks: Whether an automatic ``chunk_worlds`` is tuned so (default ``True``); ``False``
             keeps :func:`auto_chunk_worlds`'s size, for measures that must not depend on wall time.
