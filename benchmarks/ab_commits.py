@@ -36,9 +36,7 @@ def child(
     import bench_env  # (beside this file; it imports odg_env from PYTHONPATH)
 
     if backend == "torch":
-        import torch
-
-        torch.set_num_threads(threads)
+        bench_env._torch_threads(threads)
 
     from odg_env import ODGConfig, parallel_env
     from odg_env.sim import ShardedODG

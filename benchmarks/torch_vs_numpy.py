@@ -33,9 +33,7 @@ def child(backend: str, dtype: str, worlds: int, seconds: float, threads: int = 
     from odg_env import ODGConfig
 
     if backend == "torch":
-        import torch
-
-        torch.set_num_threads(threads)
+        bench_env._torch_threads(threads)
     run = bench_env.core_loop(ODGConfig(), worlds, 0, backend, None if dtype == "none" else dtype, None)
     rates, _ = bench_env.measure(run, 3, seconds)
     return statistics.median(rates)
