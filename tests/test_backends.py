@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -123,6 +124,72 @@ def test_world_k_plays_the_same_episode_on_either_backend() -> None:
             ended += int(done.sum())
             np.testing.assert_array_equal(a.reset(mask=done), host(b.reset(mask=done)))
     assert ended > 5
+
+
+@pytest.mark.skipif(TORCH_DEVICE != "cpu", reason="the CPU's arithmetic (a GPU sums its own way)")
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"preset": "3v5", "agent_radius": 0.15, "target_radius": 0.2, "max_cycles": 15},
+        {"n_defenders": 4, "n_attackers": 4, "crash_mode": "continue", "agent_radius": 0.12},
+    ],
+    ids=["3v5-busy", "4v4-continue"],
+)
+def test_torch_float64_on_the_cpu_is_the_numpy_game_bit_for_bit(kwargs: dict) -> None:
+    """torch float64 on the CPU computes every output of the numpy backend exactly: the same operations
+    in the same order, correctly rounded square roots and numpy's ``logaddexp`` in the soft contacts."""
+    config = ODGConfig.from_kwargs(**kwargs)
+    b, n = 256, config.n_agents
+    ref = BatchedODG(config, b)
+    sim = BatchedODG(config, b, backend="torch", device="cpu", dtype="float64")
+    np.testing.assert_array_equal(ref.reset(seed=5), host(sim.reset(seed=5)))
+    rng = np.random.default_rng(2)
+    touching = 0
+    for _ in range(80):
+        # Half the agents coast: their velocity change is the contact force alone, to the last bit.
+        actions = rng.uniform(-1.5, 1.5, (b, n, 2)) * (rng.random((b, n, 1)) < 0.5)
+        want, got = ref.step(actions), sim.step(torch.from_numpy(actions))
+        for name in ("obs", "rewards", "terminated", "truncated", "acted", "outcome"):
+            np.testing.assert_array_equal(host(getattr(got, name)), getattr(want, name), err_msg=name)
+        for g, w in zip(got.events, want.events, strict=True):
+            np.testing.assert_array_equal(host(g), w)
+        for name in ("pos", "vel", "alive", "steps"):
+            np.testing.assert_array_equal(host(getattr(sim, name)), getattr(ref, name), err_msg=name)
+        touching += int(want.events.contacts.sum())
+        done = ref.done
+        assert done.tolist() == sim.done.tolist()
+        if done.any():
+            np.testing.assert_array_equal(ref.reset(mask=done), host(sim.reset(mask=done)))
+    assert touching > 1000  # the games touched often
+
+
+def test_torch_sqrt_is_correctly_rounded_on_the_cpu() -> None:
+    """The torch namespace's CPU ``sqrt`` is the correctly rounded root (numpy's loop, the processor's
+    instruction; torch's own, MKL's, is not on every CPU), for float32 and float64, any layout, and
+    leaves other tensors to torch."""
+    from fractions import Fraction
+
+    xp = make_backend("torch").xp
+    g = torch.Generator().manual_seed(4)
+    x32 = torch.rand(3, 6, 2000, generator=g) * 4
+    got32 = xp.sqrt(x32)
+    exact32 = torch.sqrt(x32.double()).float()  # (rounding twice is exact for a float32 root)
+    assert got32.dtype == torch.float32 and torch.equal(got32, exact32)
+    x64 = (torch.rand(2000, 3, generator=g, dtype=torch.float64) * 10).T  # strided
+    got64 = xp.sqrt(x64)
+    assert got64.dtype == torch.float64 and got64.shape == x64.shape and got64.stride() == x64.stride()
+    for v, r in zip(x64.reshape(-1).tolist()[:600], got64.reshape(-1).tolist()[:600], strict=True):
+        half_ulp = Fraction(np.spacing(r)) / 2  # |r - sqrt(v)| <= half an ulp of r
+        assert (Fraction(r) - half_ulp) ** 2 <= Fraction(v) <= (Fraction(r) + half_ulp) ** 2, v
+    special = torch.tensor([0.0, -0.0, float("inf"), -1.0, float("nan"), 4.0], dtype=torch.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # (no numpy warning for the negative number)
+        out = xp.sqrt(special)
+    assert out[:3].tolist() == [0.0, 0.0, float("inf")] and bool(torch.signbit(out[1]))
+    assert out[3:5].isnan().all() and out[5].item() == 2.0
+    assert xp.sqrt(torch.tensor(9.0)).item() == 3.0  # 0-d
+    for other in (torch.tensor([4.0], dtype=torch.bfloat16), torch.tensor([4.0], requires_grad=True)):
+        assert xp.sqrt(other).dtype == other.dtype and xp.sqrt(other).item() == 2.0
 
 
 def test_torch_rejects_bad_actions_clearly() -> None:
@@ -309,7 +376,9 @@ def test_torch_nonzero_is_the_standard_one() -> None:
 def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
     """The torch namespace's direct ``where``, ``maximum``, ``minimum``, ``logaddexp`` and ``take`` give
     ``array_api_compat.torch``'s results: dtypes, shapes and values, for operands of one dtype (broadcast,
-    0-d, strided) and for operands whose dtypes the standard promotes (which go to the adapter)."""
+    0-d, strided) and for operands whose dtypes the standard promotes (which go to the adapter).
+    ``logaddexp`` of CPU float tensors of one dtype is numpy's (its values may differ from torch's in
+    the last place)."""
     from array_api_compat import torch as standard
 
     xp = make_backend("torch").xp
@@ -335,6 +404,8 @@ def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
         for ours, theirs, args in calls:
             got, want = ours(*args), theirs(*args)
             assert got.dtype == want.dtype and got.shape == want.shape, (ours, x1.dtype, x2.dtype)
+            if ours is xp.logaddexp and x1.dtype == x2.dtype:
+                want = torch.from_numpy(np.asarray(np.logaddexp(x1.numpy(), x2.numpy())))
             assert torch.equal(got, want), (ours, x1.dtype, x2.dtype)
     # (torch's own where keeps float32 there: a 0-d tensor does not promote a tensor of its kind.)
     half = torch.tensor(0.5, dtype=torch.float64)
@@ -349,6 +420,29 @@ def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
         xp.take(f32, table)
     with pytest.raises(IndexError):  # a negative index is refused, never read as some other element
         xp.take(f64[0, 0], torch.tensor([0, -1]))
+
+
+def test_sum_at_adds_each_bin_in_order_on_both_backends() -> None:
+    """``Backend.sum_at`` adds each bin's values from 0, one after the other in the order they come (the
+    order ``ordered_sum`` adds a pair's terms), on numpy (float64 and float32) and on torch."""
+    rng = np.random.default_rng(8)
+    indices = rng.integers(0, 40, size=500)
+    indices[indices == 7] = 8  # bin 7 gets no value
+    values = rng.normal(size=500) * 10.0 ** rng.integers(-8, 8, size=500)  # (order matters to the bits)
+    for dtype in (np.float64, np.float32):
+        v = values.astype(dtype)
+        want = [dtype(0)] * 41
+        for i, x in zip(indices, v, strict=True):
+            want[i] = dtype(want[i] + x)
+        got = make_backend("numpy").sum_at(indices, v, 41)
+        assert got.dtype == dtype and got.tolist() == [float(w) for w in want]
+        assert got[7] == 0 and got[40] == 0
+        be = make_backend("torch", TORCH_DEVICE, dtype.__name__)
+        tensor = be.sum_at(be.asarray(indices, dtype=torch.int64), be.asarray(v, dtype=be.float_dtype), 41)
+        if torch.device(TORCH_DEVICE).type == "cpu":  # (a GPU adds with atomics, in any order)
+            assert host(tensor).tolist() == got.tolist()
+        else:
+            np.testing.assert_allclose(host(tensor), got, rtol=1e-5)
 
 
 def test_take_pairs_is_take_along_axis_one() -> None:

@@ -102,6 +102,23 @@ class Backend:
         taken = torch.gather(pairs, 1, indices[None].expand(a.shape[0], -1))
         return torch.view_as_real(taken)
 
+    def sum_at(self, indices: Array, values: Array, size: int) -> Array:
+        """``(size,)`` sums of the 1-D ``values`` by bin: entry ``i`` adds the values whose entry of
+        ``indices`` is ``i``, from 0 and in the order they come (bins without one are 0).
+
+        numpy's ``bincount`` and torch's ``index_add_`` on the CPU add one value after the other, in
+        order, so the sums are reproducible and the same on both; a CUDA ``index_add_`` adds with atomics
+        in any order (the kernels on a GPU do not call this).
+        """
+        if self.is_numpy:
+            if values.dtype == np.float64:
+                return np.bincount(indices, weights=values, minlength=size)
+            out = np.zeros(size, dtype=values.dtype)
+            np.add.at(out, indices, values)
+            return out
+        out = self.xp.zeros((size,), dtype=values.dtype, device=self.device)
+        return out.index_add_(0, indices, values)
+
     def to_numpy(self, a: Array) -> np.ndarray:
         """A host numpy copy-or-view of ``a`` (a device-to-host copy for a CUDA tensor)."""
         if self.is_numpy:
@@ -188,8 +205,8 @@ NUMPY = _numpy_namespace()
 @functools.cache
 def _torch_namespace() -> SimpleNamespace:
     """``array_api_compat.torch`` with faster spellings of ``any``, ``all``, ``logical_and``, ``where``,
-    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero`` (made once, on first
-    use).
+    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero`` and ``sqrt`` (made
+    once, on first use).
 
     torch's CPU ``any`` and ``all`` of a bool tensor over an axis are tens of times slower than the max
     and min of the same bytes seen as ``uint8`` (0.19 ms against 0.006 ms for ``(6, 13108)`` over its
@@ -230,12 +247,22 @@ def _torch_namespace() -> SimpleNamespace:
 
     ns.nonzero = nonzero
 
+    # torch's CPU sqrt (MKL's vdSqrt) is not correctly rounded: on this package's development CPU (AMD
+    # Zen 5) it is one unit in the last place off for about 20% of float32 and 1.4% of float64 values,
+    # and MKL picks its code by CPU, so another machine may round otherwise. numpy's loop is the
+    # processor's square-root instruction, correctly rounded everywhere (as CUDA's is), and 1.5x (float32)
+    # to 1.9x (float64) faster than torch's on one thread (0.25 ms against 0.49 ms for (3, 6, 13108)
+    # float64; on two threads torch's is as fast in float64, 1.3x faster in float32 for (3, 6, 65536)).
+    # With numpy's logaddexp too, torch float64 on the CPU computes the numpy backend's game bit for bit.
+    ns.sqrt = _numpy_on_cpu(torch, np.sqrt, ns.sqrt)
+
     # The standard's functions of two arrays of one dtype have nothing to promote: torch's own compute
     # them exactly, without the adapter's result_type and casts of both operands (which cost about four
     # times torch.where itself on a world's arrays: the wrappers were a fifth of a step at B = 1).
     ns.where = _one_dtype(torch, torch.where, xp_torch.where, first=1)
-    for name in ("maximum", "minimum", "logaddexp"):
+    for name in ("maximum", "minimum"):
         setattr(ns, name, _one_dtype(torch, getattr(torch, name), getattr(xp_torch, name)))
+    ns.logaddexp = _numpy_on_cpu(torch, np.logaddexp, _one_dtype(torch, torch.logaddexp, xp_torch.logaddexp))
 
     def take(x: Any, indices: Any, /, *, axis: int | None = None) -> Any:
         # The adapter wraps negative indices by a comparison, an addition and a where over the indices at
@@ -250,6 +277,25 @@ def _torch_namespace() -> SimpleNamespace:
 
     ns.take = take
     return ns
+
+
+def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any) -> Any:
+    """``standard``, computed by numpy's ``ufunc`` over the memory of its operands when they are CPU
+    tensors of one float dtype (float32 or float64) that need no gradient (a CPU tensor is a numpy array
+    without a copy, both ways; the result has the operands' dtype, as ``standard``'s has)."""
+    floats = (torch.float32, torch.float64)
+
+    def f(*args: Any) -> Any:
+        dtype = args[0].dtype if type(args[0]) is torch.Tensor else None
+        for a in args:
+            if type(a) is not torch.Tensor or a.dtype != dtype or a.device.type != "cpu" or a.requires_grad:
+                return standard(*args)
+        if dtype not in floats:
+            return standard(*args)
+        with np.errstate(all="ignore"):  # (NaN where torch's gives NaN, without a warning)
+            return torch.from_numpy(np.asarray(ufunc(*(a.numpy() for a in args))))
+
+    return f
 
 
 def _one_dtype(torch: Any, direct: Any, standard: Any, first: int = 0) -> Any:

@@ -149,9 +149,13 @@ def partner_forces(p: Params, delta: Array, alive: Array) -> Array | None:
         return None
     d = xp.take(xp.reshape(delta, (2, -1)), j, axis=1)
     dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // alive.shape[-1])
-    push = xp.zeros((2, near.shape[0]), dtype=delta.dtype, device=p.backend.device)
-    push[:, j] = contact_force(p, d, norm(xp, d), dist_min, True)
-    return ordered_sum(xp.reshape(push, delta.shape), axis=1)
+    f = contact_force(p, d, norm(xp, d), dist_min, True)  # (2, J)
+    # Each agent's sum over its partners: j runs k-major, so an agent's terms come in partner order,
+    # and added from 0 one after the other they are ordered_sum's over all K (the far pairs' terms are 0).
+    agents = delta.shape[2] * delta.shape[3]  # N * B
+    at = j % agents
+    push = p.backend.sum_at(xp.concat([at, at + agents]), xp.reshape(f, (-1,)), 2 * agents)
+    return xp.reshape(push, delta.shape[:1] + delta.shape[2:])
 
 
 def integrate(p: Params, pos: Array, vel: Array, force: Array, alive: Array) -> tuple[Array, Array]:
