@@ -1,8 +1,9 @@
 """The numpy and torch backends of the simulator: one kernel source, the same game.
 
 torch in float64 is checked against the per-agent reference in ``test_parity.py`` (1e-9, identical
-events). Here: torch float32 (the fast default on GPUs) against numpy float64 with a tolerance and a
-bound on event mismatches, tensors in and out, and the backend's bad-input errors. The memory estimate
+events). Here: torch float64 on the CPU against numpy bit for bit, torch float32 (the fast default on
+GPUs) against numpy float64 with a tolerance and a bound on event mismatches, tensors in and out, and
+the backend's bad-input errors. The memory estimate
 is backend-independent.
 """
 
