@@ -205,16 +205,17 @@ NUMPY = _numpy_namespace()
 @functools.cache
 def _torch_namespace() -> SimpleNamespace:
     """``array_api_compat.torch`` with faster spellings of ``any``, ``all``, ``logical_and``, ``where``,
-    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero`` and ``sqrt`` (made
-    once, on first use).
+    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero``, and with numpy's
+    ``sqrt`` and ``logaddexp`` over the memory of CPU tensors (made once, on first use).
 
     torch's CPU ``any`` and ``all`` of a bool tensor over an axis are tens of times slower than the max
     and min of the same bytes seen as ``uint8`` (0.19 ms against 0.006 ms for ``(6, 13108)`` over its
     first axis, one thread), and they were a tenth of a batched step. ``where`` and the functions of two
     arrays skip the adapter's type promotion when there is none to make, ``take`` its wrapping of
     negative indices (below). The overrides compute exactly the standard functions (``take``: for
-    non-negative indices; it refuses negative ones); every other name is ``array_api_compat.torch``'s
-    own.
+    non-negative indices; it refuses negative ones), ``sqrt`` and ``logaddexp`` on the CPU with numpy's
+    rounding (a correctly rounded root, where torch's is not: below); every other name is
+    ``array_api_compat.torch``'s own.
     """
     import torch
     from array_api_compat import torch as xp_torch
@@ -250,10 +251,11 @@ def _torch_namespace() -> SimpleNamespace:
     # torch's CPU sqrt (MKL's vdSqrt) is not correctly rounded: on this package's development CPU (AMD
     # Zen 5) it is one unit in the last place off for about 20% of float32 and 1.4% of float64 values,
     # and MKL picks its code by CPU, so another machine may round otherwise. numpy's loop is the
-    # processor's square-root instruction, correctly rounded everywhere (as CUDA's is), and 1.5x (float32)
-    # to 1.9x (float64) faster than torch's on one thread (0.25 ms against 0.49 ms for (3, 6, 13108)
-    # float64; on two threads torch's is as fast in float64, 1.3x faster in float32 for (3, 6, 65536)).
-    # With numpy's logaddexp too, torch float64 on the CPU computes the numpy backend's game bit for bit.
+    # processor's square-root instruction, correctly rounded everywhere, and 1.5x (float32) to 1.9x
+    # (float64) faster than torch's on one thread (0.25 ms against 0.49 ms for (3, 6, 13108) float64; on
+    # two threads torch's runs in parallel and is as fast or faster: 1.17x in float64, 1.34x in float32
+    # for (3, 6, 65536), about 1% of a step). With numpy's logaddexp too (the two differ in the last
+    # place for some arguments), torch float64 on the CPU computes the numpy backend's game bit for bit.
     ns.sqrt = _numpy_on_cpu(torch, np.sqrt, ns.sqrt)
 
     # The standard's functions of two arrays of one dtype have nothing to promote: torch's own compute
