@@ -127,7 +127,6 @@ def test_world_k_plays_the_same_episode_on_either_backend() -> None:
     assert ended > 5
 
 
-@pytest.mark.skipif(TORCH_DEVICE != "cpu", reason="the CPU's arithmetic (a GPU sums its own way)")
 @pytest.mark.parametrize(
     "kwargs",
     [
@@ -174,7 +173,8 @@ def test_torch_sqrt_is_correctly_rounded_on_the_cpu() -> None:
     g = torch.Generator().manual_seed(4)
     x32 = torch.rand(3, 6, 2000, generator=g) * 4
     got32 = xp.sqrt(x32)
-    exact32 = torch.sqrt(x32.double()).float()  # (rounding twice is exact for a float32 root)
+    # (the float64 root rounded to float32 is the correctly rounded float32 root)
+    exact32 = torch.from_numpy(np.sqrt(x32.double().numpy()).astype(np.float32))
     assert got32.dtype == torch.float32 and torch.equal(got32, exact32)
     x64 = (torch.rand(2000, 3, generator=g, dtype=torch.float64) * 10).T  # strided
     got64 = xp.sqrt(x64)
@@ -191,6 +191,11 @@ def test_torch_sqrt_is_correctly_rounded_on_the_cpu() -> None:
     assert xp.sqrt(torch.tensor(9.0)).item() == 3.0  # 0-d
     for other in (torch.tensor([4.0], dtype=torch.bfloat16), torch.tensor([4.0], requires_grad=True)):
         assert xp.sqrt(other).dtype == other.dtype and xp.sqrt(other).item() == 2.0
+    # Tensors numpy cannot view go to torch: a sparse one, a lazily negated view.
+    sparse = torch.tensor([4.0, 0.0, 9.0], dtype=torch.float64).to_sparse()
+    assert xp.sqrt(sparse).to_dense().tolist() == [2.0, 0.0, 3.0]
+    negated = torch._neg_view(torch.tensor([-4.0, -9.0], dtype=torch.float64))
+    assert negated.is_neg() and xp.sqrt(negated).tolist() == [2.0, 3.0]
 
 
 def test_torch_rejects_bad_actions_clearly() -> None:
@@ -406,6 +411,7 @@ def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
             got, want = ours(*args), theirs(*args)
             assert got.dtype == want.dtype and got.shape == want.shape, (ours, x1.dtype, x2.dtype)
             if ours is xp.logaddexp and x1.dtype == x2.dtype:
+                torch.testing.assert_close(got, want)  # (torch's own, to its last places)
                 want = torch.from_numpy(np.asarray(np.logaddexp(x1.numpy(), x2.numpy())))
             assert torch.equal(got, want), (ours, x1.dtype, x2.dtype)
     # (torch's own where keeps float32 there: a 0-d tensor does not promote a tensor of its kind.)
@@ -442,8 +448,9 @@ def test_sum_at_adds_each_bin_in_order_on_both_backends() -> None:
         tensor = be.sum_at(be.asarray(indices, dtype=torch.int64), be.asarray(v, dtype=be.float_dtype), 41)
         if torch.device(TORCH_DEVICE).type == "cpu":  # (a GPU adds with atomics, in any order)
             assert host(tensor).tolist() == got.tolist()
-        else:
-            np.testing.assert_allclose(host(tensor), got, rtol=1e-5)
+        else:  # within the rounding of any order of the bin's terms
+            scale = np.bincount(indices, weights=np.abs(values), minlength=41)
+            assert (np.abs(host(tensor) - got) <= 64 * np.finfo(dtype).eps * scale).all()
 
 
 def test_take_pairs_is_take_along_axis_one() -> None:

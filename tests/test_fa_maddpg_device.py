@@ -63,9 +63,10 @@ def assert_same_weights(a: TrainConfig, b: TrainConfig) -> None:
 
 def assert_same_run(a: TrainConfig, b: TrainConfig) -> None:
     """The same episodes in both logs (outcome, length, crashes, intercepts, stored rows and updates
-    exactly; rewards to 1e-9), the same weights to 1e-6: what two backends can promise, as their float64
-    kernels may round an operation differently (torch's and numpy's vectorised math differ by an ulp at
-    times, depending on the CPU)."""
+    exactly; rewards to 1e-9), the same weights to 1e-6: what two backends can promise, as the loops'
+    own arithmetic around the simulator (which computes the same bits on both on the CPU) may round an
+    operation differently (torch's and numpy's vectorised math differ by an ulp at times, depending on
+    the CPU)."""
     log_a, log_b = read_log(a), read_log(b)
     assert len(log_a) == len(log_b)
     for x, y in zip(log_a, log_b, strict=True):
@@ -94,7 +95,7 @@ def test_device_loop_without_noise_is_the_numpy_loop(tmp_path: Path, fields: dic
     """float64 torch on the CPU, no exploration noise: the numpy loop's run.
 
     Every episode the same (outcome, length, crashes, intercepts, stored rows, updates exactly; rewards
-    to 1e-9: the two backends may round a sum in another order), the same weights to 1e-6.
+    to 1e-9: the loops' own arithmetic may round a sum in another order), the same weights to 1e-6.
     """
     ref = tiny(tmp_path, "numpy", noise_sigma=0.0, **fields)
     dev = tiny(tmp_path, "torch", noise_sigma=0.0, sim_backend="torch", **fields)

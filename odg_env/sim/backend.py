@@ -253,9 +253,9 @@ def _torch_namespace() -> SimpleNamespace:
     # and MKL picks its code by CPU, so another machine may round otherwise. numpy's loop is the
     # processor's square-root instruction, correctly rounded everywhere, and 1.5x (float32) to 1.9x
     # (float64) faster than torch's on one thread (0.25 ms against 0.49 ms for (3, 6, 13108) float64; on
-    # two threads torch's runs in parallel and is as fast or faster: 1.17x in float64, 1.34x in float32
-    # for (3, 6, 65536), about 1% of a step). With numpy's logaddexp too (the two differ in the last
-    # place for some arguments), torch float64 on the CPU computes the numpy backend's game bit for bit.
+    # two threads, where torch's runs in parallel, numpy's takes 0.82x to 1.34x its time; the roots are
+    # about 1% of a step). With numpy's logaddexp too (the two differ in the last place for some
+    # arguments), torch float64 on the CPU computes the numpy backend's game bit for bit.
     ns.sqrt = _numpy_on_cpu(torch, np.sqrt, ns.sqrt)
 
     # The standard's functions of two arrays of one dtype have nothing to promote: torch's own compute
@@ -282,15 +282,23 @@ def _torch_namespace() -> SimpleNamespace:
 
 
 def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any) -> Any:
-    """``standard``, computed by numpy's ``ufunc`` over the memory of its operands when they are CPU
-    tensors of one float dtype (float32 or float64) that need no gradient (a CPU tensor is a numpy array
-    without a copy, both ways; the result has the operands' dtype, as ``standard``'s has)."""
+    """``standard``, computed by numpy's ``ufunc`` over the memory of its operands when they are dense
+    CPU tensors of one float dtype (float32 or float64) that need no gradient (such a tensor is a numpy
+    array without a copy, both ways; the result has the operands' dtype, as ``standard``'s has)."""
     floats = (torch.float32, torch.float64)
+    strided = torch.strided
 
     def f(*args: Any) -> Any:
         dtype = args[0].dtype if type(args[0]) is torch.Tensor else None
         for a in args:
-            if type(a) is not torch.Tensor or a.dtype != dtype or a.device.type != "cpu" or a.requires_grad:
+            if (
+                type(a) is not torch.Tensor
+                or a.dtype != dtype
+                or a.device.type != "cpu"
+                or a.layout is not strided
+                or a.requires_grad
+                or a.is_neg()
+            ):
                 return standard(*args)
         if dtype not in floats:
             return standard(*args)

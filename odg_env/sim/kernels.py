@@ -130,8 +130,8 @@ def partner_forces(p: Params, delta: Array, alive: Array) -> Array | None:
 
     On the CPU the force is evaluated only for the pairs in play closer than ``Params.push_reach_sq``
     (most pairs of agents are far apart, and their force is exactly 0), with the same values and the
-    same sums, and which pairs are in play is looked up for the close ones alone; on a GPU every pair
-    is evaluated, which needs no round trip to the host.
+    same sums (up to the sign of a zero sum), and which pairs are in play is looked up for the close
+    ones alone; on a GPU every pair is evaluated, which needs no round trip to the host.
     """
     xp = p.backend.xp
     k = p.push_valid.shape[0]
@@ -151,7 +151,8 @@ def partner_forces(p: Params, delta: Array, alive: Array) -> Array | None:
     dist_min = xp.take(xp.reshape(p.push_dist, (-1,)), j // alive.shape[-1])
     f = contact_force(p, d, norm(xp, d), dist_min, True)  # (2, J)
     # Each agent's sum over its partners: j runs k-major, so an agent's terms come in partner order,
-    # and added from 0 one after the other they are ordered_sum's over all K (the far pairs' terms are 0).
+    # and added from 0 one after the other they are ordered_sum's over all K (the far pairs' terms are
+    # 0), but for the sign of a zero sum: +0 here where every partner is near and pushes with -0.
     agents = delta.shape[2] * delta.shape[3]  # N * B
     at = j % agents
     push = p.backend.sum_at(xp.concat([at, at + agents]), xp.reshape(f, (-1,)), 2 * agents)
