@@ -242,7 +242,7 @@ def _torch_namespace() -> SimpleNamespace:
         # torch's CPU nonzero is about 5x slower than numpy's over the same bytes (0.17 ms against 0.03
         # ms for 236k bools with few set); a CPU bool tensor is a numpy array without a copy, both ways.
         # (1-D only, as the kernels call it: numpy's indices of more axes are views of one buffer.)
-        if x.device.type != "cpu" or x.requires_grad or x.dtype != torch.bool or x.ndim != 1:
+        if x.dtype != torch.bool or x.ndim != 1 or not _numpy_views(torch, x):
             return xp_torch.nonzero(x)  # type: ignore[no-any-return]
         return (torch.from_numpy(x.numpy().nonzero()[0]),)
 
@@ -281,26 +281,27 @@ def _torch_namespace() -> SimpleNamespace:
     return ns
 
 
+def _numpy_views(torch: Any, a: Any) -> bool:
+    """Whether ``a`` is a tensor that numpy can use as an array without a copy (``a.numpy()``, and
+    ``torch.from_numpy`` back): dense, on the CPU, not lazily negated, and needing no gradient."""
+    return (
+        type(a) is torch.Tensor
+        and a.device.type == "cpu"
+        and a.layout is torch.strided
+        and not a.requires_grad
+        and not a.is_neg()
+    )
+
+
 def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any) -> Any:
-    """``standard``, computed by numpy's ``ufunc`` over the memory of its operands when they are dense
-    CPU tensors of one float dtype (float32 or float64) that need no gradient (such a tensor is a numpy
-    array without a copy, both ways; the result has the operands' dtype, as ``standard``'s has)."""
+    """``standard``, computed by numpy's ``ufunc`` over the memory of its operands when numpy can view
+    them all (:func:`_numpy_views`) and they have one float dtype (float32 or float64); the result has
+    the operands' dtype, as ``standard``'s has."""
     floats = (torch.float32, torch.float64)
-    strided = torch.strided
 
     def f(*args: Any) -> Any:
         dtype = args[0].dtype if type(args[0]) is torch.Tensor else None
-        for a in args:
-            if (
-                type(a) is not torch.Tensor
-                or a.dtype != dtype
-                or a.device.type != "cpu"
-                or a.layout is not strided
-                or a.requires_grad
-                or a.is_neg()
-            ):
-                return standard(*args)
-        if dtype not in floats:
+        if dtype not in floats or not all(_numpy_views(torch, a) and a.dtype == dtype for a in args):
             return standard(*args)
         with np.errstate(all="ignore"):  # (NaN where torch's gives NaN, without a warning)
             return torch.from_numpy(np.asarray(ufunc(*(a.numpy() for a in args))))
