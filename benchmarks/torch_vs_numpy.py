@@ -9,6 +9,14 @@ Each pair times numpy, torch float32 and torch float64, each in a fresh process 
 ``core_loop`` with masked resets, three repeats of ``--seconds``, the median kept), in that order and
 in the reverse order in the next pair, so that a drift of the machine's speed favours no contender; it
 prints their env-steps/s and the float32/numpy ratio, and the last line the median ratios of the pairs.
+
+``--same-process`` measures the same three loops in one process instead: each simulator is built (and
+its chunk-size trial run) as in a fresh process, then the three loops take turns, one repeat of
+``--seconds`` each, in alternating order, for ``--pairs`` rounds; each round gives one ratio per dtype.
+A drift of the machine's speed within seconds, which separate fresh processes can straddle, then
+affects the contenders of a round alike (the processes share one heap and cache, though)::
+
+    python benchmarks/torch_vs_numpy.py --worlds 65536 --pairs 20 --seconds 0.3 --same-process
 """
 
 from __future__ import annotations
@@ -39,36 +47,83 @@ def child(backend: str, dtype: str, worlds: int, seconds: float, threads: int = 
     return statistics.median(rates)
 
 
+def same_process(worlds: int, rounds: int, seconds: float, threads: int = 1) -> list[dict[str, float]]:
+    """The env-steps/s of each contender in each of ``rounds`` rounds of alternating repeats, in one
+    process (see the module's docstring)."""
+    import bench_env
+
+    from odg_env import ODGConfig
+
+    previous = bench_env._torch_threads(threads)
+    try:
+        loops = {
+            name: bench_env.core_loop(
+                ODGConfig(), worlds, 0, backend, None if dtype == "none" else dtype, None
+            )
+            for name, (backend, dtype) in CONTENDERS.items()
+        }
+        counts = {name: bench_env.calibrate(run, seconds) for name, run in loops.items()}
+        out = []
+        for k in range(rounds):
+            names = list(loops) if k % 2 == 0 else list(loops)[::-1]
+            out.append({name: bench_env.timed(loops[name], counts[name], 1)[0][0] for name in names})
+    finally:
+        bench_env._torch_threads(previous)  # (the caller's count back)
+    return [{name: r[name] for name in CONTENDERS} for r in out]
+
+
+def fresh_pair(k: int, args: argparse.Namespace) -> dict[str, float]:
+    """Pair ``k``: each contender in a fresh process, in order (reversed for odd ``k``)."""
+    rates = {}
+    order = list(CONTENDERS.items())
+    for name, (backend, dtype) in order if k % 2 == 0 else order[::-1]:
+        cmd = [sys.executable, __file__, "--child", backend, dtype, "--worlds", str(args.worlds),
+               "--seconds", str(args.seconds), "--torch-threads", str(args.torch_threads)]  # fmt: skip
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        rates[name] = float(out.stdout.split()[-1])
+    return {name: rates[name] for name in CONTENDERS}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--worlds", type=int, default=65536)
     parser.add_argument("--pairs", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=1.5)
     parser.add_argument("--torch-threads", type=int, default=1, help="torch's intra-op threads (default 1)")
+    parser.add_argument(
+        "--same-process",
+        action="store_true",
+        help="all contenders in this process, one repeat each in turn, for --pairs rounds",
+    )
     parser.add_argument("--child", nargs=2, metavar=("BACKEND", "DTYPE"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.torch_threads < 1:
         parser.error(f"--torch-threads must be at least 1, got {args.torch_threads}")
+    if args.worlds < 1 or args.pairs < 1 or not args.seconds > 0:
+        parser.error(
+            f"--worlds and --pairs must be at least 1 and --seconds above 0, got {args.worlds}, "
+            f"{args.pairs} and {args.seconds}"
+        )
     if args.child:
         sys.path.insert(0, str(HERE))
         print(child(*args.child, args.worlds, args.seconds, args.torch_threads))
         return 0
+    if args.same_process:
+        sys.path.insert(0, str(HERE))
+        rounds = same_process(args.worlds, args.pairs, args.seconds, args.torch_threads)
     ratios64, ratios32 = [], []
     for k in range(args.pairs):
-        rates = {}
-        order = list(CONTENDERS.items())
-        for name, (backend, dtype) in order if k % 2 == 0 else order[::-1]:
-            cmd = [sys.executable, __file__, "--child", backend, dtype, "--worlds", str(args.worlds),
-                   "--seconds", str(args.seconds), "--torch-threads", str(args.torch_threads)]  # fmt: skip
-            out = subprocess.run(cmd, capture_output=True, text=True, check=True)
-            rates[name] = float(out.stdout.split()[-1])
-        rates = {name: rates[name] for name in CONTENDERS}
+        rates = rounds[k] if args.same_process else fresh_pair(k, args)
         ratios32.append(rates["torch float32"] / rates["numpy"])
         ratios64.append(rates["torch float64"] / rates["numpy"])
         shown = "  ".join(f"{name} {rate:,.0f}" for name, rate in rates.items())
-        print(f"pair {k + 1}: {shown}  float32/numpy {ratios32[-1]:.3f}", flush=True)
-    print(f"B={args.worlds}, torch on {args.torch_threads} thread(s): median float32/numpy {statistics.median(ratios32):.3f} "
-          f"(min {min(ratios32):.3f}), float64/numpy {statistics.median(ratios64):.3f}")  # fmt: skip
+        kind = "round" if args.same_process else "pair"
+        print(f"{kind} {k + 1}: {shown}  float32/numpy {ratios32[-1]:.3f}", flush=True)
+    above = sum(r > 1 for r in ratios32), sum(r > 1 for r in ratios64)
+    where = "one process" if args.same_process else "fresh processes"
+    print(f"B={args.worlds}, torch on {args.torch_threads} thread(s), {where}: "
+          f"median float32/numpy {statistics.median(ratios32):.3f} (min {min(ratios32):.3f}, above 1 in {above[0]} of "
+          f"{len(ratios32)}), float64/numpy {statistics.median(ratios64):.3f} (above 1 in {above[1]})")  # fmt: skip
     return 0
 
 

@@ -65,3 +65,28 @@ def test_the_torch_goals_read_the_one_thread_and_every_core_rows(bench_env: Any)
     # No float64 rows: both of its lines say so rather than guess.
     assert _goal(goals, "torch float64 1 thread")["value"] is None
     assert _goal(goals, "torch float64 on every core's threads")["met"] is None
+
+
+def test_torch_vs_numpy_in_one_process_times_every_contender_each_round(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    torch = pytest.importorskip("torch")
+    monkeypatch.syspath_prepend(str(BENCH))
+    import torch_vs_numpy
+
+    threads = torch.get_num_threads()
+    rounds = torch_vs_numpy.same_process(16, 3, 0.02, threads=1)
+    assert torch.get_num_threads() == threads  # the caller's thread count is restored
+    assert len(rounds) == 3
+    for rates in rounds:
+        assert list(rates) == list(torch_vs_numpy.CONTENDERS)
+        assert all(rate > 0 for rate in rates.values())
+
+    assert torch_vs_numpy.main(["--worlds", "16", "--pairs", "2", "--seconds", "0.02", "--same-process"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in lines[:2]] == ["round 1", "round 2"]
+    assert "one process" in lines[2] and "above 1 in" in lines[2]
+    for bad in (["--pairs", "0"], ["--worlds", "0"], ["--seconds", "0"]):
+        with pytest.raises(SystemExit) as err:
+            torch_vs_numpy.main(bad)
+        assert err.value.code == 2
