@@ -14,7 +14,7 @@ prints their env-steps/s and the float32/numpy ratio, and the last line the medi
 its chunk-size trial run) as in a fresh process, then the three loops take turns, one repeat of
 ``--seconds`` each, in alternating order, for ``--pairs`` rounds; each round gives one ratio per dtype.
 A drift of the machine's speed within seconds, which separate fresh processes can straddle, then
-affects the contenders of a round alike (the processes share one heap and cache, though)::
+affects the contenders of a round alike (the three loops share one heap and cache, though)::
 
     python benchmarks/torch_vs_numpy.py --worlds 65536 --pairs 20 --seconds 0.3 --same-process
 """
