@@ -1,4 +1,4 @@
-"""torch on one CPU thread against numpy, ``BatchedODG`` 3v3: alternating fresh processes, one ratio each.
+"""torch on the CPU against numpy, ``BatchedODG`` 3v3: alternating fresh processes (or rounds in one process).
 
 The benchmark's goal "torch float32 1 thread / numpy at B = 65536 > 1" in a few minutes instead of a full
 ``bench_env.py`` run (``--torch-threads 2``: torch on two intra-op threads, numpy's step has one)::
@@ -8,13 +8,16 @@ The benchmark's goal "torch float32 1 thread / numpy at B = 65536 > 1" in a few 
 Each pair times numpy, torch float32 and torch float64, each in a fresh process (``bench_env``'s
 ``core_loop`` with masked resets, three repeats of ``--seconds``, the median kept), in that order and
 in the reverse order in the next pair, so that a drift of the machine's speed favours no contender; it
-prints their env-steps/s and the float32/numpy ratio, and the last line the median ratios of the pairs.
+prints their env-steps/s and the float32/numpy ratio, and the last line the median ratios of the pairs
+and how many pairs are above 1.
 
 ``--same-process`` measures the same three loops in one process instead: each simulator is built (and
 its chunk-size trial run) as in a fresh process, then the three loops take turns, one repeat of
 ``--seconds`` each, in alternating order, for ``--pairs`` rounds; each round gives one ratio per dtype.
 A drift of the machine's speed within seconds, which separate fresh processes can straddle, then
-affects the contenders of a round alike (the three loops share one heap and cache, though)::
+affects the contenders of a round alike. The three loops share one heap and cache, though, and with
+``--torch-threads 2`` torch's idle OpenMP workers may still spin on the second core while numpy is
+timed::
 
     python benchmarks/torch_vs_numpy.py --worlds 65536 --pairs 20 --seconds 0.3 --same-process
 """
@@ -87,7 +90,7 @@ def fresh_pair(k: int, args: argparse.Namespace) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--worlds", type=int, default=65536)
-    parser.add_argument("--pairs", type=int, default=5)
+    parser.add_argument("--pairs", type=int, default=5, help="pairs (rounds with --same-process), default 5")
     parser.add_argument("--seconds", type=float, default=1.5)
     parser.add_argument("--torch-threads", type=int, default=1, help="torch's intra-op threads (default 1)")
     parser.add_argument(
@@ -104,12 +107,12 @@ def main(argv: list[str] | None = None) -> int:
             f"--worlds and --pairs must be at least 1 and --seconds above 0, got {args.worlds}, "
             f"{args.pairs} and {args.seconds}"
         )
-    if args.child:
+    if str(HERE) not in sys.path:  # (bench_env, for the child and --same-process)
         sys.path.insert(0, str(HERE))
+    if args.child:
         print(child(*args.child, args.worlds, args.seconds, args.torch_threads))
         return 0
     if args.same_process:
-        sys.path.insert(0, str(HERE))
         rounds = same_process(args.worlds, args.pairs, args.seconds, args.torch_threads)
     ratios64, ratios32 = [], []
     for k in range(args.pairs):

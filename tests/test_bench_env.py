@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -68,25 +69,77 @@ def test_the_torch_goals_read_the_one_thread_and_every_core_rows(bench_env: Any)
 
 
 def test_torch_vs_numpy_in_one_process_times_every_contender_each_round(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    bench_env: Any, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     torch = pytest.importorskip("torch")
-    monkeypatch.syspath_prepend(str(BENCH))
     import torch_vs_numpy
 
     threads = torch.get_num_threads()
-    rounds = torch_vs_numpy.same_process(16, 3, 0.02, threads=1)
-    assert torch.get_num_threads() == threads  # the caller's thread count is restored
+    torch.set_num_threads(2)  # (other tests leave 1: the restore must show)
+    try:
+        rounds = torch_vs_numpy.same_process(16, 3, 0.02, threads=1)  # the real loops, briefly
+        assert torch.get_num_threads() == 2  # the caller's thread count is back
+    finally:
+        torch.set_num_threads(threads)
     assert len(rounds) == 3
     for rates in rounds:
         assert list(rates) == list(torch_vs_numpy.CONTENDERS)
         assert all(rate > 0 for rate in rates.values())
 
-    assert torch_vs_numpy.main(["--worlds", "16", "--pairs", "2", "--seconds", "0.02", "--same-process"]) == 0
+    # The turns alternate, and the summary is the median and the count of the rounds' ratios: loops that
+    # report set rates, in the order they are timed.
+    given = {
+        "numpy": [100.0] * 3,
+        "torch float32": [150.0, 90.0, 120.0],
+        "torch float64": [80.0, 110.0, 70.0],
+    }
+    timed: list[str] = []
+
+    def core_loop(config: Any, worlds: int, seed: int, backend: str, dtype: str | None, device: Any) -> Any:
+        def run(k: int) -> int:
+            return k * worlds
+
+        run.name = "numpy" if backend == "numpy" else f"torch {dtype}"  # type: ignore[attr-defined]
+        return run
+
+    def fake_timed(run: Any, k: int, repeats: int) -> tuple[list[float], float]:
+        timed.append(run.name)
+        return [given[run.name][timed.count(run.name) - 1]], 1.0
+
+    monkeypatch.setattr(bench_env, "core_loop", core_loop)
+    monkeypatch.setattr(bench_env, "timed", fake_timed)
+    assert torch_vs_numpy.main(["--worlds", "16", "--pairs", "3", "--seconds", "0.02", "--same-process"]) == 0
+    order = list(torch_vs_numpy.CONTENDERS)
+    assert timed == order + order[::-1] + order
     lines = capsys.readouterr().out.splitlines()
-    assert [line.split(":")[0] for line in lines[:2]] == ["round 1", "round 2"]
-    assert "one process" in lines[2] and "above 1 in" in lines[2]
+    assert [line.split(":")[0] for line in lines[:3]] == ["round 1", "round 2", "round 3"]
+    assert lines[1].endswith("float32/numpy 0.900")
+    assert lines[3] == (
+        "B=16, torch on 1 thread(s), one process: median float32/numpy 1.200 (min 0.900, above 1 in 2 of 3), "
+        "float64/numpy 0.800 (above 1 in 1)"
+    )
     for bad in (["--pairs", "0"], ["--worlds", "0"], ["--seconds", "0"]):
         with pytest.raises(SystemExit) as err:
             torch_vs_numpy.main(bad)
         assert err.value.code == 2
+
+
+def test_torch_vs_numpy_in_fresh_processes_gives_one_ratio_a_pair(
+    bench_env: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("torch")
+    import torch_vs_numpy
+
+    assert torch_vs_numpy.main(["--worlds", "16", "--pairs", "1", "--seconds", "0.02"]) == 0
+    pair, summary = capsys.readouterr().out.splitlines()
+    rates = {
+        name: float(rate.replace(",", ""))
+        for name, rate in re.findall(r"(numpy|float32|float64) ([\d,]+)", pair.split("  float32/numpy")[0])
+    }
+    assert pair.startswith("pair 1: numpy ") and list(rates) == ["numpy", "float32", "float64"]
+    assert all(rate > 0 for rate in rates.values())
+    ratio = float(pair.rsplit(" ", 1)[1])  # the printed float32/numpy ratio, of the printed rates
+    assert ratio == pytest.approx(rates["float32"] / rates["numpy"], abs=6e-4)  # (printed to 3 places)
+    assert summary.startswith(
+        f"B=16, torch on 1 thread(s), fresh processes: median float32/numpy {ratio:.3f} "
+    )
