@@ -320,16 +320,18 @@ def mpe2_tag() -> tuple[Any, str] | str:
 
 
 def measure_alternating(
-    runs: list[Callable[[int], int]], repeats: int, min_time: float
+    runs: list[Callable[[int], int]], repeats: int, min_time: float, mirrored: bool = False
 ) -> list[tuple[list[float], float]]:
     """:func:`measure` of several loops whose repeats alternate (A, B, A, B, ...), so that a drift of
-    the machine's speed during the run affects each alike and their ratio stays fair."""
+    the machine's speed during the run affects each alike and their ratio stays fair; ``mirrored``: every
+    other round in reverse order (A, B, C, C, B, A, ...), so that a steady drift favours none either."""
     counts = [calibrate(run, min_time) for run in runs]
     rates: list[list[float]] = [[] for _ in runs]
     cpu: list[float] = [0.0 for _ in runs]
-    for _ in range(repeats):
-        for i, (run, k) in enumerate(zip(runs, counts, strict=True)):
-            r, c = timed(run, k, 1)
+    for repeat in range(repeats):
+        order = range(len(runs) - 1, -1, -1) if mirrored and repeat % 2 else range(len(runs))
+        for i in order:
+            r, c = timed(runs[i], counts[i], 1)
             rates[i] += r
             cpu[i] += c / repeats
     return list(zip(rates, cpu, strict=True))

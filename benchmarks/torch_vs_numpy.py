@@ -65,14 +65,10 @@ def same_process(worlds: int, rounds: int, seconds: float, threads: int = 1) -> 
             )
             for name, (backend, dtype) in CONTENDERS.items()
         }
-        counts = {name: bench_env.calibrate(run, seconds) for name, run in loops.items()}
-        out = []
-        for k in range(rounds):
-            names = list(loops) if k % 2 == 0 else list(loops)[::-1]
-            out.append({name: bench_env.timed(loops[name], counts[name], 1)[0][0] for name in names})
+        measured = bench_env.measure_alternating(list(loops.values()), rounds, seconds, mirrored=True)
     finally:
         bench_env._torch_threads(previous)  # (the caller's count back)
-    return [{name: r[name] for name in CONTENDERS} for r in out]
+    return [{name: rates[k] for name, (rates, _) in zip(loops, measured, strict=True)} for k in range(rounds)]
 
 
 def fresh_pair(k: int, args: argparse.Namespace) -> dict[str, float]:
