@@ -379,6 +379,41 @@ def test_torch_nonzero_is_the_standard_one() -> None:
         assert [i.tolist() for i in xp.nonzero(x)] == [i.tolist() for i in standard.nonzero(x)]
 
 
+def test_torch_comparisons_are_the_standard_ones() -> None:
+    """The torch namespace's comparisons (numpy's loops over CPU tensors of one dtype) give
+    ``array_api_compat.torch``'s bool tensors: broadcasts against a partner table's ``(K, N, 1)``
+    constants, 0-d operands, strided views, NaN, infinities, the int64 step counters and int8 outcome
+    codes, empty tensors; mixed dtypes and tensors numpy cannot view go to the adapter."""
+    from array_api_compat import torch as standard
+
+    xp = make_backend("torch").xp
+    g = torch.Generator().manual_seed(5)
+    f64 = torch.randn(5, 6, 40, generator=g, dtype=torch.float64)
+    f64[0, 0, :4] = torch.tensor([float("nan"), float("inf"), -float("inf"), 0.0], dtype=torch.float64)
+    f32 = f64.to(torch.float32)
+    pairs = [
+        (f64, torch.randn(5, 6, 1, generator=g, dtype=torch.float64)),  # a table's constants
+        (f32, torch.randn(5, 6, 1, generator=g)),
+        (f64[:, ::2, 1::3], torch.tensor(0.0, dtype=torch.float64)),  # strided, a 0-d literal
+        (f32, torch.tensor(float("inf"))),  # "< inf": the empty minimum's marker
+        (f64[0, 0], f64[0, 0]),  # NaN is unequal to itself
+        (torch.arange(30, dtype=torch.int64), torch.tensor(25, dtype=torch.int64)),  # steps, max_cycles
+        (torch.tensor([0, 3, 1, 3], dtype=torch.int8), torch.tensor(3, dtype=torch.int8)),  # codes
+        (torch.zeros(0, 6, dtype=torch.float64), torch.zeros(1, 6, dtype=torch.float64)),  # empty
+        (f32[:2, :2, :2], f64[:2, :2, :2]),  # float32 against float64: the adapter promotes
+        (torch.tensor([0.5, -1.0], requires_grad=True), torch.tensor(0.0)),  # needs grad: torch's own
+        (torch.tensor([1.0, 2.0], dtype=torch.bfloat16), torch.tensor(1.5, dtype=torch.bfloat16)),
+    ]
+    names = ("less", "less_equal", "greater", "greater_equal", "equal", "not_equal")
+    for x1, x2 in pairs:
+        for name in names:
+            for a, b in ((x1, x2), (x2, x1)):
+                got, want = getattr(xp, name)(a, b), getattr(standard, name)(a, b)
+                assert got.dtype == want.dtype == torch.bool and got.shape == want.shape, (name, a.dtype)
+                assert torch.equal(got, want), (name, a.dtype, b.dtype)
+    assert xp.less(f64[0, 0, 0], f64[0, 0, 1]).shape == ()  # two 0-d operands: a 0-d tensor
+
+
 def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:
     """The torch namespace's direct ``where``, ``maximum``, ``minimum``, ``logaddexp`` and ``take`` give
     ``array_api_compat.torch``'s results: dtypes, shapes and values, for operands of one dtype (broadcast,

@@ -205,8 +205,9 @@ NUMPY = _numpy_namespace()
 @functools.cache
 def _torch_namespace() -> SimpleNamespace:
     """``array_api_compat.torch`` with faster spellings of ``any``, ``all``, ``logical_and``, ``where``,
-    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero``, and with numpy's
-    ``sqrt`` and ``logaddexp`` over the memory of CPU tensors (made once, on first use).
+    ``maximum``, ``minimum``, ``logaddexp``, ``take`` and, on the CPU, ``nonzero`` and the comparisons
+    (``less`` ... ``not_equal``), and with numpy's ``sqrt`` and ``logaddexp`` over the memory of CPU
+    tensors (made once, on first use).
 
     torch's CPU ``any`` and ``all`` of a bool tensor over an axis are tens of times slower than the max
     and min of the same bytes seen as ``uint8`` (0.19 ms against 0.006 ms for ``(6, 13108)`` over its
@@ -266,6 +267,13 @@ def _torch_namespace() -> SimpleNamespace:
         setattr(ns, name, _one_dtype(torch, getattr(torch, name), getattr(xp_torch, name)))
     ns.logaddexp = _numpy_on_cpu(torch, np.logaddexp, _one_dtype(torch, torch.logaddexp, xp_torch.logaddexp))
 
+    # torch's CPU comparisons are 3x (float64) to 7x (float32) slower than numpy's over the same memory
+    # (0.84 ms against 0.28 ms for (5, 6, 65536) float64 < (5, 6, 1), 0.92 against 0.13 ms in float32, on
+    # one thread; on two, torch's halves and numpy's still wins), and they were several percent of a
+    # batched step. A comparison is exact in either library, so numpy's computes the same flags.
+    for name in ("less", "less_equal", "greater", "greater_equal", "equal", "not_equal"):
+        setattr(ns, name, _numpy_compare(torch, getattr(np, name), getattr(ns, name)))
+
     def take(x: Any, indices: Any, /, *, axis: int | None = None) -> Any:
         # The adapter wraps negative indices by a comparison, an addition and a where over the indices at
         # every call; the kernels' indices are never negative (partner tables, nonzero's), and torch's
@@ -305,6 +313,25 @@ def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any) -> Any:
             return standard(*args)
         with np.errstate(all="ignore"):  # (NaN where torch's gives NaN, without a warning)
             return torch.from_numpy(np.asarray(ufunc(*(a.numpy() for a in args))))
+
+    return f
+
+
+def _numpy_compare(torch: Any, ufunc: Any, standard: Any) -> Any:
+    """``standard`` (a comparison of two arrays), computed by numpy's ``ufunc`` over the memory of two CPU
+    tensors of one dtype that numpy can view (:func:`_numpy_views`); a bool tensor, as ``standard``'s."""
+    dtypes = (torch.float32, torch.float64, torch.int8, torch.int16, torch.int32, torch.int64, torch.uint8)
+
+    def f(x1: Any, x2: Any, /) -> Any:
+        if (
+            type(x1) is not torch.Tensor
+            or type(x2) is not torch.Tensor
+            or x1.dtype != x2.dtype
+            or x1.dtype not in dtypes
+            or not (_numpy_views(torch, x1) and _numpy_views(torch, x2))
+        ):
+            return standard(x1, x2)
+        return torch.from_numpy(np.asarray(ufunc(x1.numpy(), x2.numpy())))
 
     return f
 

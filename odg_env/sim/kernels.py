@@ -3,8 +3,10 @@
 :func:`step` is a pure function of a :class:`~odg_env.sim.state.State` of ``B`` worlds, the actions
 and the config's derived :class:`~odg_env.sim.state.Params`, returning the new state and the step's
 results. Everything is written against the Python array API standard, so the same source runs on numpy
-and on torch (:mod:`odg_env.sim.backend`); ``xp`` always comes from the params. The order of a step is
-the game's documented one (:mod:`odg_env.envs.parallel`):
+and on torch (:mod:`odg_env.sim.backend`); ``xp`` always comes from the params. Comparisons are spelled
+as the standard's functions (``xp.less(a, b)`` rather than ``a < b``), so that a backend can pick their
+loop (torch's CPU comparisons are several times slower than numpy's over the same memory). The order of
+a step is the game's documented one (:mod:`odg_env.envs.parallel`):
 
 1. ``force = clip(action, -1, 1) * max_force`` for each live agent;
 2. plus the MPE soft contact force between live agents of a pair kind that does not crash and between
@@ -81,7 +83,7 @@ def partners(xp: Any, x: Array, table: Array, width: int) -> Array:
 def softplus_where(p: Params, x: Array, on: Array) -> Array:
     """``log(1 + exp(x))`` where ``on`` and ``x > SOFTPLUS_CUTOFF``, ``0`` elsewhere."""
     xp, k = p.backend.xp, p.lit
-    return xp.where(on & (x > k.softplus_cutoff), xp.logaddexp(k.zero, x), k.zero)
+    return xp.where(on & xp.greater(x, k.softplus_cutoff), xp.logaddexp(k.zero, x), k.zero)
 
 
 def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Array) -> Array:
@@ -97,7 +99,7 @@ def contact_force(p: Params, delta: Array, dist: Array, dist_min: Array, on: Arr
     """
     xp, k = p.backend.xp, p.lit
     penetration = softplus_where(p, (dist_min - dist) / k.contact_margin, on) * k.contact_margin
-    scale = k.contact_force * penetration / xp.where(dist > k.zero, dist, k.inf)
+    scale = k.contact_force * penetration / xp.where(xp.greater(dist, k.zero), dist, k.inf)
     return delta * scale
 
 
@@ -141,7 +143,7 @@ def partner_forces(p: Params, delta: Array, alive: Array) -> Array | None:
         return ordered_sum(contact_force(p, delta, norm(xp, delta), p.push_dist, on), axis=1)
     square = delta * delta
     # (push_reach_sq is -inf for the padding entries of the table: they are never near.)
-    near = xp.reshape(square[0] + square[1] < p.push_reach_sq, (-1,))
+    near = xp.reshape(xp.less(square[0] + square[1], p.push_reach_sq), (-1,))
     (j,) = xp.nonzero(near)  # flat (K, N, B) indices, in order
     if j.shape[0]:  # of those, the pairs in play (most steps of few worlds have no pair near)
         j = j[xp.take(xp.reshape(alive & partners(xp, alive, p.push_alive, k), (-1,)), j)]
@@ -207,7 +209,7 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
         The events world-last: ``(N, B)`` flags and ``(N, N, B)`` contacts.
     """
     xp = p.backend.xp
-    touching = (touch.dist < p.touch_dist) & touch.live
+    touching = xp.less(touch.dist, p.touch_dist) & touch.live
     # The consequences in one reduction: touching a partner that crashes the agent, an attacker touching
     # an opponent (intercepted), a defender touching one (Params.touch_consequences).
     crashed, intercepted, defender_hit = xp.any(xp.logical_and(touching, p.touch_consequences), axis=1)
@@ -215,7 +217,7 @@ def detect_events(p: Params, touch: Touch, target_dist: Array, alive: Array) -> 
         contacts=lambda: contact_matrix(p, touching),
         collisions=lambda: xp.sum(touching, axis=0),
         crashed=crashed,
-        hit_target=alive & (target_dist < p.hit_radius),  # (-inf for defenders: they never hit)
+        hit_target=alive & xp.less(target_dist, p.hit_radius),  # (-inf for defenders: they never hit)
         intercepted=intercepted,
         defender_hit=defender_hit,
     )
@@ -246,14 +248,14 @@ def rewards(
     # Attackers: -d(i, target) + min_j d(i, defender_j) + hit bonus - interception penalty (below).
     to_def = xp.min(xp.where(touch.opponent[:, a], touch.dist[:, a], k.inf), axis=0)
     r_att = (
-        xp.where(to_def < k.inf, to_def, k.zero)
+        xp.where(xp.less(to_def, k.inf), to_def, k.zero)
         - target_dist[a]
         + xp.where(events.hit_target[a], k.target_hit_reward, k.zero)
     )
     # Defenders: min_j d(target, attacker_j) - target penalty - sum_j d(i, attacker_j) - collision (below).
     nearest = xp.min(xp.where(alive[a], target_dist[a], k.inf), axis=0)
     r_def = (
-        xp.where(nearest < k.inf, nearest, k.zero)
+        xp.where(xp.less(nearest, k.inf), nearest, k.zero)
         - xp.where(target_hit, k.defender_target_penalty, k.zero)
         - ordered_sum(xp.where(touch.opponent[:, d], touch.dist[:, d], k.zero), axis=0)
     )
@@ -273,7 +275,7 @@ def outcome(p: Params, target_hit: Array, defeated: Array, steps: Array) -> Arra
     """``(B,)`` int8 outcome codes from ``(B,)`` flags: an attacker hit the target, no attacker is alive
     after the step's crashes; ``steps`` counts the step."""
     xp, k = p.backend.xp, p.lit
-    code = xp.where(steps >= k.max_cycles, k.timeout, k.running)  # (int8 codes, Params.lit)
+    code = xp.where(xp.greater_equal(steps, k.max_cycles), k.timeout, k.running)  # (int8 codes, Params.lit)
     code = xp.where(defeated, k.defenders_win, code)
     return xp.where(target_hit, k.attackers_win, code)
 
@@ -305,7 +307,7 @@ def step(p: Params, s: State, actions: Array) -> tuple[State, StepResult]:
 
     won = target_hit | defeated  # the codes ATTACKERS_WIN and DEFENDERS_WIN
     terminated = alive & (ev.crashed | won)
-    truncated = alive1 & (code == p.lit.timeout)  # a timeout is no win: the live agents that did not crash
+    truncated = alive1 & xp.equal(code, p.lit.timeout)  # a timeout is no win: the live agents not crashed
     new = State(
         pos=wl(pos1),
         vel=wl(vel1),
