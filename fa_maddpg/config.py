@@ -99,13 +99,14 @@ class TrainConfig:
             With the default ``sim_backend`` the CPU runs today's loop (the numpy simulator, numpy
             rollouts, a host replay buffer), and any other device runs the whole loop there.
         sim_backend: Where the loop keeps its data. ``"torch"``: the simulator runs on torch on
-            ``device`` (float64 on the CPU, float32 on a GPU), and observations, actions, rewards, done
-            flags, the replay buffer and the networks stay on the device; exploration noise is drawn
-            there from a torch generator (:func:`fa_maddpg.common.seeding.noise_seed`), so with noise the
-            run differs from the numpy loop's (same spawns, other noise), and with ``noise_sigma=0`` on
-            the CPU it is the numpy loop's run. ``"numpy"``: the numpy simulator on the host and, for a
-            GPU ``device``, only the networks and the updates there. ``"auto"`` (default): ``"numpy"``
-            on ``"cpu"``, ``"torch"`` elsewhere.
+            ``device`` (float64 on the CPU, the numpy simulator's game, float32 on a GPU), and
+            observations, actions, rewards, done flags, the replay buffer and the networks stay on the
+            device; exploration noise is drawn there from a torch generator
+            (:func:`fa_maddpg.common.seeding.noise_seed`), so with noise the run differs from the numpy
+            loop's (same spawns, other noise), and with ``noise_sigma=0`` on the CPU it is the numpy
+            loop's run. ``"numpy"``: the numpy simulator on the host and, for a GPU ``device``, only the
+            networks and the updates there. ``"auto"`` (default): ``"numpy"`` on ``"cpu"``, ``"torch"``
+            elsewhere.
         torch_threads: ``torch.set_num_threads`` for the run.
         out_dir: Run directory (config.json, log.jsonl, the checkpoint, eval.json).
         progress: Show a tqdm progress bar.

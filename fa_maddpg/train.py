@@ -154,7 +154,10 @@ def _train(
     buffer: ReplayBuffer | DeviceReplayBuffer
     noise: torch.Generator | None = None
     if on_device:
-        sim = BatchedODG(env_cfg, num_worlds=b_envs, backend="torch", device=device)
+        # float64 on the CPU, where torch computes the numpy simulator's game bit for bit (so the loop
+        # without noise is the numpy loop's run); float32, torch's default, on an accelerator.
+        dtype = "float64" if device.type == "cpu" else "float32"
+        sim = BatchedODG(env_cfg, num_worlds=b_envs, backend="torch", device=device, dtype=dtype)
         buffer = DeviceReplayBuffer(capacity, n, env_cfg.obs_dim, device)
         noise = torch.Generator(device=device).manual_seed(noise_seed(config.seed))
     else:

@@ -1,8 +1,8 @@
 """The numpy and torch backends of the simulator: one kernel source, the same game.
 
 torch in float64 is checked against the per-agent reference in ``test_parity.py`` (1e-9, identical
-events). Here: torch float64 on the CPU against numpy bit for bit, torch float32 (the fast default on
-GPUs) against numpy float64 with a tolerance and a bound on event mismatches, tensors in and out, and
+events). Here: torch float64 on the CPU against numpy bit for bit, torch float32 (the torch backend's
+default) against numpy float64 with a tolerance and a bound on event mismatches, tensors in and out, and
 the backend's bad-input errors. The memory estimate
 is backend-independent.
 """
@@ -90,16 +90,18 @@ def test_torch_takes_and_returns_tensors_on_its_device() -> None:
     obs = sim.reset(seed=0)
     device = torch.device(TORCH_DEVICE).type
     assert isinstance(obs, torch.Tensor) and obs.device.type == device and obs.dtype == torch.float32
-    # float64 by default on the CPU, float32 on a GPU
-    assert sim.pos.dtype == (torch.float64 if device == "cpu" else torch.float32)
+    # float32 by default on every device (torch's own default); float64 when asked
+    assert sim.pos.dtype == torch.float32 and sim.backend.float_dtype == torch.float32
+    wide = BatchedODG(ODGConfig(), 2, backend="torch", device=TORCH_DEVICE, dtype="float64")
+    assert wide.pos.dtype == torch.float64
     out = sim.step(torch.zeros(8, 6, 2, device=TORCH_DEVICE))
+    assert out.rewards.dtype == torch.float32
     for field in (out.obs, out.rewards, out.terminated, out.truncated, out.acted, out.outcome, *out.events):
         assert isinstance(field, torch.Tensor) and field.device.type == device
     np_sim = BatchedODG(ODGConfig(), 8)
     np_sim.reset(seed=0)
     np_out = np_sim.step(np.zeros((8, 6, 2)))
-    atol = 1e-12 if device == "cpu" else F32_REWARD_ATOL
-    np.testing.assert_allclose(host(out.rewards), np_out.rewards, rtol=0, atol=atol)
+    np.testing.assert_allclose(host(out.rewards), np_out.rewards, rtol=0, atol=F32_REWARD_ATOL)
     # A device mask resets like a host one.
     sim.reset(mask=torch.tensor([True] + [False] * 7, device=TORCH_DEVICE))
     assert sim.done.tolist() == [False] * 8

@@ -481,9 +481,14 @@ def test_non_finite_actions_are_refused_and_huge_finite_ones_are_not(backend: st
         name = sim.config.agent_names[agent]
         with pytest.raises(ValueError, match=f"action of {name} in world {world} is not finite"):
             sim.step(sim.backend.asarray(actions))
-    huge = np.full((3, 6, 2), 1e308)  # finite, but their sum is not
-    out = sim.step(sim.backend.asarray(huge))
+    huge = np.full((3, 6, 2), 1e308)  # finite, but their sum is not (and beyond float32's range)
+    out = sim.step(huge)
     assert sim.backend.to_numpy(out.acted).all()  # accepted and clipped like any action
+    again = BatchedODG(ODGConfig(), 3, backend=backend)
+    again.reset(seed=0)
+    ones = again.step(np.ones((3, 6, 2)))  # the same as actions of 1 (clipped)
+    for got, want in zip((out.obs, out.rewards), (ones.obs, ones.rewards), strict=True):
+        np.testing.assert_array_equal(sim.backend.to_numpy(got), again.backend.to_numpy(want))
 
 
 def test_set_state_refuses_bad_states():
@@ -829,7 +834,7 @@ def test_torch_in_chunks_of_worlds_equals_numpy_in_one() -> None:
     pytest.importorskip("torch")
     config = ODGConfig(n_defenders=4, n_attackers=3)
     whole = _play(BatchedODG(config, 30), 30, seed=5)
-    sim = BatchedODG(config, 30, backend="torch", chunk_worlds=8)
+    sim = BatchedODG(config, 30, backend="torch", dtype="float64", chunk_worlds=8)
     assert BatchedODG(config, 30, backend="torch").chunk_worlds == 30  # torch: one call by default
     for t, (a, b) in enumerate(zip(whole, _play(sim, 30, seed=5), strict=True)):
         for x, y in zip(a, b, strict=True):

@@ -236,7 +236,7 @@ def test_device_buffer_stores_and_samples_the_numpy_buffer_rows(algorithm: str) 
 
 def test_episode_stats_on_the_torch_backend_equal_numpy() -> None:
     rng = np.random.default_rng(4)
-    ref, dev = EpisodeStats(3, 6, 3), EpisodeStats(3, 6, 3, make_backend("torch"))
+    ref, dev = EpisodeStats(3, 6, 3), EpisodeStats(3, 6, 3, make_backend("torch", dtype="float64"))
     for step in range(9):
         rew = rng.normal(size=(3, 6))
         crashed, inter, kept = rng.random((3, 6)) < 0.2, rng.random((3, 6)) < 0.3, rng.random(3) < 0.6
@@ -250,7 +250,7 @@ def test_episode_stats_on_the_torch_backend_equal_numpy() -> None:
     assert [dev.record(w, 5, 2, 20, 3) for w in range(3)] == [ref.record(w, 5, 2, 20, 3) for w in range(3)]
     state = dev.state_dict()
     assert all(isinstance(v, np.ndarray) for v in state.values())
-    other = EpisodeStats(3, 6, 3, make_backend("torch"))
+    other = EpisodeStats(3, 6, 3, make_backend("torch", dtype="float64"))
     other.load_state_dict(ref.state_dict())
     assert other.record(1, 5, 2, 20, 3) == ref.record(1, 5, 2, 20, 3)
 

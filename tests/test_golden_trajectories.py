@@ -30,7 +30,7 @@ def golden() -> dict[str, np.ndarray]:
 
 def replay(case: str, backend: str) -> dict[str, np.ndarray]:
     cfg = ODGConfig(**CASES[case])
-    sim = BatchedODG(cfg, WORLDS, backend=backend)
+    sim = BatchedODG(cfg, WORLDS, backend=backend, dtype="float64")
     host = sim.backend.to_numpy
     obs = [host(sim.reset(seed=11))]
     out: dict[str, list[np.ndarray]] = {

@@ -258,7 +258,9 @@ def test_torch_backend_gives_the_numpy_trajectories(team: str, kwargs: dict[str,
     torch = pytest.importorskip("torch")
     torch.set_num_threads(1)
     ref = ODGTeamVectorEnv(num_envs=4, team=team, **kwargs)
-    dev = make_vec(IDS[0] if team == "defender" else IDS[1], 4, backend="torch", device="cpu", **kwargs)
+    dev = make_vec(
+        IDS[0] if team == "defender" else IDS[1], 4, backend="torch", device="cpu", dtype="float64", **kwargs
+    )
     assert dev.sim.backend.name == "torch" and dev.sim.backend.float_dtype == torch.float64
     o_ref, _ = ref.reset(seed=11)
     o_dev, _ = dev.reset(seed=11)

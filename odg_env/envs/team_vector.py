@@ -87,7 +87,7 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
     ``hit_target`` and ``agent_rewards``.
 
     Torch backend: with ``backend="torch"`` (``device="cpu"`` or ``"cuda[:i]"``, ``dtype="float64"`` or
-    ``"float32"``, defaults as :class:`~odg_env.BatchedODG`'s: float64 on the CPU, float32 on a GPU) the
+    ``"float32"``, defaults as :class:`~odg_env.BatchedODG`'s: float32 on every device) the
     worlds are simulated by torch on that device, and, as with Gymnasium's ``NumpyToTorch`` wrapper, the
     env speaks torch: observations (float32), rewards (the simulator's float dtype), terminations and
     truncations (bool) come back as ``torch.Tensor`` on the device, and so do the numeric ``infos``

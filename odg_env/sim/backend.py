@@ -416,7 +416,8 @@ def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None =
             extra).
         device: ``None`` or ``"cpu"`` for numpy; for torch any ``torch.device`` spec (``"cpu"``,
             ``"cuda"``, ``"cuda:1"``), ``None`` meaning ``"cpu"``.
-        dtype: ``"float64"`` or ``"float32"``; ``None`` is float64 on the CPU and float32 on a GPU.
+        dtype: ``"float64"`` or ``"float32"``; ``None`` is float64 on numpy and float32 on torch, on every
+            device (torch's own default dtype; torch float64 on the CPU computes numpy's game bit for bit).
 
     Raises:
         ValueError: an unknown backend or dtype, a device numpy cannot use, a CUDA device without CUDA.
@@ -452,6 +453,4 @@ def make_backend(backend: str = "numpy", device: Any = None, dtype: str | None =
         raise ValueError(f"device must name a torch device, got {device!r}") from err
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device={device!r} asks for CUDA, but torch.cuda.is_available() is False")
-    if dtype is None:
-        dtype = "float64" if dev.type == "cpu" else "float32"
-    return Backend("torch", xp_torch, dev, getattr(torch, dtype))
+    return Backend("torch", xp_torch, dev, getattr(torch, dtype or "float32"))

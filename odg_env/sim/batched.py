@@ -328,7 +328,8 @@ class BatchedODG(WorldsRoster):
         num_worlds: ``B``.
         backend: ``"numpy"`` (default) or ``"torch"``.
         device: For torch, ``"cpu"`` (default) or a CUDA device such as ``"cuda"``.
-        dtype: ``"float64"`` or ``"float32"`` (torch only); default float64 on the CPU, float32 on a GPU.
+        dtype: ``"float32"`` (torch's default, on every device) or ``"float64"`` (numpy's only dtype;
+            on torch's CPU the numpy backend's game bit for bit).
         chunk_worlds: Worlds a step computes at most at once (:attr:`chunk_worlds`); ``None`` (the
             default): :func:`auto_chunk_worlds` (on the CPU a large batch is stepped in chunks that fit a
             core's cache; on a GPU all worlds at once), and where that makes chunks, with ``tune_chunks``,
@@ -680,20 +681,26 @@ class BatchedODG(WorldsRoster):
             raise ValueError(f"actions must have shape {shape}, got {tuple(a.shape)}")
         if kind not in "fiu":
             raise TypeError(f"actions must be numeric (real numbers), got dtype {a.dtype}")
-        a = be.asarray(a)
+        # The actions as given are checked, where they are (a host array with numpy, a tensor on its
+        # device), before they take the simulator's dtype: a finite float64 action beyond float32's range
+        # becomes an infinity in a float32 simulator, which clips it like any large action.
+        ns = xp if on_device else np
         # A finite sum means that every action is finite (a NaN or an infinity makes the sum one); the
         # actions are checked one by one only otherwise, or when some worlds are inactive.
         with np.errstate(over="ignore", invalid="ignore"):  # (huge or opposite infinite actions)
-            total = float(xp.sum(a)) if active is None else math.nan
-        finite = None if math.isfinite(total) else xp.isfinite(a)
+            total = float(ns.sum(a)) if active is None else math.nan
+        finite = None if math.isfinite(total) else ns.isfinite(a)
         if finite is not None and active is not None:
-            finite = finite | ~be.asarray(active, dtype=xp.bool)[:, None, None]
-        if finite is not None and not bool(xp.all(finite)):
-            bad = np.argwhere(~be.to_numpy(xp.all(finite, axis=2)))
+            idle = ~active if not on_device else ~xp.asarray(active, dtype=xp.bool, device=a.device)
+            finite = finite | idle[:, None, None]
+        if finite is not None and not bool(ns.all(finite)):
+            bad = np.argwhere(~np.asarray(be.to_numpy(ns.all(finite, axis=2))))
             world, agent = (int(v) for v in bad[0])
-            value = be.to_numpy(a[world, agent]).tolist()
+            value = np.asarray(be.to_numpy(a[world, agent])).tolist()
             name = self.config.agent_names[agent]
             raise ValueError(f"action of {name} in world {world} is not finite: {value}")
+        with np.errstate(over="ignore"):  # (float64 actions beyond float32's range: infinities, clipped)
+            a = be.asarray(a)
         # The kernels read the actions world-last, (2, N, B): lay them out so in memory, once.
         return kernels.world_last(xp, be.contiguous(kernels.world_last(xp, a)))
 
