@@ -245,6 +245,20 @@ def test_memory_estimate_refuses_impossible_batches_at_once() -> None:
         BatchedODG(ODGConfig(), 10**8)
 
 
+def test_memory_estimate_counts_the_float_dtype(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A float64 batch needs the estimate of 8-byte floats on either backend, a float32 one of 4."""
+    from odg_env.sim import batched
+
+    b = 50_000
+    narrow, wide = estimate_memory(ODGConfig(), b, 4), estimate_memory(ODGConfig(), b, 8)
+    assert narrow < wide
+    monkeypatch.setattr(batched, "available_memory", lambda backend: (narrow + wide) // 2)
+    BatchedODG(ODGConfig(), b, backend="torch", dtype="float32")  # fits
+    for kwargs in ({"backend": "torch", "dtype": "float64"}, {}):
+        with pytest.raises(ValueError, match="num_worlds=50000 of a 3v3 game needs about"):
+            BatchedODG(ODGConfig(), b, **kwargs)
+
+
 def test_memory_estimate_bounds_the_measured_peak() -> None:
     """The estimate is an upper bound of what a reset and a few steps allocate (tracemalloc)."""
     import tracemalloc
