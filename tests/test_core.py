@@ -479,16 +479,24 @@ def test_non_finite_actions_are_refused_and_huge_finite_ones_are_not(backend: st
         actions = np.zeros((3, 6, 2))
         actions[world, agent, 1] = value
         name = sim.config.agent_names[agent]
-        with pytest.raises(ValueError, match=f"action of {name} in world {world} is not finite"):
-            sim.step(sim.backend.asarray(actions))
+        for given in (actions, sim.backend.asarray(actions)):  # a host array, and one of the backend
+            with pytest.raises(ValueError, match=f"action of {name} in world {world} is not finite"):
+                sim.step(given)
+        # With inactive worlds the actions are checked one by one (the active ones only).
+        for given in (actions, sim.backend.asarray(actions)):
+            with pytest.raises(ValueError, match=f"action of {name} in world {world} is not finite"):
+                sim.step(given, active=np.ones(3, dtype=bool))
+            sim.step(given, active=np.arange(3) != world)  # the world of the bad action sits out
     huge = np.full((3, 6, 2), 1e308)  # finite, but their sum is not (and beyond float32's range)
+    again = BatchedODG(ODGConfig(), 3, backend=backend)
+    again.set_state(sim.get_state())
+    before = sim.backend.to_numpy(sim.pos).copy()
     out = sim.step(huge)
     assert sim.backend.to_numpy(out.acted).all()  # accepted and clipped like any action
-    again = BatchedODG(ODGConfig(), 3, backend=backend)
-    again.reset(seed=0)
-    ones = again.step(np.ones((3, 6, 2)))  # the same as actions of 1 (clipped)
-    for got, want in zip((out.obs, out.rewards), (ones.obs, ones.rewards), strict=True):
+    ones = again.step(np.ones((3, 6, 2)))  # the same as actions of 1
+    for got, want in ((out.obs, ones.obs), (out.rewards, ones.rewards), (sim.pos, again.pos)):
         np.testing.assert_array_equal(sim.backend.to_numpy(got), again.backend.to_numpy(want))
+    assert not np.array_equal(sim.backend.to_numpy(sim.pos), before)  # they pushed the agents
 
 
 def test_set_state_refuses_bad_states():

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odg_env.config import ODGConfig
 from odg_env.sim import kernels
-from odg_env.sim.backend import Array, Backend, make_backend, tune_allocator, world_last
+from odg_env.sim.backend import NUMPY, Array, Backend, make_backend, tune_allocator, world_last
 from odg_env.sim.observations import global_state, observe
 from odg_env.sim.spawn import STREAM_BYTES, RandomSource, WorldStreams, spawn
 from odg_env.sim.state import OUTCOMES, Events, Params, State, StepResult
@@ -687,7 +687,7 @@ class BatchedODG(WorldsRoster):
         # The actions as given are checked, where they are (a host array with numpy, a tensor on its
         # device), before they take the simulator's dtype: a finite float64 action beyond float32's range
         # becomes an infinity in a float32 simulator, which clips it like any large action.
-        ns = xp if on_device else np
+        ns, host = (xp, be.to_numpy) if on_device else (NUMPY, np.asarray)
         # A finite sum means that every action is finite (a NaN or an infinity makes the sum one); the
         # actions are checked one by one only otherwise, or when some worlds are inactive.
         with np.errstate(over="ignore", invalid="ignore"):  # (huge or opposite infinite actions)
@@ -697,9 +697,9 @@ class BatchedODG(WorldsRoster):
             idle = ~active if not on_device else ~xp.asarray(active, dtype=xp.bool, device=a.device)
             finite = finite | idle[:, None, None]
         if finite is not None and not bool(ns.all(finite)):
-            bad = np.argwhere(~np.asarray(be.to_numpy(ns.all(finite, axis=2))))
+            bad = np.argwhere(~host(ns.all(finite, axis=2)))
             world, agent = (int(v) for v in bad[0])
-            value = np.asarray(be.to_numpy(a[world, agent])).tolist()
+            value = host(a[world, agent]).tolist()
             name = self.config.agent_names[agent]
             raise ValueError(f"action of {name} in world {world} is not finite: {value}")
         with np.errstate(over="ignore"):  # (float64 actions beyond float32's range: infinities, clipped)
