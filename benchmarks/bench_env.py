@@ -58,7 +58,7 @@ import numpy as np
 
 import odg_env
 from odg_env import BatchedODG, ODGConfig
-from odg_env.sim import ShardedODG
+from odg_env.sim import ShardedODG, make_backend
 
 BATCH_SIZES = (1, 32, 1024, 4096, 65536)
 MAKE_VEC_SIZES = (1, 32, 1024, 4096)
@@ -169,6 +169,12 @@ def parallel_env_loop(env: Any, seed: int) -> Callable[[int], int]:
         return k
 
     return run
+
+
+def default_dtype(backend: str) -> str:
+    """The float dtype a ``BatchedODG`` of ``backend`` computes in without ``dtype=`` (for the rows)."""
+    dtype = make_backend(backend).float_dtype
+    return np.dtype(dtype).name if backend == "numpy" else str(dtype).removeprefix("torch.")
 
 
 def core_loop(
@@ -411,7 +417,7 @@ def batched_row(
         rate,
         rates,
         backend=backend,
-        dtype=dtype or "float64",
+        dtype=dtype or default_dtype(backend),
         threads=threads if backend == "torch" else 1,
         cpu_per_wall=cpu,
         ns_per_pair_step=1e9 / (rate * n * (n - 1)),
@@ -732,7 +738,7 @@ def bench_memory(num_worlds: int) -> list[Row]:
                     peak_mib=traced,
                     rss_mib=rss,
                     backend=backend,
-                    dtype=dtype or "float64",
+                    dtype=dtype or default_dtype(backend),
                     note="peak over construction, reset and the chunk trial's steps (at least 3); fresh process",
                 )
             )

@@ -419,7 +419,10 @@ def test_torch_comparisons_are_the_standard_ones() -> None:
         (f32[:2, :2, :2], f64[:2, :2, :2]),  # float32 against float64: the adapter promotes
         (torch.tensor([0.5, -1.0], requires_grad=True), torch.tensor(0.0)),  # needs grad: torch's own
         (torch.tensor([1.0, 2.0], dtype=torch.bfloat16), torch.tensor(1.5, dtype=torch.bfloat16)),
+        (torch.tensor([1.0, -2.0])._neg_view(), torch.tensor(1.5)),  # a lazily negated view
     ]
+    pairs += [(torch.arange(-3, 4).to(t), torch.tensor(1, dtype=t)) for t in (torch.int16, torch.int32)]
+    pairs += [(torch.arange(6, dtype=torch.uint8), torch.tensor(2, dtype=torch.uint8))]
     names = ("less", "less_equal", "greater", "greater_equal", "equal", "not_equal")
     for x1, x2 in pairs:
         for name in names:
@@ -428,6 +431,33 @@ def test_torch_comparisons_are_the_standard_ones() -> None:
                 assert got.dtype == want.dtype == torch.bool and got.shape == want.shape, (name, a.dtype)
                 assert torch.equal(got, want), (name, a.dtype, b.dtype)
     assert xp.less(f64[0, 0, 0], f64[0, 0, 1]).shape == ()  # two 0-d operands: a 0-d tensor
+
+    # Which operands numpy computes: CPU tensors of one dtype it can view; the others go to the adapter.
+    from odg_env.sim.backend import _numpy_compare
+
+    calls: list[str] = []
+
+    def spy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        calls.append("numpy")
+        return np.less(a, b)
+
+    def adapter(a: object, b: object) -> torch.Tensor:
+        calls.append("adapter")
+        return standard.less(a, b)
+
+    less = _numpy_compare(torch, spy, adapter)
+    for x1, x2, who in [
+        (f64, f64[:, :, :1], "numpy"),
+        (f32[:, ::2], torch.tensor(0.5), "numpy"),
+        (torch.arange(3), torch.tensor(1), "numpy"),
+        (f32, f64, "adapter"),  # two dtypes
+        (f32, 0.5, "adapter"),  # a Python number
+        (torch.tensor([0.5], requires_grad=True), torch.tensor(0.0), "adapter"),
+        (torch.tensor([1.0])._neg_view(), torch.tensor(0.0), "adapter"),
+        (torch.tensor([True]), torch.tensor(False), "adapter"),  # bool: not among the dtypes
+    ]:
+        calls.clear()
+        assert torch.equal(less(x1, x2), standard.less(x1, x2)) and calls == [who], (x1.dtype, calls)
 
 
 def test_torch_where_take_and_binary_functions_are_the_standard_ones() -> None:

@@ -488,15 +488,25 @@ def test_non_finite_actions_are_refused_and_huge_finite_ones_are_not(backend: st
                 sim.step(given, active=np.ones(3, dtype=bool))
             sim.step(given, active=np.arange(3) != world)  # the world of the bad action sits out
     huge = np.full((3, 6, 2), 1e308)  # finite, but their sum is not (and beyond float32's range)
-    again = BatchedODG(ODGConfig(), 3, backend=backend)
-    again.set_state(sim.get_state())
-    before = sim.backend.to_numpy(sim.pos).copy()
-    out = sim.step(huge)
-    assert sim.backend.to_numpy(out.acted).all()  # accepted and clipped like any action
-    ones = again.step(np.ones((3, 6, 2)))  # the same as actions of 1
-    for got, want in ((out.obs, ones.obs), (out.rewards, ones.rewards), (sim.pos, again.pos)):
-        np.testing.assert_array_equal(sim.backend.to_numpy(got), again.backend.to_numpy(want))
-    assert not np.array_equal(sim.backend.to_numpy(sim.pos), before)  # they pushed the agents
+    givens: list = [huge]
+    if backend == "torch":  # a float64 tensor too, into the float32 simulator
+        import torch
+
+        givens.append(torch.from_numpy(huge))
+        bad = torch.zeros((3, 6, 2), dtype=torch.bfloat16)  # (a dtype numpy lacks, in the message)
+        bad[1, 4, 0] = float("nan")
+        with pytest.raises(ValueError, match=r"action of attacker_1 in world 1 is not finite: \[nan, 0.0\]"):
+            sim.step(bad)
+    for given, active in [(g, None) for g in givens] + [(huge, np.ones(3, dtype=bool))]:
+        again = BatchedODG(ODGConfig(), 3, backend=backend)
+        again.set_state(sim.get_state())
+        before = sim.backend.to_numpy(sim.pos).copy()
+        out = sim.step(given, active=active)
+        assert sim.backend.to_numpy(out.acted).all()  # accepted and clipped like any action
+        ones = again.step(np.ones((3, 6, 2)))  # the same as actions of 1
+        for got, want in ((out.obs, ones.obs), (out.rewards, ones.rewards), (sim.pos, again.pos)):
+            np.testing.assert_array_equal(sim.backend.to_numpy(got), again.backend.to_numpy(want))
+        assert not np.array_equal(sim.backend.to_numpy(sim.pos), before)  # they pushed the agents
 
 
 def test_set_state_refuses_bad_states():

@@ -325,6 +325,38 @@ def test_torch_backend_checks_tensor_actions_like_numpy() -> None:
     with pytest.raises(TypeError, match="real"):
         env.step(torch.zeros((3, 3, 2), dtype=torch.complex64))
     env.step(torch.zeros((3, 3, 2), dtype=torch.int64))  # integers are numbers
+    bad64 = torch.zeros((3, 3, 2), dtype=torch.float64)
+    bad64[0, 0, 0], bad64[2, 1, 1] = 1e308, float("nan")  # a huge finite action before the NaN
+    for given in (bad64, bad64.numpy()):
+        with pytest.raises(ValueError, match="agent 1 in sub-env 2"):
+            env.step(given)
+
+
+@pytest.mark.torch
+def test_torch_backend_defaults_to_float32_and_clips_huge_float64_actions() -> None:
+    """float32 by default; a finite float64 action beyond float32's range (host or tensor, learner or
+    tensor opponent) is clipped like any large action: the same step as actions of 1."""
+    torch = pytest.importorskip("torch")
+
+    class Huge:
+        accepts_tensors = True
+
+        def __init__(self, value: float) -> None:
+            self.value = value
+
+        def act(self, obs: Any) -> Any:
+            return torch.full((obs.shape[0], 3, 2), self.value, dtype=torch.float64, device=obs.device)
+
+    for given in (np.full((3, 3, 2), 1e308), torch.full((3, 3, 2), 1e308, dtype=torch.float64)):
+        env = ODGTeamVectorEnv(num_envs=3, backend="torch", opponent=Huge(-1e308))
+        ref = ODGTeamVectorEnv(num_envs=3, backend="torch", opponent=Huge(-1.0))
+        assert env.sim.backend.float_dtype == torch.float32
+        env.reset(seed=4)
+        ref.reset(seed=4)
+        got, want = env.step(given), ref.step(np.ones((3, 3, 2)))
+        for a, b in zip(got[:4], want[:4], strict=True):
+            assert torch.equal(a, b)
+        assert not torch.equal(got[0], env.reset(seed=4)[0])  # the step moved the agents
 
 
 @pytest.mark.torch

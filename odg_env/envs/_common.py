@@ -161,11 +161,10 @@ def check_tensor_actions(actions: Any, shape: tuple[int, ...], name: str, backen
         raise TypeError(f"{name} must be a real tensor of shape {shape}, got dtype {actions.dtype}")
     if tuple(actions.shape) != shape:
         raise ValueError(f"{name} must have shape {shape}, got shape {tuple(actions.shape)}")
-    a = backend.asarray(actions)
     xp = backend.xp
-    if not bool(xp.all(xp.isfinite(a))):
-        check_team_actions(backend.to_numpy(a), shape, name)  # raises, naming the first bad action
-    return a
+    if not bool(xp.all(xp.isfinite(actions))):  # (as given: before the simulator's dtype)
+        check_team_actions(actions.detach().cpu().double().numpy(), shape, name)  # raises, naming it
+    return backend.from_actions(actions)
 
 
 def check_tensor_policy_output(
@@ -177,15 +176,14 @@ def check_tensor_policy_output(
     numpy and copied to the device.
     """
     if not is_tensor(actions):
-        return backend.asarray(check_policy_output(actions, shape, who))
+        return backend.from_actions(check_policy_output(actions, shape, who))
     if actions.is_complex() or actions.dtype == backend.xp.bool:
         raise TypeError(f"{who} returned non-numeric actions: a {actions.dtype} tensor")
     if tuple(actions.shape) != shape:
         raise ValueError(f"{who} returned actions of shape {tuple(actions.shape)}, expected {shape}")
-    a = backend.asarray(actions)
-    if not bool(backend.xp.all(backend.xp.isfinite(a))):
+    if not bool(backend.xp.all(backend.xp.isfinite(actions))):  # (as given: before the simulator's dtype)
         raise ValueError(f"{who} returned non-finite actions")
-    return a
+    return backend.from_actions(actions)
 
 
 def _not_real(x: object) -> bool:

@@ -210,7 +210,7 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
         if is_tensor(actions):
             mine = check_tensor_actions(actions, shape, "actions", be)
         else:
-            mine = be.asarray(check_team_actions(actions, shape, "actions"))
+            mine = be.from_actions(check_team_actions(actions, shape, "actions"))
         resetting = self._prev_done
         any_resetting = bool(resetting.any())
         if any_resetting:  # NEXT_STEP autoreset, as in _step_numpy
@@ -225,7 +225,7 @@ class ODGTeamVectorEnv(TeamShell, VectorEnv[Any, Any, Any]):
             host = check_policy_output(
                 self.opponent.act(be.to_numpy(theirs_obs)), opp_shape, "opponent policy"
             )
-            theirs = be.asarray(host)
+            theirs = be.from_actions(host)
         self._actions[:, self._mine] = mine
         self._actions[:, self._theirs] = theirs
         out = self.sim.step(self._actions, active=~resetting if any_resetting else None)

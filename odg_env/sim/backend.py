@@ -64,6 +64,24 @@ class Backend:
         """``values`` as an array of this backend on its device (``float_dtype`` unless ``dtype``)."""
         return self.xp.asarray(values, dtype=self.float_dtype if dtype is None else dtype, device=self.device)
 
+    def from_actions(self, actions: Any) -> Array:
+        """Finite ``actions`` (a host array or a tensor, already checked) as an array of this backend's
+        float dtype on its device.
+
+        A value beyond the dtype's range (a float64 action of ``1e300`` for a float32 simulator) becomes
+        the dtype's largest finite value rather than an infinity, so the simulator clips it like any other
+        large action and its finiteness check still holds.
+        """
+        size = self.float_dtype.itemsize if not self.is_numpy else np.dtype(self.float_dtype).itemsize
+        if size < 8:  # (float32: a wider float may exceed it)
+            big = float(np.finfo(np.float32).max)
+            if isinstance(actions, np.ndarray):
+                if actions.dtype.kind == "f" and actions.dtype.itemsize > size:
+                    actions = np.clip(actions, -big, big)
+            elif getattr(actions, "is_floating_point", bool)() and actions.dtype.itemsize > size:
+                actions = actions.clamp(-big, big)
+        return self.asarray(actions)
+
     def contiguous(self, a: Array) -> Array:
         """``a`` laid out in C order (a copy only if it is not already)."""
         if self.is_numpy:
@@ -267,10 +285,10 @@ def _torch_namespace() -> SimpleNamespace:
         setattr(ns, name, _one_dtype(torch, getattr(torch, name), getattr(xp_torch, name)))
     ns.logaddexp = _numpy_on_cpu(torch, np.logaddexp, _one_dtype(torch, torch.logaddexp, xp_torch.logaddexp))
 
-    # torch's CPU comparisons are 3x (float64) to 7x (float32) slower than numpy's over the same memory
-    # (0.84 ms against 0.28 ms for (5, 6, 65536) float64 < (5, 6, 1), 0.92 against 0.13 ms in float32, on
-    # one thread; on two, torch's halves and numpy's still wins), and they were several percent of a
-    # batched step. A comparison is exact in either library, so numpy's computes the same flags.
+    # torch's CPU comparisons are about 3.4x (float64) and 8x (float32) slower than numpy's over the same
+    # memory (0.79 ms against 0.24 ms for (5, 6, 65536) float64 < (5, 6, 1), 0.78 against 0.10 ms in
+    # float32, on one thread; on two 0.40 against 0.26 and 0.39 against 0.11 ms), and they were several
+    # percent of a batched step (benchmarks/results/2026-12-25-compare-and-float32.txt). A comparison is exact in either library, so numpy's computes the same flags.
     for name in ("less", "less_equal", "greater", "greater_equal", "equal", "not_equal"):
         setattr(ns, name, _numpy_compare(torch, getattr(np, name), getattr(ns, name)))
 

@@ -659,8 +659,10 @@ class BatchedODG(WorldsRoster):
         """Validate ``(B, N, 2)`` actions: right shape, real numbers, finite (in the worlds ``active``).
 
         Returns:
-            The actions as a ``(B, N, 2)`` array of the backend's float dtype (not yet clipped; laid out
-            world-last in memory, as the kernels read them).
+            The actions as a ``(B, N, 2)`` array of the backend's float dtype, finite (not yet clipped to
+            ``[-1, 1]``; a value beyond a float32 simulator's range becomes its largest,
+            :meth:`~odg_env.sim.backend.Backend.from_actions`), laid out world-last in memory, as the
+            kernels read them.
 
         Raises:
             ValueError: a wrong shape, or a NaN or infinite action (naming the agent and world).
@@ -685,8 +687,7 @@ class BatchedODG(WorldsRoster):
         if kind not in "fiu":
             raise TypeError(f"actions must be numeric (real numbers), got dtype {a.dtype}")
         # The actions as given are checked, where they are (a host array with numpy, a tensor on its
-        # device), before they take the simulator's dtype: a finite float64 action beyond float32's range
-        # becomes an infinity in a float32 simulator, which clips it like any large action.
+        # device), before they take the simulator's dtype, which a finite float64 action can exceed.
         ns, host = (xp, be.to_numpy) if on_device else (NUMPY, np.asarray)
         # A finite sum means that every action is finite (a NaN or an infinity makes the sum one); the
         # actions are checked one by one only otherwise, or when some worlds are inactive.
@@ -694,16 +695,16 @@ class BatchedODG(WorldsRoster):
             total = float(ns.sum(a)) if active is None else math.nan
         finite = None if math.isfinite(total) else ns.isfinite(a)
         if finite is not None and active is not None:
-            idle = ~active if not on_device else ~xp.asarray(active, dtype=xp.bool, device=a.device)
+            idle = ~np.asarray(active, dtype=bool)
+            idle = idle if not on_device else xp.asarray(idle, device=a.device)
             finite = finite | idle[:, None, None]
         if finite is not None and not bool(ns.all(finite)):
             bad = np.argwhere(~host(ns.all(finite, axis=2)))
             world, agent = (int(v) for v in bad[0])
-            value = host(a[world, agent]).tolist()
+            value = a[world, agent].tolist()  # (any dtype and device: bfloat16 has no numpy twin)
             name = self.config.agent_names[agent]
             raise ValueError(f"action of {name} in world {world} is not finite: {value}")
-        with np.errstate(over="ignore"):  # (float64 actions beyond float32's range: infinities, clipped)
-            a = be.asarray(a)
+        a = be.from_actions(a)  # (float64 actions beyond float32's range: its largest, clipped)
         # The kernels read the actions world-last, (2, N, B): lay them out so in memory, once.
         return kernels.world_last(xp, be.contiguous(kernels.world_last(xp, a)))
 
