@@ -72,15 +72,17 @@ class Backend:
         the dtype's largest finite value rather than an infinity, so the simulator clips it like any other
         large action and its finiteness check still holds.
         """
-        size = self.float_dtype.itemsize if not self.is_numpy else np.dtype(self.float_dtype).itemsize
-        if size < 8:  # (float32: a wider float may exceed it)
+        a = self.asarray(actions)
+        if self.is_numpy or self.float_dtype.itemsize >= 8:  # (float64 holds every action)
+            return a
+        if isinstance(actions, np.ndarray):
+            floats = actions.dtype.kind == "f"
+        else:  # (a tensor; anything else is no wider float)
+            floats = getattr(actions, "is_floating_point", bool)()
+        if floats and actions.dtype.itemsize > self.float_dtype.itemsize:  # narrowed: `a` is a new tensor
             big = float(np.finfo(np.float32).max)
-            if isinstance(actions, np.ndarray):
-                if actions.dtype.kind == "f" and actions.dtype.itemsize > size:
-                    actions = np.clip(actions, -big, big)
-            elif getattr(actions, "is_floating_point", bool)() and actions.dtype.itemsize > size:
-                actions = actions.clamp(-big, big)
-        return self.asarray(actions)
+            a.clamp_(-big, big)  # (the cast's infinities)
+        return a
 
     def contiguous(self, a: Array) -> Array:
         """``a`` laid out in C order (a copy only if it is not already)."""
