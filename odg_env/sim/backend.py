@@ -60,6 +60,11 @@ class Backend:
     def is_numpy(self) -> bool:
         return self.name == "numpy"
 
+    @property
+    def float_bytes(self) -> int:
+        """Bytes of one value of :attr:`float_dtype` (8 for float64, 4 for float32)."""
+        return int(np.dtype(self.float_dtype).itemsize if self.is_numpy else self.float_dtype.itemsize)
+
     def asarray(self, values: Any, dtype: Any = None) -> Array:
         """``values`` as an array of this backend on its device (``float_dtype`` unless ``dtype``)."""
         return self.xp.asarray(values, dtype=self.float_dtype if dtype is None else dtype, device=self.device)
@@ -73,13 +78,13 @@ class Backend:
         large action and its finiteness check still holds.
         """
         a = self.asarray(actions)
-        if self.is_numpy or self.float_dtype.itemsize >= 8:  # (float64 holds every action)
+        if self.float_bytes >= 8:  # (float64, numpy's only dtype, holds every action)
             return a
         if isinstance(actions, np.ndarray):
             floats = actions.dtype.kind == "f"
         else:  # (a tensor; anything else is no wider float)
             floats = getattr(actions, "is_floating_point", bool)()
-        if floats and actions.dtype.itemsize > self.float_dtype.itemsize:  # narrowed: `a` is a new tensor
+        if floats and actions.dtype.itemsize > self.float_bytes:  # narrowed: `a` is a new tensor
             big = float(np.finfo(np.float32).max)
             a.clamp_(-big, big)  # (the cast's infinities)
         return a
@@ -290,7 +295,8 @@ def _torch_namespace() -> SimpleNamespace:
     # torch's CPU comparisons are about 3.4x (float64) and 8x (float32) slower than numpy's over the same
     # memory (0.79 ms against 0.24 ms for (5, 6, 65536) float64 < (5, 6, 1), 0.78 against 0.10 ms in
     # float32, on one thread; on two 0.40 against 0.26 and 0.39 against 0.11 ms), and they were several
-    # percent of a batched step (benchmarks/results/2026-12-25-compare-and-float32.txt). A comparison is exact in either library, so numpy's computes the same flags.
+    # percent of a batched step (benchmarks/results/2026-12-25-compare-and-float32.txt). A comparison is
+    # exact in either library, so numpy's computes the same flags.
     for name in ("less", "less_equal", "greater", "greater_equal", "equal", "not_equal"):
         setattr(ns, name, _numpy_compare(torch, getattr(np, name), getattr(ns, name)))
 
@@ -321,15 +327,16 @@ def _numpy_views(torch: Any, a: Any) -> bool:
     )
 
 
-def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any) -> Any:
+def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any, dtypes: tuple[Any, ...] | None = None) -> Any:
     """``standard``, computed by numpy's ``ufunc`` over the memory of its operands when numpy can view
-    them all (:func:`_numpy_views`) and they have one float dtype (float32 or float64); the result has
-    the operands' dtype, as ``standard``'s has."""
-    floats = (torch.float32, torch.float64)
+    them all (:func:`_numpy_views`) and they have one dtype of ``dtypes`` (default float32 and
+    float64); the result has ``standard``'s dtype (the operands' for a function of floats, bool for a
+    comparison)."""
+    accepted = (torch.float32, torch.float64) if dtypes is None else dtypes
 
     def f(*args: Any) -> Any:
         dtype = args[0].dtype if type(args[0]) is torch.Tensor else None
-        if dtype not in floats or not all(_numpy_views(torch, a) and a.dtype == dtype for a in args):
+        if dtype not in accepted or not all(_numpy_views(torch, a) and a.dtype == dtype for a in args):
             return standard(*args)
         with np.errstate(all="ignore"):  # (NaN where torch's gives NaN, without a warning)
             return torch.from_numpy(np.asarray(ufunc(*(a.numpy() for a in args))))
@@ -338,22 +345,10 @@ def _numpy_on_cpu(torch: Any, ufunc: Any, standard: Any) -> Any:
 
 
 def _numpy_compare(torch: Any, ufunc: Any, standard: Any) -> Any:
-    """``standard`` (a comparison of two arrays), computed by numpy's ``ufunc`` over the memory of two CPU
-    tensors of one dtype that numpy can view (:func:`_numpy_views`); a bool tensor, as ``standard``'s."""
-    dtypes = (torch.float32, torch.float64, torch.int8, torch.int16, torch.int32, torch.int64, torch.uint8)
-
-    def f(x1: Any, x2: Any, /) -> Any:
-        if (
-            type(x1) is not torch.Tensor
-            or type(x2) is not torch.Tensor
-            or x1.dtype != x2.dtype
-            or x1.dtype not in dtypes
-            or not (_numpy_views(torch, x1) and _numpy_views(torch, x2))
-        ):
-            return standard(x1, x2)
-        return torch.from_numpy(np.asarray(ufunc(x1.numpy(), x2.numpy())))
-
-    return f
+    """:func:`_numpy_on_cpu` of a comparison: CPU tensors of one float or integer dtype (numpy has no
+    bfloat16, and bools take the adapter's function); a bool tensor, as ``standard``'s."""
+    numbers = (torch.float32, torch.float64, torch.int8, torch.int16, torch.int32, torch.int64, torch.uint8)
+    return _numpy_on_cpu(torch, ufunc, standard, numbers)
 
 
 def _one_dtype(torch: Any, direct: Any, standard: Any, first: int = 0) -> Any:

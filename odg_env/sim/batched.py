@@ -363,10 +363,7 @@ class BatchedODG(WorldsRoster):
         self.backend = make_backend(backend, device, dtype)
         if self.backend.is_numpy or self.backend.device.type == "cpu":
             tune_allocator()  # reuse the step's temporaries' pages (glibc; see tune_allocator)
-        dt = self.backend.float_dtype
-        need = estimate_memory(
-            config, int(num_worlds), np.dtype(dt).itemsize if self.backend.is_numpy else dt.itemsize
-        )
+        need = estimate_memory(config, int(num_worlds), self.backend.float_bytes)
         free = available_memory(self.backend)
         if free is not None and need > free:
             raise ValueError(
